@@ -1,0 +1,8 @@
+//! fimrh-core: the pure numerical core of fimrh — the path-loss model, Fisher information and its
+//! costs, the maximum-likelihood estimator, the receding-horizon planners, random scenarios and
+//! the in-process closed loop. No IPC and no logging backend live here.
+
+pub mod fisher;
+pub mod model;
+pub mod packed;
+pub mod plan;

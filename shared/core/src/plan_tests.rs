@@ -1,0 +1,343 @@
+//! Planner tests against an independent brute force: every sequence enumerated, positions summed
+//! move by move, information built with `fisher` and nalgebra, costs by nalgebra inverses.
+
+use super::*;
+use crate::fisher::{self, Block};
+use nalgebra::{Matrix5, Vector3, Vector5};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn settings(method: Method, horizon: usize, discount: f64) -> PlannerSettings {
+    PlannerSettings {
+        method,
+        horizon,
+        discount,
+        beam: 24,
+        beta: 1.05,
+        criterion: Criterion::AOptimal,
+        branch_and_bound: true,
+    }
+}
+
+/// A random problem: `m` nodes in the paper's ranges, information from `measurements` random
+/// measurements, plus the uniform prior if `prior`.
+pub(crate) fn random_problem(seed: u64, m: usize, measurements: usize, prior: bool) -> PlanProblem {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let ranges = [
+        (5.0, 10.0),
+        (-30.0, -10.0),
+        (-100.0, 100.0),
+        (-100.0, 100.0),
+        (0.0, 10.0),
+    ];
+    let position = Vector3::new(
+        rng.random_range(-60.0..60.0),
+        rng.random_range(-60.0..60.0),
+        rng.random_range(15.0..50.0),
+    );
+    let nodes = (0..m)
+        .map(|_| {
+            let params = NodeParams {
+                gamma: rng.random_range(5.0..10.0),
+                k: rng.random_range(-30.0..-10.0),
+                position: Vector3::new(
+                    rng.random_range(-100.0..100.0),
+                    rng.random_range(-100.0..100.0),
+                    rng.random_range(0.0..10.0),
+                ),
+            };
+            let noise_var = rng.random_range(2.0..5.0);
+            let mut information = if prior {
+                fisher::uniform_prior(&ranges)
+            } else {
+                Block::zeros()
+            };
+            for _ in 0..measurements {
+                let x = Vector3::new(
+                    rng.random_range(-100.0..100.0),
+                    rng.random_range(-100.0..100.0),
+                    rng.random_range(10.0..60.0),
+                );
+                information += fisher::measurement_information(&params, noise_var, &x);
+            }
+            PlanNode {
+                params,
+                noise_var,
+                information,
+            }
+        })
+        .collect();
+    PlanProblem {
+        step: 4,
+        position,
+        nodes,
+        moves: MoveSet {
+            step_length: 10.0,
+            climb: 3.0,
+        },
+        settings: settings(Method::Dp, 2, 1.0),
+    }
+}
+
+/// Cost of a sequence, computed independently of the planner.
+fn brute_cost(p: &PlanProblem, seq: &[usize], penalised: bool) -> f64 {
+    let mut blocks: Vec<Block> = p.nodes.iter().map(|n| n.information).collect();
+    let mut x = p.position;
+    let mut w = 1.0;
+    for &u in seq {
+        let a = (u / 3) as f64 * std::f64::consts::FRAC_PI_4;
+        let v = (u % 3) as f64 - 1.0;
+        x += Vector3::new(
+            p.moves.step_length * a.cos(),
+            p.moves.step_length * a.sin(),
+            p.moves.climb * v,
+        );
+        w *= p.settings.discount;
+        for (b, n) in blocks.iter_mut().zip(&p.nodes) {
+            *b += fisher::measurement_information(&n.params, n.noise_var, &x) * w;
+        }
+    }
+    if penalised {
+        let c = p.settings.beta.powi((p.step + seq.len()) as i32);
+        fisher::penalised(&blocks, c)
+    } else {
+        fisher::cost(&blocks, p.settings.criterion)
+    }
+}
+
+/// The minimum over all 24^T sequences and every sequence within `tol` of it.
+fn brute_force(p: &PlanProblem, horizon: usize, penalised: bool) -> (f64, Vec<Vec<usize>>) {
+    let total = N_MOVES.pow(horizon as u32);
+    let mut costs = Vec::with_capacity(total);
+    for code in 0..total {
+        let mut seq = vec![0; horizon];
+        let mut c = code;
+        for i in (0..horizon).rev() {
+            seq[i] = c % N_MOVES;
+            c /= N_MOVES;
+        }
+        costs.push((brute_cost(p, &seq, penalised), seq));
+    }
+    let min = costs
+        .iter()
+        .map(|c| c.0)
+        .fold(f64::INFINITY, f64::min);
+    let near: Vec<Vec<usize>> = costs
+        .into_iter()
+        .filter(|c| c.0 <= min + 1e-9 * min.abs())
+        .map(|c| c.1)
+        .collect();
+    (min, near)
+}
+
+fn assert_matches_brute(p: &PlanProblem, horizon: usize, penalised: bool, what: &str) {
+    let plan = plan(p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+    let (min, near) = brute_force(p, horizon, penalised);
+    assert!(
+        (plan.cost - min).abs() <= 1e-9 * min.abs().max(1e-300),
+        "{what}: planner cost {} vs brute force {min}",
+        plan.cost
+    );
+    assert!(
+        near.contains(&plan.moves),
+        "{what}: planner moves {:?} not among the optimal {:?}",
+        plan.moves,
+        near
+    );
+    // The tie-break: the first (lexicographically smallest) of the near-optimal sequences, unless
+    // the near set holds distinct plans whose costs differ only by rounding.
+    if near.len() == 1 {
+        assert_eq!(plan.moves, near[0], "{what}");
+    }
+}
+
+#[test]
+fn move_set_is_ordered_as_documented() {
+    let ms = MoveSet {
+        step_length: 10.0,
+        climb: 3.0,
+    };
+    for m in 0..N_MOVES {
+        let a = (m / 3) as f64 * std::f64::consts::FRAC_PI_4;
+        let d = ms.delta(m);
+        let want = Vector3::new(10.0 * a.cos(), 10.0 * a.sin(), 3.0 * ((m % 3) as f64 - 1.0));
+        assert!((d - want).norm() < 1e-12, "move {m}: {d:?} vs {want:?}");
+    }
+}
+
+#[test]
+fn dp_equals_brute_force() {
+    for seed in 0..12u64 {
+        for &(horizon, discount) in &[(1, 1.0), (2, 1.0), (2, 0.7), (3, 0.9)] {
+            if horizon == 3 && seed >= 4 {
+                continue;
+            }
+            for prior in [true, false] {
+                let mut p = random_problem(seed, 2 + (seed as usize % 3), 6, prior);
+                p.settings = settings(Method::Dp, horizon, discount);
+                assert_matches_brute(&p, horizon, false, &format!("dp seed {seed} T {horizon} λ {discount} prior {prior}"));
+                p.settings.method = Method::DpS;
+                assert_matches_brute(&p, horizon, true, &format!("dp_s seed {seed} T {horizon} λ {discount} prior {prior}"));
+            }
+        }
+    }
+}
+
+#[test]
+fn dp_handles_singular_information_without_prior() {
+    // Two measurements per node and no prior: every block is singular before the plan, and some
+    // parents of leaves are singular, which takes the direct (non rank-one) leaf path.
+    for seed in 0..6u64 {
+        let mut p = random_problem(100 + seed, 2, 2, false);
+        p.settings = settings(Method::Dp, 3, 1.0);
+        assert_matches_brute(&p, 3, false, &format!("singular seed {seed}"));
+        let plan = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+        assert!(plan.cost.is_finite(), "three more measurements make 5 → full rank");
+    }
+    // One measurement and T = 2: every plan is singular, all costs +∞, so the tie-break picks
+    // the first sequence.
+    let mut p = random_problem(7, 2, 1, false);
+    p.settings = settings(Method::Dp, 2, 1.0);
+    let plan = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+    assert_eq!(plan.cost, f64::INFINITY);
+    assert_eq!(plan.moves, vec![0, 0]);
+}
+
+#[test]
+fn other_criteria_equal_brute_force() {
+    for seed in 0..4u64 {
+        for criterion in [Criterion::DOptimal, Criterion::EOptimal] {
+            let mut p = random_problem(200 + seed, 3, 6, true);
+            p.settings = settings(Method::Dp, 2, 0.9);
+            p.settings.criterion = criterion;
+            assert_matches_brute(&p, 2, false, &format!("{criterion:?} seed {seed}"));
+        }
+    }
+}
+
+#[test]
+fn branch_and_bound_is_exact() {
+    for seed in 0..6u64 {
+        let mut p = random_problem(300 + seed, 5, 10, true);
+        p.settings = settings(Method::Dp, 4, 1.0);
+        let with = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+        p.settings.branch_and_bound = false;
+        let without = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+        assert_eq!(with.moves, without.moves, "seed {seed}");
+        assert_eq!(with.cost, without.cost, "seed {seed}");
+        assert_eq!(without.stats.leaves, 24u64.pow(4));
+        // Every leaf is either evaluated or inside a skipped subtree (beam incumbent aside).
+        let beam_leaves = 24 * 24 * 3 + 24;
+        assert_eq!(with.stats.leaves + with.stats.leaves_skipped, 24u64.pow(4) + beam_leaves);
+    }
+}
+
+#[test]
+fn lower_bound_is_below_every_leaf_of_its_subtree() {
+    for seed in 0..6u64 {
+        let mut p = random_problem(400 + seed, 3, 8, seed % 2 == 0);
+        p.settings = settings(Method::Dp, 3, 0.8);
+        let tree = SearchTree::new(&p, 3).expect("tree");
+        let mut unbounded = tree.clone();
+        unbounded.branch_and_bound = false;
+        for first in [0u8, 5, 13, 23] {
+            for prefix in [vec![], vec![first], vec![first, (first + 7) % 24]] {
+                let lb = tree.lower_bound(&prefix).expect("bound");
+                let (b, _) = unbounded.best_in_subtree(&prefix, None).expect("search");
+                let min = b.expect("some leaf").cost;
+                assert!(lb <= min * (1.0 + 1e-12), "seed {seed} prefix {prefix:?}: bound {lb} > min {min}");
+            }
+        }
+    }
+}
+
+#[test]
+fn prune_with_full_beam_equals_dp() {
+    for seed in 0..8u64 {
+        let mut p = random_problem(500 + seed, 3, 7, seed % 2 == 0);
+        p.settings = settings(Method::Dp, 3, 0.9);
+        let dp = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("dp");
+        p.settings.method = Method::Prune;
+        p.settings.beam = 24 * 24;
+        let pr = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("prune");
+        assert_eq!(pr.moves, dp.moves, "seed {seed}");
+        assert_eq!(pr.cost, dp.cost, "seed {seed}");
+        // A narrow beam can only be worse or equal.
+        p.settings.beam = 2;
+        let narrow = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("prune");
+        assert!(narrow.cost >= dp.cost);
+    }
+}
+
+#[test]
+fn greedy_equals_dp_at_horizon_one() {
+    for seed in 0..10u64 {
+        let mut p = random_problem(600 + seed, 4, 6, true);
+        p.settings = settings(Method::Greedy, 5, 1.0);
+        let g = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("greedy");
+        p.settings = settings(Method::Dp, 1, 1.0);
+        let d = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("dp");
+        assert_eq!(g.moves, d.moves);
+        assert_eq!(g.moves.len(), 1);
+        assert_eq!(g.cost, d.cost);
+    }
+}
+
+#[test]
+fn ties_go_to_the_lexicographically_smallest_sequence() {
+    // One node right below the agent, diagonal information poor in y: a plan and its mirror
+    // image in y (direction a ↔ 8 − a) have bit-identical costs, so the smaller sequence must win.
+    let node = PlanNode {
+        params: NodeParams {
+            gamma: 7.0,
+            k: -20.0,
+            position: Vector3::new(0.0, 0.0, 2.0),
+        },
+        noise_var: 3.0,
+        information: Matrix5::from_diagonal(&Vector5::new(0.5, 0.1, 0.1, 0.001, 0.2)),
+    };
+    for horizon in [1, 2, 3] {
+        let p = PlanProblem {
+            step: 1,
+            position: Vector3::new(0.0, 0.0, 20.0),
+            nodes: vec![node],
+            moves: MoveSet {
+                step_length: 10.0,
+                climb: 3.0,
+            },
+            settings: settings(Method::Dp, horizon, 1.0),
+        };
+        let plan = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+        let mirror: Vec<u8> = plan
+            .moves
+            .iter()
+            .map(|&m| {
+                let (a, v) = (m / 3, m % 3);
+                (((8 - a) % 8) * 3 + v) as u8
+            })
+            .collect();
+        let tree = SearchTree::new(&p, horizon).expect("tree");
+        let mirrored_cost = tree.plan_cost(&mirror).expect("cost");
+        let chosen: Vec<u8> = plan.moves.iter().map(|&m| m as u8).collect();
+        assert_eq!(mirrored_cost, plan.cost, "T {horizon}: the mirror plan ties exactly");
+        assert!(chosen <= mirror, "T {horizon}: chose {chosen:?} over its mirror {mirror:?}");
+        // And the chosen plan is not just its own mirror (the test would then be vacuous).
+        assert_ne!(chosen, mirror, "T {horizon}: the optimum should not be mirror symmetric");
+    }
+}
+
+#[test]
+fn subtree_results_combine_to_the_full_search() {
+    let mut p = random_problem(700, 4, 8, true);
+    p.settings = settings(Method::Dp, 3, 1.0);
+    let tree = SearchTree::new(&p, 3).expect("tree");
+    let (full, _) = tree.best_in_subtree(&[], None).expect("full");
+    let mut best = None;
+    for a in 0..24u8 {
+        for b in 0..24u8 {
+            best = better(best, tree.best_in_subtree(&[a, b], None).expect("part").0);
+        }
+    }
+    assert_eq!(best, full);
+}
+
