@@ -2,7 +2,11 @@
 //! costs, the maximum-likelihood estimator, the receding-horizon planners, random scenarios and
 //! the in-process closed loop. No IPC and no logging backend live here.
 
+pub mod config;
+pub mod estimate;
 pub mod fisher;
 pub mod model;
 pub mod packed;
 pub mod plan;
+pub mod scenario;
+pub mod sim;

@@ -201,7 +201,9 @@ mod tests {
     use nalgebra::Matrix5;
 
     fn spd() -> [[f64; PARAMS]; PARAMS] {
-        let a = Matrix5::from_fn(|i, j| ((i * 7 + j * 3) % 5) as f64 - 1.5 + if i == j { 0.3 } else { 0.0 });
+        let a = Matrix5::from_fn(|i, j| {
+            ((i * 7 + j * 3) % 5) as f64 - 1.5 + if i == j { 0.3 } else { 0.0 }
+        });
         let s = a * a.transpose() + Matrix5::identity() * 0.5;
         let mut m = [[0.0; PARAMS]; PARAMS];
         for i in 0..PARAMS {
@@ -234,7 +236,10 @@ mod tests {
                 assert!((b[i][j] - inv[(i, j)]).abs() < 1e-10 * (1.0 + inv[(i, j)].abs()));
             }
         }
-        let shifted = (n + Matrix5::identity() * 2.0).try_inverse().expect("invertible").trace();
+        let shifted = (n + Matrix5::identity() * 2.0)
+            .try_inverse()
+            .expect("invertible")
+            .trace();
         let t = trace_inverse(&pack(&m), 2.0).expect("spd");
         assert!((t - shifted).abs() < 1e-12 * shifted);
         let ld = n.determinant().ln();
@@ -242,7 +247,14 @@ mod tests {
         let h = [0.3, 1.0, -0.2, 0.05, 0.7];
         let hv = nalgebra::Vector5::from_column_slice(&h);
         let quad = (hv.transpose() * inv * hv)[(0, 0)];
-        assert!((dot(&doubled(&pack(&unpack(&inverse(&pack(&m)).expect("spd")))), &outer(&h)) - quad).abs() < 1e-10);
+        assert!(
+            (dot(
+                &doubled(&pack(&unpack(&inverse(&pack(&m)).expect("spd")))),
+                &outer(&h)
+            ) - quad)
+                .abs()
+                < 1e-10
+        );
         let sq = unpack(&square(&pack(&m)));
         let nsq = n * n;
         for i in 0..PARAMS {

@@ -320,9 +320,7 @@ impl SearchTree {
             remaining[d] = remaining[d + 1] + weights[d + 1];
         }
         let leaf_cost = match (s.method, s.criterion) {
-            (Method::DpS, _) => {
-                LeafCost::Penalised(s.beta.powi((problem.step + horizon) as i32))
-            }
+            (Method::DpS, _) => LeafCost::Penalised(s.beta.powi((problem.step + horizon) as i32)),
             (_, Criterion::AOptimal) => LeafCost::Trace,
             (_, Criterion::DOptimal) => LeafCost::LogDet,
             (_, Criterion::EOptimal) => LeafCost::MaxEig,
@@ -482,7 +480,8 @@ impl SearchTree {
             LeafCost::Trace | LeafCost::Penalised(_) => {
                 let mut t = 0.0;
                 for j in 0..nodes {
-                    match packed::trace_inverse(&with_added(&s[j], &self.bound_matrix[j], wr), 0.0) {
+                    match packed::trace_inverse(&with_added(&s[j], &self.bound_matrix[j], wr), 0.0)
+                    {
                         Some(v) => t += v,
                         None => return f64::INFINITY,
                     }
@@ -741,7 +740,8 @@ impl SearchTree {
         let mut kept: Vec<(f64, Vec<u8>, Vec<Packed>)> = vec![(0.0, Vec::new(), self.base.clone())];
         let mut sc = self.scratch();
         for stage in 0..t - 1 {
-            let mut cands: Vec<(f64, Vec<u8>, Vec<Packed>)> = Vec::with_capacity(kept.len() * N_MOVES);
+            let mut cands: Vec<(f64, Vec<u8>, Vec<Packed>)> =
+                Vec::with_capacity(kept.len() * N_MOVES);
             for (_, moves, sums) in &kept {
                 sc.sums[stage * nodes..(stage + 1) * nodes].copy_from_slice(sums);
                 sc.pos[0] = 0;
@@ -795,7 +795,10 @@ fn with_added(s: &Packed, c: &Packed, w: f64) -> Packed {
 fn dominating_matrix(hs: &[[f64; PARAMS]], base: &Packed) -> Packed {
     let Some(l) = packed::cholesky(base, 0.0) else {
         // Without a whitening, dominate with ‖h‖² I.
-        let c = hs.iter().map(|h| h.iter().map(|v| v * v).sum::<f64>()).fold(0.0, f64::max);
+        let c = hs
+            .iter()
+            .map(|h| h.iter().map(|v| v * v).sum::<f64>())
+            .fold(0.0, f64::max);
         let mut o = [0.0; 16];
         for &k in &DIAG {
             o[k] = c;

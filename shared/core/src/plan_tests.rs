@@ -118,10 +118,7 @@ fn brute_force(p: &PlanProblem, horizon: usize, penalised: bool) -> (f64, Vec<Ve
         }
         costs.push((brute_cost(p, &seq, penalised), seq));
     }
-    let min = costs
-        .iter()
-        .map(|c| c.0)
-        .fold(f64::INFINITY, f64::min);
+    let min = costs.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
     let near: Vec<Vec<usize>> = costs
         .into_iter()
         .filter(|c| c.0 <= min + 1e-9 * min.abs())
@@ -175,9 +172,19 @@ fn dp_equals_brute_force() {
             for prior in [true, false] {
                 let mut p = random_problem(seed, 2 + (seed as usize % 3), 6, prior);
                 p.settings = settings(Method::Dp, horizon, discount);
-                assert_matches_brute(&p, horizon, false, &format!("dp seed {seed} T {horizon} λ {discount} prior {prior}"));
+                assert_matches_brute(
+                    &p,
+                    horizon,
+                    false,
+                    &format!("dp seed {seed} T {horizon} λ {discount} prior {prior}"),
+                );
                 p.settings.method = Method::DpS;
-                assert_matches_brute(&p, horizon, true, &format!("dp_s seed {seed} T {horizon} λ {discount} prior {prior}"));
+                assert_matches_brute(
+                    &p,
+                    horizon,
+                    true,
+                    &format!("dp_s seed {seed} T {horizon} λ {discount} prior {prior}"),
+                );
             }
         }
     }
@@ -192,7 +199,10 @@ fn dp_handles_singular_information_without_prior() {
         p.settings = settings(Method::Dp, 3, 1.0);
         assert_matches_brute(&p, 3, false, &format!("singular seed {seed}"));
         let plan = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
-        assert!(plan.cost.is_finite(), "three more measurements make 5 → full rank");
+        assert!(
+            plan.cost.is_finite(),
+            "three more measurements make 5 → full rank"
+        );
     }
     // One measurement and T = 2: every plan is singular, all costs +∞, so the tie-break picks
     // the first sequence.
@@ -228,7 +238,10 @@ fn branch_and_bound_is_exact() {
         assert_eq!(without.stats.leaves, 24u64.pow(4));
         // Every leaf is either evaluated or inside a skipped subtree (beam incumbent aside).
         let beam_leaves = 24 * 24 * 3 + 24;
-        assert_eq!(with.stats.leaves + with.stats.leaves_skipped, 24u64.pow(4) + beam_leaves);
+        assert_eq!(
+            with.stats.leaves + with.stats.leaves_skipped,
+            24u64.pow(4) + beam_leaves
+        );
     }
 }
 
@@ -245,7 +258,10 @@ fn lower_bound_is_below_every_leaf_of_its_subtree() {
                 let lb = tree.lower_bound(&prefix).expect("bound");
                 let (b, _) = unbounded.best_in_subtree(&prefix, None).expect("search");
                 let min = b.expect("some leaf").cost;
-                assert!(lb <= min * (1.0 + 1e-12), "seed {seed} prefix {prefix:?}: bound {lb} > min {min}");
+                assert!(
+                    lb <= min * (1.0 + 1e-12),
+                    "seed {seed} prefix {prefix:?}: bound {lb} > min {min}"
+                );
             }
         }
     }
@@ -319,10 +335,19 @@ fn ties_go_to_the_lexicographically_smallest_sequence() {
         let tree = SearchTree::new(&p, horizon).expect("tree");
         let mirrored_cost = tree.plan_cost(&mirror).expect("cost");
         let chosen: Vec<u8> = plan.moves.iter().map(|&m| m as u8).collect();
-        assert_eq!(mirrored_cost, plan.cost, "T {horizon}: the mirror plan ties exactly");
-        assert!(chosen <= mirror, "T {horizon}: chose {chosen:?} over its mirror {mirror:?}");
+        assert_eq!(
+            mirrored_cost, plan.cost,
+            "T {horizon}: the mirror plan ties exactly"
+        );
+        assert!(
+            chosen <= mirror,
+            "T {horizon}: chose {chosen:?} over its mirror {mirror:?}"
+        );
         // And the chosen plan is not just its own mirror (the test would then be vacuous).
-        assert_ne!(chosen, mirror, "T {horizon}: the optimum should not be mirror symmetric");
+        assert_ne!(
+            chosen, mirror,
+            "T {horizon}: the optimum should not be mirror symmetric"
+        );
     }
 }
 
@@ -340,4 +365,3 @@ fn subtree_results_combine_to_the_full_search() {
     }
     assert_eq!(best, full);
 }
-

@@ -1,0 +1,442 @@
+//! Maximum-likelihood estimation of every node's parameters (design.md §1).
+//!
+//! With Gaussian noise the likelihood of node j's measurements is maximised by the weighted
+//! nonlinear least-squares fit  min_θ Σ_i (y_ij − μ_j(x_i; θ))² / σ_j². The fisher matrix is block
+//! diagonal, so the M nodes are M independent 5-parameter problems.
+//!
+//! The solver is Levenberg–Marquardt (the `levenberg-marquardt` crate, MINPACK's algorithm) with
+//! the analytic Jacobian. It is unconstrained, so the box of the scenario's ranges is enforced by
+//! the classic bounded-variable transform θ = lo + (hi − lo)(1 + sin φ)/2 (as in MINUIT): every φ
+//! maps into the box and the Jacobian picks up the factor (hi − lo) cos φ / 2. Each fit starts
+//! from the last estimate (warm start) and from further spread-out starts across the box, to
+//! escape the mirror ambiguities of distance-only data; the lowest objective wins, the earlier
+//! start on a tie.
+
+use crate::model::{NodeParams, PARAMS};
+use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
+use nalgebra::{storage::Owned, DVector, Dyn, OMatrix, Vector3, Vector5, U5};
+use serde::{Deserialize, Serialize};
+
+/// The box θ is constrained to: [γ, K, s_x, s_y, s_z] each as (low, high).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    /// Lower bounds.
+    pub lo: [f64; PARAMS],
+    /// Upper bounds.
+    pub hi: [f64; PARAMS],
+}
+
+impl Bounds {
+    /// Build from (low, high) pairs.
+    pub fn from_ranges(r: &[(f64, f64); PARAMS]) -> Self {
+        Self {
+            lo: r.map(|x| x.0),
+            hi: r.map(|x| x.1),
+        }
+    }
+
+    /// The box centre.
+    pub fn centre(&self) -> Vector5<f64> {
+        Vector5::from_fn(|i, _| 0.5 * (self.lo[i] + self.hi[i]))
+    }
+
+    fn to_internal(&self, theta: &Vector5<f64>) -> Vector5<f64> {
+        Vector5::from_fn(|i, _| {
+            let span = self.hi[i] - self.lo[i];
+            if span <= 0.0 {
+                return 0.0;
+            }
+            // Keep starts off the bounds, where the transform's derivative vanishes.
+            let u = ((theta[i] - self.lo[i]) / span).clamp(1e-6, 1.0 - 1e-6);
+            (2.0 * u - 1.0).asin()
+        })
+    }
+
+    fn to_external(&self, phi: &Vector5<f64>) -> Vector5<f64> {
+        Vector5::from_fn(|i, _| self.lo[i] + (self.hi[i] - self.lo[i]) * 0.5 * (1.0 + phi[i].sin()))
+    }
+
+    fn derivative(&self, phi: &Vector5<f64>) -> Vector5<f64> {
+        Vector5::from_fn(|i, _| 0.5 * (self.hi[i] - self.lo[i]) * phi[i].cos())
+    }
+}
+
+/// Which solver fits each node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Solver {
+    /// Levenberg–Marquardt with the analytic Jacobian.
+    #[default]
+    Lm,
+}
+
+/// Estimator settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorSettings {
+    /// The solver.
+    pub solver: Solver,
+    /// Number of starts per node (the warm start counts as one).
+    pub starts: usize,
+    /// Parameter box.
+    pub bounds: Bounds,
+}
+
+/// Result of one node's fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NodeFit {
+    /// The estimate.
+    pub params: NodeParams,
+    /// ½ Σ r², r = (y − μ)/σ, at the estimate.
+    pub objective: f64,
+    /// Residual evaluations spent over all starts.
+    pub evaluations: usize,
+    /// Index of the winning start (0 = warm start).
+    pub start: usize,
+}
+
+/// One node's weighted least-squares problem in the transformed variables φ.
+struct NodeProblem<'a> {
+    positions: &'a [Vector3<f64>],
+    rss: &'a [f64],
+    inv_sd: f64,
+    bounds: &'a Bounds,
+    phi: Vector5<f64>,
+}
+
+impl LeastSquaresProblem<f64, Dyn, U5> for NodeProblem<'_> {
+    type ResidualStorage = Owned<f64, Dyn>;
+    type JacobianStorage = Owned<f64, Dyn, U5>;
+    type ParameterStorage = Owned<f64, U5>;
+
+    fn set_params(&mut self, x: &Vector5<f64>) {
+        self.phi = *x;
+    }
+
+    fn params(&self) -> Vector5<f64> {
+        self.phi
+    }
+
+    fn residuals(&self) -> Option<DVector<f64>> {
+        let p = NodeParams::from_vector(&self.bounds.to_external(&self.phi));
+        let r = DVector::from_iterator(
+            self.rss.len(),
+            self.positions
+                .iter()
+                .zip(self.rss)
+                .map(|(x, y)| (y - p.mean_rss(x)) * self.inv_sd),
+        );
+        r.iter().all(|v| v.is_finite()).then_some(r)
+    }
+
+    fn jacobian(&self) -> Option<OMatrix<f64, Dyn, U5>> {
+        let p = NodeParams::from_vector(&self.bounds.to_external(&self.phi));
+        let dt = self.bounds.derivative(&self.phi);
+        let mut j = OMatrix::<f64, Dyn, U5>::zeros(self.rss.len());
+        for (i, x) in self.positions.iter().enumerate() {
+            let g = p.gradient(x);
+            for a in 0..PARAMS {
+                j[(i, a)] = -g[a] * dt[a] * self.inv_sd;
+            }
+        }
+        j.iter().all(|v| v.is_finite()).then_some(j)
+    }
+}
+
+/// The fixed, spread-out starts after the warm start: a Kronecker (golden-ratio) sequence over
+/// the horizontal box, the centre of the other ranges.
+fn start_point(bounds: &Bounds, warm: &Vector5<f64>, index: usize) -> Vector5<f64> {
+    if index == 0 {
+        return *warm;
+    }
+    let c = bounds.centre();
+    let (a1, a2) = (0.754_877_666_246_692_7, 0.569_840_290_998_053_3);
+    let f = |x: f64| x - x.floor();
+    let u = f(0.5 + a1 * index as f64);
+    let v = f(0.5 + a2 * index as f64);
+    Vector5::new(
+        c[0],
+        c[1],
+        bounds.lo[2] + u * (bounds.hi[2] - bounds.lo[2]),
+        bounds.lo[3] + v * (bounds.hi[3] - bounds.lo[3]),
+        c[4],
+    )
+}
+
+fn objective(positions: &[Vector3<f64>], rss: &[f64], noise_var: f64, p: &NodeParams) -> f64 {
+    0.5 * positions
+        .iter()
+        .zip(rss)
+        .map(|(x, y)| {
+            let r = y - p.mean_rss(x);
+            r * r
+        })
+        .sum::<f64>()
+        / noise_var
+}
+
+/// Fit one node from its measurements (`positions[i]`, `rss[i]`), starting at `warm`.
+pub fn fit_node(
+    positions: &[Vector3<f64>],
+    rss: &[f64],
+    noise_var: f64,
+    warm: &NodeParams,
+    settings: &EstimatorSettings,
+) -> NodeFit {
+    let b = &settings.bounds;
+    let solver = LevenbergMarquardt::new().with_patience(200);
+    let warm_v = b.to_external(&b.to_internal(&warm.to_vector()));
+    let mut best: Option<NodeFit> = None;
+    let mut evaluations = 0;
+    for s in 0..settings.starts.max(1) {
+        let theta0 = start_point(b, &warm_v, s);
+        let problem = NodeProblem {
+            positions,
+            rss,
+            inv_sd: 1.0 / noise_var.sqrt(),
+            bounds: b,
+            phi: b.to_internal(&theta0),
+        };
+        let (problem, report) = match settings.solver {
+            Solver::Lm => solver.minimize(problem),
+        };
+        evaluations += report.number_of_evaluations;
+        let params = NodeParams::from_vector(&b.to_external(&problem.phi));
+        let obj = objective(positions, rss, noise_var, &params);
+        if !obj.is_finite() {
+            continue;
+        }
+        if best.is_none_or(|f| obj < f.objective) {
+            best = Some(NodeFit {
+                params,
+                objective: obj,
+                evaluations: 0,
+                start: s,
+            });
+        }
+    }
+    let mut fit = best.unwrap_or(NodeFit {
+        params: NodeParams::from_vector(&warm_v),
+        objective: objective(positions, rss, noise_var, &NodeParams::from_vector(&warm_v)),
+        evaluations: 0,
+        start: 0,
+    });
+    fit.evaluations = evaluations;
+    fit
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, Normal};
+
+    fn bounds() -> Bounds {
+        Bounds::from_ranges(&[
+            (5.0, 10.0),
+            (-30.0, -10.0),
+            (-100.0, 100.0),
+            (-100.0, 100.0),
+            (0.0, 10.0),
+        ])
+    }
+
+    fn settings() -> EstimatorSettings {
+        EstimatorSettings {
+            solver: Solver::Lm,
+            starts: 8,
+            bounds: bounds(),
+        }
+    }
+
+    fn truth() -> NodeParams {
+        NodeParams {
+            gamma: 7.5,
+            k: -22.0,
+            position: Vector3::new(35.0, -20.0, 6.0),
+        }
+    }
+
+    /// Measurement positions spread over the region at varying altitude.
+    fn positions(n: usize, rng: &mut ChaCha8Rng) -> Vec<Vector3<f64>> {
+        (0..n)
+            .map(|_| {
+                Vector3::new(
+                    rng.random_range(-100.0..100.0),
+                    rng.random_range(-100.0..100.0),
+                    rng.random_range(20.0..70.0),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn recovers_the_truth_from_noise_free_data() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let t = truth();
+        let xs = positions(30, &mut rng);
+        let ys: Vec<f64> = xs.iter().map(|x| t.mean_rss(x)).collect();
+        let warm = NodeParams::from_vector(&bounds().centre());
+        let fit = fit_node(&xs, &ys, 3.0, &warm, &settings());
+        let err = (fit.params.to_vector() - t.to_vector()).abs();
+        assert!(fit.objective < 1e-12, "objective {}", fit.objective);
+        assert!(err.max() < 1e-4, "error {err:?}");
+    }
+
+    #[test]
+    fn error_shrinks_as_measurements_grow() {
+        // Mean location error over 20 noisy data sets for 10, 40 and 160 measurements.
+        let t = truth();
+        let noise = Normal::new(0.0, 2.0f64.sqrt()).expect("normal");
+        let mut errs = Vec::new();
+        for n in [10, 40, 160] {
+            let mut total = 0.0;
+            for trial in 0..20u64 {
+                let mut rng = ChaCha8Rng::seed_from_u64(1000 * n as u64 + trial);
+                let xs = positions(n, &mut rng);
+                let ys: Vec<f64> = xs
+                    .iter()
+                    .map(|x| t.mean_rss(x) + noise.sample(&mut rng))
+                    .collect();
+                let warm = NodeParams::from_vector(&bounds().centre());
+                let fit = fit_node(&xs, &ys, 2.0, &warm, &settings());
+                total += (fit.params.position - t.position).norm();
+            }
+            errs.push(total / 20.0);
+        }
+        assert!(errs[0] > errs[1] && errs[1] > errs[2], "errors {errs:?}");
+        assert!(errs[2] < 0.5 * errs[0], "errors {errs:?}");
+    }
+
+    #[test]
+    fn estimates_stay_inside_the_box() {
+        // Data from a node outside the box: the fit must still land inside it.
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let outside = NodeParams {
+            gamma: 12.0,
+            k: -5.0,
+            position: Vector3::new(150.0, 0.0, 3.0),
+        };
+        let xs = positions(25, &mut rng);
+        let ys: Vec<f64> = xs.iter().map(|x| outside.mean_rss(x)).collect();
+        let b = bounds();
+        let fit = fit_node(
+            &xs,
+            &ys,
+            3.0,
+            &NodeParams::from_vector(&b.centre()),
+            &settings(),
+        );
+        let v = fit.params.to_vector();
+        for i in 0..PARAMS {
+            assert!(
+                v[i] >= b.lo[i] && v[i] <= b.hi[i],
+                "component {i} = {} outside",
+                v[i]
+            );
+        }
+    }
+}
+
+/// The whole-network estimator: every measurement so far, the current estimate, and the
+/// accumulated information at the estimate.
+#[derive(Debug, Clone)]
+pub struct Estimator {
+    settings: EstimatorSettings,
+    noise_var: Vec<f64>,
+    prior: Option<crate::fisher::Block>,
+    positions: Vec<Vector3<f64>>,
+    /// rss[j][i]: node j in measurement i.
+    rss: Vec<Vec<f64>>,
+    estimate: Vec<NodeParams>,
+    evaluations: usize,
+}
+
+impl Estimator {
+    /// A fresh estimator for nodes with these noise variances; the estimate starts at the box
+    /// centre. `prior`: start the information at the uniform prior of the box.
+    pub fn new(settings: EstimatorSettings, noise_var: Vec<f64>, prior: bool) -> Self {
+        let m = noise_var.len();
+        let centre = NodeParams::from_vector(&settings.bounds.centre());
+        let ranges: [(f64, f64); PARAMS] =
+            std::array::from_fn(|i| (settings.bounds.lo[i], settings.bounds.hi[i]));
+        Self {
+            settings,
+            noise_var,
+            prior: prior.then(|| crate::fisher::uniform_prior(&ranges)),
+            positions: Vec::new(),
+            rss: vec![Vec::new(); m],
+            estimate: vec![centre; m],
+            evaluations: 0,
+        }
+    }
+
+    /// Record one measurement of every node from `position`.
+    pub fn add(&mut self, position: Vector3<f64>, rss: &[f64]) {
+        self.positions.push(position);
+        for (r, y) in self.rss.iter_mut().zip(rss) {
+            r.push(*y);
+        }
+    }
+
+    /// Number of measurements recorded.
+    pub fn measurements(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Re-estimate every node from all measurements, warm-started at the last estimate.
+    pub fn update(&mut self) {
+        use rayon::prelude::*;
+        let fits: Vec<NodeFit> = (0..self.estimate.len())
+            .into_par_iter()
+            .map(|j| {
+                fit_node(
+                    &self.positions,
+                    &self.rss[j],
+                    self.noise_var[j],
+                    &self.estimate[j],
+                    &self.settings,
+                )
+            })
+            .collect();
+        for (e, f) in self.estimate.iter_mut().zip(&fits) {
+            *e = f.params;
+        }
+        self.evaluations = fits.iter().map(|f| f.evaluations).sum();
+    }
+
+    /// Residual evaluations of the last update.
+    pub fn evaluations(&self) -> usize {
+        self.evaluations
+    }
+
+    /// The current estimate.
+    pub fn estimate(&self) -> &[NodeParams] {
+        &self.estimate
+    }
+
+    /// Known noise variances.
+    pub fn noise_var(&self) -> &[f64] {
+        &self.noise_var
+    }
+
+    /// Accumulated information (prior plus every measurement) evaluated at `params`.
+    pub fn information_at(&self, params: &[NodeParams]) -> Vec<crate::fisher::Block> {
+        params
+            .iter()
+            .zip(&self.noise_var)
+            .map(|(p, &v)| {
+                let mut b = self.prior.unwrap_or_else(crate::fisher::Block::zeros);
+                for x in &self.positions {
+                    b += crate::fisher::measurement_information(p, v, x);
+                }
+                b
+            })
+            .collect()
+    }
+
+    /// Accumulated information at the current estimate.
+    pub fn information(&self) -> Vec<crate::fisher::Block> {
+        self.information_at(&self.estimate)
+    }
+}

@@ -1,0 +1,251 @@
+//! The in-process closed loop: measure → estimate → plan → move, for N steps (the paper's
+//! Algorithm 1). With several agents every agent measures once per step, all measurements go into
+//! the one estimator, and each agent plans on the shared information (independently of the
+//! others' plans).
+
+use crate::config::Config;
+use crate::estimate::{Bounds, Estimator, EstimatorSettings};
+use crate::fisher::{self, Block};
+use crate::model::{NodeParams, Sensor};
+use crate::plan::{
+    self, Method, MoveSet, PlanError, PlanNode, PlanProblem, PlannerSettings, SearchStats,
+};
+use crate::scenario::{self, Stream, World};
+use nalgebra::Vector3;
+use std::time::Instant;
+
+/// One agent's measurement position at one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrajectoryPoint {
+    /// Step (0-based measurement index).
+    pub step: usize,
+    /// Agent index.
+    pub agent: usize,
+    /// Where the measurement was taken.
+    pub position: Vector3<f64>,
+}
+
+/// Everything one realization produced.
+#[derive(Debug, Clone)]
+pub struct SimResult {
+    /// The planner method used.
+    pub method: Method,
+    /// True sensors.
+    pub truth: Vec<Sensor>,
+    /// Measurement positions, by step then agent.
+    pub trajectory: Vec<TrajectoryPoint>,
+    /// Estimate after each step.
+    pub estimates: Vec<Vec<NodeParams>>,
+    /// tr(F⁻¹) at the estimate after each step.
+    pub costs: Vec<f64>,
+    /// Seconds spent planning at each step (all agents; none after the last step).
+    pub plan_seconds: Vec<f64>,
+    /// Seconds spent estimating at each step.
+    pub estimate_seconds: Vec<f64>,
+    /// Search counts over the run.
+    pub search: SearchStats,
+    /// tr(F⁻¹) of the final information at the final estimate.
+    pub trace_crlb_at_estimate: f64,
+    /// tr(F⁻¹) of the final information at the truth.
+    pub trace_crlb_at_truth: f64,
+}
+
+impl SimResult {
+    /// Final estimate.
+    pub fn final_estimate(&self) -> &[NodeParams] {
+        self.estimates.last().map_or(&[], |v| v.as_slice())
+    }
+
+    /// Per sensor: (‖ŝ − s‖, |γ̂ − γ|, |K̂ − K|) of the final estimate.
+    pub fn errors(&self) -> Vec<(f64, f64, f64)> {
+        self.truth
+            .iter()
+            .zip(self.final_estimate())
+            .map(|(t, e)| {
+                (
+                    (e.position - t.params.position).norm(),
+                    (e.gamma - t.params.gamma).abs(),
+                    (e.k - t.params.k).abs(),
+                )
+            })
+            .collect()
+    }
+}
+
+/// Planner settings of a config for `method`.
+pub fn planner_settings(config: &Config, method: Method) -> PlannerSettings {
+    let p = &config.planner;
+    PlannerSettings {
+        method,
+        horizon: p.horizon,
+        discount: p.discount,
+        beam: p.beam,
+        beta: p.beta,
+        criterion: p.criterion,
+        branch_and_bound: p.branch_and_bound,
+    }
+}
+
+/// Estimator settings of a config.
+pub fn estimator_settings(config: &Config) -> EstimatorSettings {
+    EstimatorSettings {
+        solver: config.estimator.method,
+        starts: config.estimator.starts,
+        bounds: Bounds::from_ranges(&config.ranges()),
+    }
+}
+
+/// The move set of a config.
+pub fn move_set(config: &Config) -> MoveSet {
+    MoveSet {
+        step_length: config.moves.step_length,
+        climb: config.moves.climb,
+    }
+}
+
+/// The planning problem of one agent: current estimate and information, after `taken` steps.
+pub fn plan_problem(
+    config: &Config,
+    method: Method,
+    taken: usize,
+    position: Vector3<f64>,
+    estimate: &[NodeParams],
+    noise_var: &[f64],
+    information: &[Block],
+) -> PlanProblem {
+    PlanProblem {
+        step: taken,
+        position,
+        nodes: estimate
+            .iter()
+            .zip(noise_var)
+            .zip(information)
+            .map(|((p, &v), f)| PlanNode {
+                params: *p,
+                noise_var: v,
+                information: *f,
+            })
+            .collect(),
+        moves: move_set(config),
+        settings: planner_settings(config, method),
+    }
+}
+
+/// Run realization `realization` of `config` with `method`, in process.
+pub fn simulate(
+    config: &Config,
+    method: Method,
+    realization: usize,
+) -> Result<SimResult, PlanError> {
+    let mut world = World::new(config, realization);
+    let truth = world.sensors().to_vec();
+    let noise_var: Vec<f64> = truth.iter().map(|s| s.noise_var).collect();
+    let mut estimator = Estimator::new(
+        estimator_settings(config),
+        noise_var.clone(),
+        config.estimator.prior,
+    );
+    let mut planner_rng = scenario::rng(config.seed, realization, Stream::Planner);
+    let agents = config.agents.len();
+    let mut out = SimResult {
+        method,
+        truth,
+        trajectory: Vec::with_capacity(config.steps * agents),
+        estimates: Vec::with_capacity(config.steps),
+        costs: Vec::with_capacity(config.steps),
+        plan_seconds: Vec::with_capacity(config.steps),
+        estimate_seconds: Vec::with_capacity(config.steps),
+        search: SearchStats::default(),
+        trace_crlb_at_estimate: f64::INFINITY,
+        trace_crlb_at_truth: f64::INFINITY,
+    };
+    let mut rss = vec![0.0; config.world.sensors];
+    for step in 0..config.steps {
+        for agent in 0..agents {
+            world.measure_into(agent, &mut rss);
+            let x = world.agents()[agent];
+            estimator.add(x, &rss);
+            out.trajectory.push(TrajectoryPoint {
+                step,
+                agent,
+                position: x,
+            });
+        }
+        let t0 = Instant::now();
+        estimator.update();
+        out.estimate_seconds.push(t0.elapsed().as_secs_f64());
+        let information = estimator.information();
+        out.costs.push(fisher::a_optimal(&information));
+        out.estimates.push(estimator.estimate().to_vec());
+        if step + 1 == config.steps {
+            break;
+        }
+        let t0 = Instant::now();
+        let mut chosen = Vec::with_capacity(agents);
+        for agent in 0..agents {
+            let problem = plan_problem(
+                config,
+                method,
+                step + 1,
+                world.agents()[agent],
+                estimator.estimate(),
+                &noise_var,
+                &information,
+            );
+            let p = plan::plan(&problem, &mut planner_rng)?;
+            out.search.merge(&p.stats);
+            chosen.push(p.moves[0]);
+        }
+        out.plan_seconds.push(t0.elapsed().as_secs_f64());
+        for (agent, m) in chosen.into_iter().enumerate() {
+            world.apply(agent, m);
+        }
+    }
+    let truth_params: Vec<NodeParams> = out.truth.iter().map(|s| s.params).collect();
+    out.trace_crlb_at_estimate = fisher::a_optimal(&estimator.information());
+    out.trace_crlb_at_truth = fisher::a_optimal(&estimator.information_at(&truth_params));
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::PAPER_TOML;
+
+    fn quick() -> Config {
+        let text = PAPER_TOML
+            .replace("horizon = 5", "horizon = 2")
+            .replace("steps = 30", "steps = 12");
+        Config::from_toml(&text).expect("config")
+    }
+
+    #[test]
+    fn simulation_is_deterministic_and_shaped() {
+        let c = quick();
+        let a = simulate(&c, Method::Dp, 3).expect("sim");
+        let b = simulate(&c, Method::Dp, 3).expect("sim");
+        assert_eq!(a.trajectory, b.trajectory);
+        assert_eq!(a.estimates, b.estimates);
+        assert_eq!(a.trajectory.len(), 12);
+        assert_eq!(a.estimates.len(), 12);
+        assert_eq!(a.plan_seconds.len(), 11);
+        assert_eq!(a.trajectory[0].position, Vector3::new(100.0, -100.0, 50.0));
+        // Consecutive positions differ by one of the 24 moves.
+        let ms = move_set(&c);
+        for w in a.trajectory.windows(2) {
+            let d = w[1].position - w[0].position;
+            assert!(
+                (0..24).any(|m| (ms.delta(m) - d).norm() < 1e-9),
+                "step {d:?} is no move"
+            );
+        }
+    }
+
+    #[test]
+    fn information_cost_falls_as_measurements_accumulate() {
+        let c = quick();
+        let r = simulate(&c, Method::Greedy, 0).expect("sim");
+        assert!(r.costs.last() < r.costs.first(), "{:?}", r.costs);
+        assert!(r.trace_crlb_at_truth.is_finite() && r.trace_crlb_at_estimate.is_finite());
+    }
+}
