@@ -1,1 +1,85 @@
-fn main() {}
+//! One planning step of `dp` (T = 3, 4, 5; with and without branch and bound), `dp_s` and
+//! `prune`, M = 5 sensors, on a mid-run problem of the paper's scenario (12 measurements taken).
+//! Leaves per second = 24^T / the reported time (evaluated or skipped by the exact bound).
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use fimrh_core::config::Config;
+use fimrh_core::estimate::Estimator;
+use fimrh_core::plan::{self, Method, PlanProblem};
+use fimrh_core::scenario::World;
+use fimrh_core::sim;
+use rand::SeedableRng;
+use std::time::Duration;
+
+/// The paper's world, 12 measurements along the first moves, planned at the true parameters.
+fn problem(method: Method, horizon: usize, branch_and_bound: bool) -> PlanProblem {
+    let mut config = Config::paper();
+    config.planner.horizon = horizon;
+    config.planner.branch_and_bound = branch_and_bound;
+    let mut world = World::new(&config, 0);
+    let noise: Vec<f64> = world.sensors().iter().map(|s| s.noise_var).collect();
+    let mut est = Estimator::new(sim::estimator_settings(&config), noise.clone(), true);
+    for i in 0..12 {
+        let y = world.measure(0);
+        est.add(world.agents()[0], &y);
+        world.apply(0, [4, 10, 12][i % 3]);
+    }
+    let truth: Vec<_> = world.sensors().iter().map(|s| s.params).collect();
+    let info = est.information_at(&truth);
+    sim::plan_problem(
+        &config,
+        method,
+        12,
+        world.agents()[0],
+        &truth,
+        &noise,
+        &info,
+    )
+}
+
+fn bench_dp(c: &mut Criterion) {
+    let mut g = c.benchmark_group("dp_step_one_thread");
+    g.sample_size(10).measurement_time(Duration::from_secs(8));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool");
+    for t in [3usize, 4, 5] {
+        for bb in [true, false] {
+            let p = problem(Method::Dp, t, bb);
+            g.throughput(Throughput::Elements(24u64.pow(t as u32)));
+            let id = BenchmarkId::new(if bb { "bb" } else { "no_bb" }, format!("T{t}"));
+            g.bench_with_input(id, &p, |b, p| {
+                b.iter(|| {
+                    pool.install(|| {
+                        plan::plan(p, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).expect("plan")
+                    })
+                })
+            });
+        }
+    }
+    let p = problem(Method::DpS, 4, true);
+    g.throughput(Throughput::Elements(24u64.pow(4)));
+    g.bench_with_input(BenchmarkId::new("dp_s", "T4"), &p, |b, p| {
+        b.iter(|| {
+            pool.install(|| {
+                plan::plan(p, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).expect("plan")
+            })
+        })
+    });
+    g.finish();
+}
+
+fn bench_prune(c: &mut Criterion) {
+    let mut g = c.benchmark_group("prune_step");
+    for t in [3usize, 5] {
+        let p = problem(Method::Prune, t, true);
+        g.bench_with_input(BenchmarkId::new("beam24", format!("T{t}")), &p, |b, p| {
+            b.iter(|| plan::plan(p, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).expect("plan"))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_dp, bench_prune);
+criterion_main!(benches);

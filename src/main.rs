@@ -1,1 +1,14 @@
-fn main() {}
+//! `fimrh`: the one command-line binary. `main` only parses arguments and maps errors to exit
+//! codes; the work lives in the modules.
+
+mod cli;
+mod experiment;
+mod figures;
+mod output;
+mod problem;
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    cli::main()
+}

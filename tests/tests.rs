@@ -1,1 +1,7 @@
+//! Integration tests: one binary, one module per area. They run the real `fimrh` binary.
 
+mod common;
+mod config_rejection;
+mod experiment;
+mod plan_cli;
+mod sim_cli;

@@ -1,21 +1,27 @@
 //! Maximum-likelihood estimation of every node's parameters (design.md §1).
 //!
 //! With Gaussian noise the likelihood of node j's measurements is maximised by the weighted
-//! nonlinear least-squares fit  min_θ Σ_i (y_ij − μ_j(x_i; θ))² / σ_j². The fisher matrix is block
-//! diagonal, so the M nodes are M independent 5-parameter problems.
+//! nonlinear least-squares fit  min_θ ½ Σ_i (y_ij − μ_j(x_i; θ))² / σ_j², θ in the scenario's box.
+//! The information matrix is block diagonal, so the M nodes are M independent 5-parameter fits.
 //!
-//! The solver is Levenberg–Marquardt (the `levenberg-marquardt` crate, MINPACK's algorithm) with
-//! the analytic Jacobian. It is unconstrained, so the box of the scenario's ranges is enforced by
-//! the classic bounded-variable transform θ = lo + (hi − lo)(1 + sin φ)/2 (as in MINUIT): every φ
-//! maps into the box and the Jacobian picks up the factor (hi − lo) cos φ / 2. Each fit starts
-//! from the last estimate (warm start) and from further spread-out starts across the box, to
-//! escape the mirror ambiguities of distance-only data; the lowest objective wins, the earlier
-//! start on a tie.
+//! The solver is a box-constrained Levenberg–Marquardt with the analytic Jacobian: Marquardt's
+//! diagonal scaling, a projected step, and the usual active set (a parameter on its bound whose
+//! gradient points outward is held there for the step). It is written out here rather than taken
+//! from the `levenberg-marquardt` crate because that crate has no bounds: with the bounded-variable
+//! sine transform it crept along the flat valleys of distance-only data and ran out of patience
+//! (1,200 evaluations) on most fits, 30,000 residual evaluations and 80 ms per 5-node update; this
+//! one needs a few hundred evaluations per update (see benches/estimator.rs).
+//!
+//! Each fit starts from the last estimate (warm start) and from further spread-out starts across
+//! the box, to escape the mirror ambiguities of distance-only data; the lowest objective wins, the
+//! earlier start on a tie.
 
 use crate::model::{NodeParams, PARAMS};
-use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
-use nalgebra::{storage::Owned, DVector, Dyn, OMatrix, Vector3, Vector5, U5};
+use nalgebra::{Matrix5, Vector3, Vector5};
 use serde::{Deserialize, Serialize};
+
+/// Largest number of iterations of one fit.
+const MAX_ITERATIONS: usize = 200;
 
 /// The box θ is constrained to: [γ, K, s_x, s_y, s_z] each as (low, high).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,24 +46,9 @@ impl Bounds {
         Vector5::from_fn(|i, _| 0.5 * (self.lo[i] + self.hi[i]))
     }
 
-    fn to_internal(&self, theta: &Vector5<f64>) -> Vector5<f64> {
-        Vector5::from_fn(|i, _| {
-            let span = self.hi[i] - self.lo[i];
-            if span <= 0.0 {
-                return 0.0;
-            }
-            // Keep starts off the bounds, where the transform's derivative vanishes.
-            let u = ((theta[i] - self.lo[i]) / span).clamp(1e-6, 1.0 - 1e-6);
-            (2.0 * u - 1.0).asin()
-        })
-    }
-
-    fn to_external(&self, phi: &Vector5<f64>) -> Vector5<f64> {
-        Vector5::from_fn(|i, _| self.lo[i] + (self.hi[i] - self.lo[i]) * 0.5 * (1.0 + phi[i].sin()))
-    }
-
-    fn derivative(&self, phi: &Vector5<f64>) -> Vector5<f64> {
-        Vector5::from_fn(|i, _| 0.5 * (self.hi[i] - self.lo[i]) * phi[i].cos())
+    /// The nearest point of the box.
+    pub fn clamp(&self, theta: &Vector5<f64>) -> Vector5<f64> {
+        Vector5::from_fn(|i, _| theta[i].clamp(self.lo[i], self.hi[i]))
     }
 }
 
@@ -65,7 +56,7 @@ impl Bounds {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Solver {
-    /// Levenberg–Marquardt with the analytic Jacobian.
+    /// Box-constrained Levenberg–Marquardt with the analytic Jacobian.
     #[default]
     Lm,
 }
@@ -94,52 +85,96 @@ pub struct NodeFit {
     pub start: usize,
 }
 
-/// One node's weighted least-squares problem in the transformed variables φ.
-struct NodeProblem<'a> {
-    positions: &'a [Vector3<f64>],
-    rss: &'a [f64],
-    inv_sd: f64,
-    bounds: &'a Bounds,
-    phi: Vector5<f64>,
+/// ½ Σ ((y − μ)/σ)², the gradient Jᵀr and the Gauss–Newton matrix JᵀJ, r = (y − μ)/σ.
+fn linearise(
+    positions: &[Vector3<f64>],
+    rss: &[f64],
+    noise_var: f64,
+    theta: &Vector5<f64>,
+) -> (f64, Vector5<f64>, Matrix5<f64>) {
+    let p = NodeParams::from_vector(theta);
+    let mut obj = 0.0;
+    let mut grad = Vector5::zeros();
+    let mut h = Matrix5::zeros();
+    for (x, y) in positions.iter().zip(rss) {
+        let r = y - p.mean_rss(x);
+        // ∂r/∂θ = −g
+        let g = p.gradient(x);
+        obj += r * r;
+        grad -= g * r;
+        h += g * g.transpose();
+    }
+    (0.5 * obj / noise_var, grad / noise_var, h / noise_var)
 }
 
-impl LeastSquaresProblem<f64, Dyn, U5> for NodeProblem<'_> {
-    type ResidualStorage = Owned<f64, Dyn>;
-    type JacobianStorage = Owned<f64, Dyn, U5>;
-    type ParameterStorage = Owned<f64, U5>;
-
-    fn set_params(&mut self, x: &Vector5<f64>) {
-        self.phi = *x;
-    }
-
-    fn params(&self) -> Vector5<f64> {
-        self.phi
-    }
-
-    fn residuals(&self) -> Option<DVector<f64>> {
-        let p = NodeParams::from_vector(&self.bounds.to_external(&self.phi));
-        let r = DVector::from_iterator(
-            self.rss.len(),
-            self.positions
-                .iter()
-                .zip(self.rss)
-                .map(|(x, y)| (y - p.mean_rss(x)) * self.inv_sd),
-        );
-        r.iter().all(|v| v.is_finite()).then_some(r)
-    }
-
-    fn jacobian(&self) -> Option<OMatrix<f64, Dyn, U5>> {
-        let p = NodeParams::from_vector(&self.bounds.to_external(&self.phi));
-        let dt = self.bounds.derivative(&self.phi);
-        let mut j = OMatrix::<f64, Dyn, U5>::zeros(self.rss.len());
-        for (i, x) in self.positions.iter().enumerate() {
-            let g = p.gradient(x);
-            for a in 0..PARAMS {
-                j[(i, a)] = -g[a] * dt[a] * self.inv_sd;
+/// Box-constrained Levenberg–Marquardt from `theta0`; returns (θ̂, objective, evaluations).
+fn levenberg_marquardt(
+    positions: &[Vector3<f64>],
+    rss: &[f64],
+    noise_var: f64,
+    bounds: &Bounds,
+    theta0: &Vector5<f64>,
+) -> (Vector5<f64>, f64, usize) {
+    let mut theta = bounds.clamp(theta0);
+    let (mut obj, mut grad, mut h) = linearise(positions, rss, noise_var, &theta);
+    let mut evaluations = 1;
+    let mut mu = 1e-3;
+    for _ in 0..MAX_ITERATIONS {
+        // Active set: parameters on a bound with the descent direction pointing out of the box.
+        let free: [bool; PARAMS] = std::array::from_fn(|a| {
+            let at_lo = theta[a] <= bounds.lo[a] && grad[a] > 0.0;
+            let at_hi = theta[a] >= bounds.hi[a] && grad[a] < 0.0;
+            !(at_lo || at_hi) && bounds.hi[a] > bounds.lo[a]
+        });
+        let mut accepted = false;
+        while mu < 1e16 {
+            let mut a = h;
+            let mut b = -grad;
+            for i in 0..PARAMS {
+                if free[i] {
+                    a[(i, i)] += mu * h[(i, i)].max(1e-12);
+                } else {
+                    for j in 0..PARAMS {
+                        a[(i, j)] = 0.0;
+                        a[(j, i)] = 0.0;
+                    }
+                    a[(i, i)] = 1.0;
+                    b[i] = 0.0;
+                }
             }
+            let Some(chol) = a.cholesky() else {
+                mu *= 4.0;
+                continue;
+            };
+            let step = chol.solve(&b);
+            let trial = bounds.clamp(&(theta + step));
+            let (t_obj, t_grad, t_h) = linearise(positions, rss, noise_var, &trial);
+            evaluations += 1;
+            if t_obj.is_finite() && t_obj < obj {
+                let moved = (0..PARAMS)
+                    .map(|i| {
+                        (trial[i] - theta[i]).abs() / (bounds.hi[i] - bounds.lo[i]).max(1e-300)
+                    })
+                    .fold(0.0, f64::max);
+                let decrease = (obj - t_obj) / obj.max(1e-300);
+                theta = trial;
+                obj = t_obj;
+                grad = t_grad;
+                h = t_h;
+                mu = (mu / 3.0).max(1e-12);
+                accepted = true;
+                if moved < 1e-10 || decrease < 1e-13 {
+                    return (theta, obj, evaluations);
+                }
+                break;
+            }
+            mu *= 4.0;
         }
-        j.iter().all(|v| v.is_finite()).then_some(j)
+        if !accepted {
+            break;
+        }
     }
+    (theta, obj, evaluations)
 }
 
 /// The fixed, spread-out starts after the warm start: a Kronecker (golden-ratio) sequence over
@@ -183,31 +218,18 @@ pub fn fit_node(
     settings: &EstimatorSettings,
 ) -> NodeFit {
     let b = &settings.bounds;
-    let solver = LevenbergMarquardt::new().with_patience(200);
-    let warm_v = b.to_external(&b.to_internal(&warm.to_vector()));
+    let warm_v = b.clamp(&warm.to_vector());
     let mut best: Option<NodeFit> = None;
     let mut evaluations = 0;
     for s in 0..settings.starts.max(1) {
         let theta0 = start_point(b, &warm_v, s);
-        let problem = NodeProblem {
-            positions,
-            rss,
-            inv_sd: 1.0 / noise_var.sqrt(),
-            bounds: b,
-            phi: b.to_internal(&theta0),
+        let (theta, obj, evals) = match settings.solver {
+            Solver::Lm => levenberg_marquardt(positions, rss, noise_var, b, &theta0),
         };
-        let (problem, report) = match settings.solver {
-            Solver::Lm => solver.minimize(problem),
-        };
-        evaluations += report.number_of_evaluations;
-        let params = NodeParams::from_vector(&b.to_external(&problem.phi));
-        let obj = objective(positions, rss, noise_var, &params);
-        if !obj.is_finite() {
-            continue;
-        }
-        if best.is_none_or(|f| obj < f.objective) {
+        evaluations += evals;
+        if obj.is_finite() && best.is_none_or(|f| obj < f.objective) {
             best = Some(NodeFit {
-                params,
+                params: NodeParams::from_vector(&theta),
                 objective: obj,
                 evaluations: 0,
                 start: s,

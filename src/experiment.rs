@@ -1,0 +1,350 @@
+//! `fimrh experiment`: every method over every realization, the paper's §V figures and a report.
+
+use crate::cli::CliError;
+use crate::figures::{self, CostSeries, TrajectoryPanel};
+use crate::output::{median, quantile, write_file};
+use anyhow::{anyhow, Context, Result};
+use fimrh_core::config::Config;
+use fimrh_core::plan::Method;
+use fimrh_core::sim::{self, SimResult};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+/// The paper's Table I: one-step time relative to RH DP (mean ± std).
+const PAPER_TABLE_I: [(Method, f64, f64); 5] = [
+    (Method::Random, 0.223, 0.029),
+    (Method::Greedy, 0.241, 0.026),
+    (Method::Prune, 0.651, 0.012),
+    (Method::Dp, 1.000, 0.027),
+    (Method::DpS, 2.209, 0.039),
+];
+
+/// One finished run.
+struct Run {
+    realization: usize,
+    method: Method,
+    result: SimResult,
+}
+
+/// Run the experiment and write everything into `out`.
+pub fn run(config: &Config, out: &Path, jobs: Option<usize>) -> Result<(), CliError> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let methods = config.planner.methods.clone();
+    let pairs: Vec<(usize, Method)> = (0..config.realizations)
+        .flat_map(|r| methods.iter().map(move |&m| (r, m)))
+        .collect();
+    let bar = ProgressBar::new(pairs.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} runs, eta {eta}")
+            .map_err(|e| anyhow!("progress bar template: {e}"))?
+            .progress_chars("=> "),
+    );
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = jobs {
+        builder = builder.num_threads(n);
+    }
+    let pool = builder.build().context("cannot start the thread pool")?;
+    let t0 = Instant::now();
+    let results: Vec<Result<Run>> = pool.install(|| {
+        pairs
+            .par_iter()
+            .map(|&(realization, method)| {
+                let result = sim::simulate(config, method, realization)
+                    .with_context(|| format!("realization {realization}, method {method}"))?;
+                bar.inc(1);
+                Ok(Run {
+                    realization,
+                    method,
+                    result,
+                })
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let wall = t0.elapsed().as_secs_f64();
+    let runs: Vec<Run> = results.into_iter().collect::<Result<_>>()?;
+    write_tables(out, &runs)?;
+    write_figures(out, config, &methods, &runs)?;
+    let report = report(config, &methods, &runs, wall, pool.current_num_threads());
+    write_file(out, "report.md", &report)?;
+    eprintln!(
+        "{} runs in {wall:.1} s; wrote {}",
+        runs.len(),
+        out.join("report.md").display()
+    );
+    Ok(())
+}
+
+fn write_tables(out: &Path, runs: &[Run]) -> Result<()> {
+    let mut rows = String::from("realization,method,sensor,loc_error,gamma_error,k_error\n");
+    let mut costs = String::from("realization,method,step,cost\n");
+    let mut timing = String::from("realization,method,step,plan_seconds,estimate_seconds\n");
+    for r in runs {
+        for (j, e) in r.result.errors().iter().enumerate() {
+            let _ = writeln!(
+                rows,
+                "{},{},{j},{},{},{}",
+                r.realization, r.method, e.0, e.1, e.2
+            );
+        }
+        for (step, c) in r.result.costs.iter().enumerate() {
+            let _ = writeln!(costs, "{},{},{step},{c}", r.realization, r.method);
+        }
+        for (step, e) in r.result.estimate_seconds.iter().enumerate() {
+            let p = r
+                .result
+                .plan_seconds
+                .get(step)
+                .map_or(String::new(), |p| p.to_string());
+            let _ = writeln!(timing, "{},{},{step},{p},{e}", r.realization, r.method);
+        }
+    }
+    write_file(out, "runs.csv", &rows)?;
+    write_file(out, "costs.csv", &costs)?;
+    write_file(out, "timing.csv", &timing)
+}
+
+fn of_method<'a>(runs: &'a [Run], m: Method) -> impl Iterator<Item = &'a Run> + 'a {
+    runs.iter().filter(move |r| r.method == m)
+}
+
+/// Per-sensor final errors of one method over all realizations.
+#[derive(Debug, Default)]
+struct Errors {
+    location: Vec<f64>,
+    gamma: Vec<f64>,
+    k: Vec<f64>,
+}
+
+fn errors(runs: &[Run], m: Method) -> Errors {
+    let mut out = Errors::default();
+    for r in of_method(runs, m) {
+        for e in r.result.errors() {
+            out.location.push(e.0);
+            out.gamma.push(e.1);
+            out.k.push(e.2);
+        }
+    }
+    out
+}
+
+fn write_figures(out: &Path, config: &Config, methods: &[Method], runs: &[Run]) -> Result<()> {
+    let panels: Vec<TrajectoryPanel> = methods
+        .iter()
+        .filter_map(|&m| of_method(runs, m).find(|r| r.realization == 0))
+        .map(|r| TrajectoryPanel {
+            method: r.method.name().to_string(),
+            path: r
+                .result
+                .trajectory
+                .iter()
+                .map(|p| p.position.into())
+                .collect(),
+            truth: r
+                .result
+                .truth
+                .iter()
+                .map(|s| s.params.position.into())
+                .collect(),
+            estimate: r
+                .result
+                .final_estimate()
+                .iter()
+                .map(|e| e.position.into())
+                .collect(),
+        })
+        .collect();
+    let w = &config.world;
+    figures::trajectories(out, "trajectories", &panels, [w.x, w.y, w.z])?;
+    let series: Vec<CostSeries> = methods
+        .iter()
+        .map(|&m| {
+            let per_step = |q: f64| {
+                (0..config.steps)
+                    .map(|s| {
+                        quantile(
+                            of_method(runs, m)
+                                .filter_map(|r| r.result.costs.get(s).copied())
+                                .collect(),
+                            q,
+                        )
+                    })
+                    .collect()
+            };
+            CostSeries {
+                method: m.name().to_string(),
+                median: per_step(0.5),
+                q1: per_step(0.25),
+                q3: per_step(0.75),
+            }
+        })
+        .collect();
+    figures::cost_curves(out, "costs", &series)?;
+    let per = |pick: fn(Errors) -> Vec<f64>| -> Vec<(String, Vec<f64>)> {
+        methods
+            .iter()
+            .map(|&m| (m.name().to_string(), pick(errors(runs, m))))
+            .collect()
+    };
+    figures::boxplots(
+        out,
+        "location_error",
+        "Location error ‖ŝ − s‖",
+        "m",
+        &per(|e| e.location),
+        true,
+    )?;
+    figures::boxplots(
+        out,
+        "gamma_error",
+        "γ error |γ̂ − γ|",
+        "",
+        &per(|e| e.gamma),
+        true,
+    )?;
+    figures::boxplots(out, "k_error", "K error |K̂ − K|", "dB", &per(|e| e.k), true)?;
+    Ok(())
+}
+
+fn stats3(v: &[f64]) -> String {
+    format!(
+        "{:.3} [{:.3}, {:.3}]",
+        median(v.to_vec()),
+        quantile(v.to_vec(), 0.25),
+        quantile(v.to_vec(), 0.75)
+    )
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+fn std_dev(v: &[f64]) -> f64 {
+    let m = mean(v);
+    (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len().max(1) as f64).sqrt()
+}
+
+fn report(config: &Config, methods: &[Method], runs: &[Run], wall: f64, threads: usize) -> String {
+    let mut s = String::new();
+    let p = &config.planner;
+    let _ = writeln!(s, "# fimrh experiment\n");
+    let _ = writeln!(
+        s,
+        "{} realizations × {} methods, {} sensors, {} agent(s), {} steps, T = {}, beam = {}, λ = {}, β = {}, seed = {}, criterion {}, branch and bound {}.",
+        config.realizations,
+        methods.len(),
+        config.world.sensors,
+        config.agents.len(),
+        config.steps,
+        p.horizon,
+        p.beam,
+        p.discount,
+        p.beta,
+        config.seed,
+        p.criterion.name(),
+        if p.branch_and_bound { "on" } else { "off" }
+    );
+    let _ = writeln!(
+        s,
+        "Wall time {wall:.1} s with {threads} worker thread(s).\n"
+    );
+    let _ = writeln!(
+        s,
+        "## Final estimation error per sensor (median [first quartile, third quartile])\n"
+    );
+    let _ = writeln!(
+        s,
+        "| method | location error (m) | γ error | K error (dB) | final tr(F⁻¹) at the truth |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|");
+    let mut loc_medians = Vec::new();
+    for &m in methods {
+        let Errors {
+            location: l,
+            gamma: g,
+            k,
+        } = errors(runs, m);
+        let crlb: Vec<f64> = of_method(runs, m)
+            .map(|r| r.result.trace_crlb_at_truth)
+            .collect();
+        loc_medians.push((m, median(l.clone())));
+        let _ = writeln!(
+            s,
+            "| {m} | {} | {} | {} | {} |",
+            stats3(&l),
+            stats3(&g),
+            stats3(&k),
+            stats3(&crlb)
+        );
+    }
+    if let Some(&(_, random)) = loc_medians.iter().find(|(m, _)| *m == Method::Random) {
+        let _ = writeln!(s);
+        for &(m, v) in loc_medians.iter().filter(|(m, _)| *m != Method::Random) {
+            let verdict = if v < random {
+                "lower than"
+            } else {
+                "NOT lower than"
+            };
+            let _ = writeln!(
+                s,
+                "- `{m}`: median location error {v:.3} m, {verdict} `random` ({random:.3} m)."
+            );
+        }
+    }
+    let _ = writeln!(s, "\n## One-step planning time relative to `dp`\n");
+    let step_times = |m: Method| -> Vec<Vec<f64>> {
+        of_method(runs, m)
+            .map(|r| r.result.plan_seconds.clone())
+            .collect()
+    };
+    let dp_means: Vec<f64> = step_times(Method::Dp).iter().map(|v| mean(v)).collect();
+    if dp_means.is_empty() {
+        let _ = writeln!(
+            s,
+            "(`dp` is not among the methods, so there is no reference.)"
+        );
+    } else {
+        let dp_mean = mean(&dp_means);
+        let _ = writeln!(s, "Ratio of mean one-step planning time to `dp`'s (± std over realizations of the per-realization ratio), beside the paper's Table I. `dp` here takes {:.3} ms per step on average.\n", dp_mean * 1e3);
+        let _ = writeln!(
+            s,
+            "| method | mean step (ms) | median step (ms) | relative to dp | paper's Table I |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|");
+        for &m in methods {
+            let per_real = step_times(m);
+            let all: Vec<f64> = per_real.iter().flatten().copied().collect();
+            let ratios: Vec<f64> = per_real
+                .iter()
+                .zip(&dp_means)
+                .map(|(v, d)| mean(v) / d)
+                .collect();
+            let paper = PAPER_TABLE_I
+                .iter()
+                .find(|(pm, _, _)| *pm == m)
+                .map_or("–".to_string(), |(_, a, b)| format!("{a:.3} ± {b:.3}"));
+            let _ = writeln!(
+                s,
+                "| {m} | {:.3} | {:.3} | {:.3} ± {:.3} | {paper} |",
+                mean(&all) * 1e3,
+                median(all.clone()) * 1e3,
+                mean(&all) / dp_mean,
+                std_dev(&ratios)
+            );
+        }
+    }
+    let _ = writeln!(s, "\n## Figures\n");
+    for f in [
+        "trajectories",
+        "costs",
+        "location_error",
+        "gamma_error",
+        "k_error",
+    ] {
+        let _ = writeln!(s, "- `{f}.svg` / `{f}.png`");
+    }
+    s
+}
