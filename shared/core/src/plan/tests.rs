@@ -251,8 +251,7 @@ fn lower_bound_is_below_every_leaf_of_its_subtree() {
         let mut p = random_problem(400 + seed, 3, 8, seed % 2 == 0);
         p.settings = settings(Method::Dp, 3, 0.8);
         let tree = SearchTree::new(&p, 3).expect("tree");
-        let mut unbounded = tree.clone();
-        unbounded.branch_and_bound = false;
+        let unbounded = tree.clone().with_branch_and_bound(false);
         for first in [0u8, 5, 13, 23] {
             for prefix in [vec![], vec![first], vec![first, (first + 7) % 24]] {
                 let lb = tree.lower_bound(&prefix).expect("bound");

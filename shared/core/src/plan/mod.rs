@@ -1,0 +1,328 @@
+//! Receding-horizon planners (design.md §1): the move set, `random`, `greedy`, `prune` (beam
+//! search), `dp` (exact search over all 24^T sequences) and `dp_s` (exact, penalised cost).
+//!
+//! All planners share one [`SearchTree`]: the per-step cache of the scaled gradient outer products
+//! h hᵀ (h = g/σ) of every node at every position reachable within the horizon, and a table of
+//! the 24 children of each position. The exhaustive search walks the tree depth first, carrying
+//! the information sums down the tree and evaluating the 24 leaves under each last-level node with
+//! a rank-one update of the parent's inverse. With branch and bound it skips a subtree only when a
+//! valid lower bound on its best leaf is above the best leaf found so far, so it stays exact.
+//!
+//! Ties: the lexicographically smallest move sequence wins. Every leaf's cost is computed by the
+//! same arithmetic whatever part of the tree a search covers, so splitting the search into
+//! subtrees (threads, worker processes) cannot change the result.
+
+mod tree;
+
+pub use tree::SearchTree;
+
+use crate::fisher::{Block, Criterion};
+use crate::model::NodeParams;
+use nalgebra::Vector3;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::FRAC_1_SQRT_2;
+
+/// Number of moves: 8 horizontal directions × 3 vertical steps.
+pub const N_MOVES: usize = 24;
+/// Largest horizon any planner accepts.
+pub const MAX_HORIZON: usize = 8;
+
+/// The 24 moves: direction a·45° (a = 0..7, counter-clockwise from +x) of length `step_length`,
+/// combined with a vertical step −climb, 0, +climb. Move index = 3a + v.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MoveSet {
+    /// Horizontal length r of every move (m).
+    pub step_length: f64,
+    /// Vertical step h (m).
+    pub climb: f64,
+}
+
+impl MoveSet {
+    /// Integer lattice coordinates (axis x, axis y, diagonal x, diagonal y, vertical) of a move:
+    /// the displacement is r·(n + m/√2, …) horizontally and h·v vertically.
+    pub fn lattice(m: usize) -> [i8; 5] {
+        let (a, v) = (m / 3, m % 3);
+        let vz = v as i8 - 1;
+        match a {
+            0 => [1, 0, 0, 0, vz],
+            1 => [0, 0, 1, 1, vz],
+            2 => [0, 1, 0, 0, vz],
+            3 => [0, 0, -1, 1, vz],
+            4 => [-1, 0, 0, 0, vz],
+            5 => [0, 0, -1, -1, vz],
+            6 => [0, -1, 0, 0, vz],
+            _ => [0, 0, 1, -1, vz],
+        }
+    }
+
+    /// Displacement of a lattice point relative to the start.
+    pub fn displacement(&self, key: &[i8; 5]) -> Vector3<f64> {
+        let r = self.step_length;
+        let rd = r * FRAC_1_SQRT_2;
+        Vector3::new(
+            r * f64::from(key[0]) + rd * f64::from(key[2]),
+            r * f64::from(key[1]) + rd * f64::from(key[3]),
+            self.climb * f64::from(key[4]),
+        )
+    }
+
+    /// Displacement u of move `m`.
+    pub fn delta(&self, m: usize) -> Vector3<f64> {
+        self.displacement(&Self::lattice(m))
+    }
+}
+
+/// Planner methods; the names are part of the interface.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// A uniformly random move.
+    Random,
+    /// The best single move (T = 1).
+    Greedy,
+    /// Beam search keeping `beam` partial plans per stage.
+    Prune,
+    /// Exact minimum over all 24^T sequences.
+    Dp,
+    /// Exact minimum of the penalised cost J'.
+    DpS,
+}
+
+impl Method {
+    /// All methods, in the order reports list them.
+    pub const ALL: [Method; 5] = [
+        Method::Random,
+        Method::Greedy,
+        Method::Prune,
+        Method::Dp,
+        Method::DpS,
+    ];
+
+    /// Name as written in configs and files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Random => "random",
+            Method::Greedy => "greedy",
+            Method::Prune => "prune",
+            Method::Dp => "dp",
+            Method::DpS => "dp_s",
+        }
+    }
+
+    /// Parse a config name.
+    pub fn from_name(s: &str) -> Option<Method> {
+        Method::ALL.into_iter().find(|m| m.name() == s)
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Planner settings shared by all methods.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlannerSettings {
+    /// Which planner.
+    pub method: Method,
+    /// Horizon T (ignored by `greedy` and `random`, which plan one move).
+    pub horizon: usize,
+    /// Discount λ ∈ (0, 1]: the i-th planned measurement is weighted λ^i.
+    pub discount: f64,
+    /// Beam width of `prune`.
+    pub beam: usize,
+    /// β > 1 of the penalised cost (`dp_s`).
+    pub beta: f64,
+    /// Cost criterion for `greedy`, `prune` and `dp` (`dp_s` always uses the penalised A cost).
+    pub criterion: Criterion,
+    /// Skip subtrees whose lower bound is above the best leaf (exact).
+    pub branch_and_bound: bool,
+}
+
+/// One node as the planner sees it: the current estimate and its accumulated information.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanNode {
+    /// Estimated parameters θ̂_j.
+    pub params: NodeParams,
+    /// Known noise variance σ_j².
+    pub noise_var: f64,
+    /// Accumulated information F_j (prior included).
+    pub information: Block,
+}
+
+/// One receding-horizon planning problem.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanProblem {
+    /// k: measurement steps taken so far (sets the penalty weight β^(k+T)).
+    pub step: usize,
+    /// Current position x_k.
+    pub position: Vector3<f64>,
+    /// The nodes, estimate and information.
+    pub nodes: Vec<PlanNode>,
+    /// The move set.
+    pub moves: MoveSet,
+    /// Planner settings.
+    pub settings: PlannerSettings,
+}
+
+/// Errors of the planners.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
+pub enum PlanError {
+    /// The horizon is 0 or above [`MAX_HORIZON`].
+    #[error("planner.horizon must be in 1..={MAX_HORIZON}, got {0}")]
+    Horizon(usize),
+    /// There is nothing to plan for.
+    #[error("a planning problem needs at least one sensor")]
+    NoNodes,
+    /// The discount is outside (0, 1].
+    #[error("planner.discount must be in (0, 1], got {0}")]
+    Discount(f64),
+    /// The beam is zero.
+    #[error("planner.beam must be at least 1, got {0}")]
+    Beam(usize),
+    /// A prefix names a move outside 0..24 or is longer than the horizon.
+    #[error("invalid move prefix {0:?} for horizon {1}")]
+    Prefix(Vec<u8>, usize),
+}
+
+/// What a search did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct SearchStats {
+    /// Leaves whose cost was evaluated.
+    pub leaves: u64,
+    /// Leaves skipped inside pruned subtrees.
+    pub leaves_skipped: u64,
+    /// Subtrees skipped by branch and bound.
+    pub subtrees_pruned: u64,
+}
+
+impl SearchStats {
+    /// Add another search's counts.
+    pub fn merge(&mut self, o: &SearchStats) {
+        self.leaves += o.leaves;
+        self.leaves_skipped += o.leaves_skipped;
+        self.subtrees_pruned += o.subtrees_pruned;
+    }
+}
+
+/// A full plan with its cost; ordered by (cost, moves) for the tie-break.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Best {
+    /// Cost of the plan.
+    pub cost: f64,
+    /// The move indices; the first `len` are used.
+    pub moves: [u8; MAX_HORIZON],
+    /// Number of moves.
+    pub len: usize,
+}
+
+impl Best {
+    /// The plan's moves.
+    pub fn moves(&self) -> &[u8] {
+        &self.moves[..self.len]
+    }
+
+    /// True if `self` beats `other` under design.md's rule: lower cost, then the
+    /// lexicographically smaller sequence.
+    pub fn beats(&self, other: &Best) -> bool {
+        self.cost < other.cost || (self.cost == other.cost && self.moves() < other.moves())
+    }
+}
+
+/// Keep the better of an optional incumbent and a candidate.
+pub fn better(a: Option<Best>, b: Option<Best>) -> Option<Best> {
+    match (a, b) {
+        (Some(x), Some(y)) => Some(if y.beats(&x) { y } else { x }),
+        (x, None) => x,
+        (None, y) => y,
+    }
+}
+
+/// The chosen plan of one planning step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// The planned move indices (T of them; one for `greedy` and `random`).
+    pub moves: Vec<usize>,
+    /// J of the plan under the planner's cost.
+    pub cost: f64,
+    /// Search counts.
+    pub stats: SearchStats,
+}
+
+/// Plan one step with the problem's method. `rng` is used by `random` only.
+pub fn plan<R: Rng + ?Sized>(problem: &PlanProblem, rng: &mut R) -> Result<Plan, PlanError> {
+    let s = &problem.settings;
+    match s.method {
+        Method::Random => {
+            let tree = SearchTree::new(problem, 1)?;
+            let m = rng.random_range(0..N_MOVES) as u8;
+            let cost = tree.plan_cost(&[m])?;
+            Ok(Plan {
+                moves: vec![m as usize],
+                cost,
+                stats: SearchStats {
+                    leaves: 1,
+                    ..Default::default()
+                },
+            })
+        }
+        Method::Greedy => exhaustive(&SearchTree::new(problem, 1)?, None),
+        Method::Dp | Method::DpS => {
+            let tree = SearchTree::new(problem, s.horizon)?;
+            // A beam of 24 gives a good incumbent cheaply, which makes branch and bound bite.
+            let incumbent = if s.branch_and_bound && tree.horizon() > 2 {
+                Some(tree.beam_search(N_MOVES)?)
+            } else {
+                None
+            };
+            let mut plan = exhaustive(&tree, incumbent.map(|b| b.0))?;
+            if let Some((_, st)) = incumbent {
+                plan.stats.merge(&st);
+            }
+            Ok(plan)
+        }
+        Method::Prune => {
+            let tree = SearchTree::new(problem, s.horizon)?;
+            let (b, stats) = tree.beam_search(s.beam)?;
+            Ok(Plan {
+                moves: b.moves().iter().map(|&m| m as usize).collect(),
+                cost: b.cost,
+                stats,
+            })
+        }
+    }
+}
+
+/// Exhaustive search over the whole tree, split over the 24 first moves (in parallel on the
+/// current rayon pool); the result does not depend on the split.
+pub fn exhaustive(tree: &SearchTree, incumbent: Option<Best>) -> Result<Plan, PlanError> {
+    use rayon::prelude::*;
+    let parts: Vec<Result<(Option<Best>, SearchStats), PlanError>> = if tree.horizon() >= 3 {
+        (0..N_MOVES as u8)
+            .into_par_iter()
+            .map(|m| tree.best_in_subtree(&[m], incumbent))
+            .collect()
+    } else {
+        vec![tree.best_in_subtree(&[], incumbent)]
+    };
+    let mut best = incumbent;
+    let mut stats = SearchStats::default();
+    for p in parts {
+        let (b, st) = p?;
+        best = better(best, b);
+        stats.merge(&st);
+    }
+    // With no incumbent the search always finds a leaf; with one, `best` is at least it.
+    let b = best.ok_or(PlanError::NoNodes)?;
+    Ok(Plan {
+        moves: b.moves().iter().map(|&m| m as usize).collect(),
+        cost: b.cost,
+        stats,
+    })
+}
+
+#[cfg(test)]
+mod tests;
