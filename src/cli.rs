@@ -25,6 +25,14 @@ enum Command {
     Experiment(ExperimentArgs),
     /// One planning step from a JSON problem file; prints {"cost": …, "moves": […]}.
     Plan(PlanArgs),
+    /// The multi-process runtime: world, estimator, planner coordinator and N workers over
+    /// iceoryx2; writes the same files as `sim`.
+    Run(crate::runtime::RunArgs),
+    /// One process of the runtime (started by `run`, or by hand in its own terminal).
+    Service {
+        #[command(subcommand)]
+        role: crate::runtime::Role,
+    },
     /// Print the embedded default configuration (config/paper.toml).
     Config,
 }
@@ -106,6 +114,13 @@ pub fn user(e: impl Into<anyhow::Error>) -> CliError {
 }
 
 pub fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .init();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
@@ -152,6 +167,8 @@ fn run(cli: Cli) -> Result<(), CliError> {
             }
             crate::problem::run(&a.problem, a.threads, a.stats)
         }
+        Command::Run(a) => crate::runtime::run(a),
+        Command::Service { role } => crate::runtime::service(role),
         Command::Config => {
             print!("{PAPER_TOML}");
             Ok(())

@@ -6,6 +6,7 @@ mod experiment;
 mod figures;
 mod output;
 mod problem;
+mod runtime;
 
 use std::process::ExitCode;
 

@@ -5,7 +5,6 @@ use anyhow::{Context, Result};
 use fimrh_core::config::Config;
 use fimrh_core::sim::{self, SimResult};
 use serde::Serialize;
-use std::fmt::Write as _;
 use std::path::Path;
 
 /// Run one realization with the config's method and write its files to `out`.
@@ -37,48 +36,6 @@ pub fn write_file(dir: &Path, name: &str, contents: &str) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let path = dir.join(name);
     std::fs::write(&path, contents).with_context(|| format!("cannot write {}", path.display()))
-}
-
-/// trajectory.csv: `step,agent,x,y,z`, one row per measurement.
-pub fn trajectory_csv(r: &SimResult) -> String {
-    let mut s = String::from("step,agent,x,y,z\n");
-    for p in &r.trajectory {
-        let _ = writeln!(
-            s,
-            "{},{},{},{},{}",
-            p.step, p.agent, p.position.x, p.position.y, p.position.z
-        );
-    }
-    s
-}
-
-/// estimates.csv: `step,sensor,gamma,k,x,y,z`, the estimate after each step.
-pub fn estimates_csv(r: &SimResult) -> String {
-    let mut s = String::from("step,sensor,gamma,k,x,y,z\n");
-    for (step, est) in r.estimates.iter().enumerate() {
-        for (j, e) in est.iter().enumerate() {
-            let _ = writeln!(
-                s,
-                "{step},{j},{},{},{},{},{}",
-                e.gamma, e.k, e.position.x, e.position.y, e.position.z
-            );
-        }
-    }
-    s
-}
-
-/// truth.csv: `sensor,gamma,k,x,y,z,noise_var`.
-pub fn truth_csv(r: &SimResult) -> String {
-    let mut s = String::from("sensor,gamma,k,x,y,z,noise_var\n");
-    for (j, t) in r.truth.iter().enumerate() {
-        let p = &t.params;
-        let _ = writeln!(
-            s,
-            "{j},{},{},{},{},{},{}",
-            p.gamma, p.k, p.position.x, p.position.y, p.position.z, t.noise_var
-        );
-    }
-    s
 }
 
 #[derive(Serialize)]
@@ -147,9 +104,9 @@ pub fn summary_json(config: &Config, realization: usize, r: &SimResult) -> Resul
 
 /// Write the four files of one run.
 pub fn write_run(dir: &Path, config: &Config, realization: usize, r: &SimResult) -> Result<()> {
-    write_file(dir, "trajectory.csv", &trajectory_csv(r))?;
-    write_file(dir, "estimates.csv", &estimates_csv(r))?;
-    write_file(dir, "truth.csv", &truth_csv(r))?;
+    write_file(dir, "trajectory.csv", &sim::trajectory_csv(&r.trajectory))?;
+    write_file(dir, "estimates.csv", &sim::estimates_csv(&r.estimates))?;
+    write_file(dir, "truth.csv", &sim::truth_csv(&r.truth))?;
     write_file(dir, "summary.json", &summary_json(config, realization, r)?)
 }
 

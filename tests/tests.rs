@@ -4,4 +4,5 @@ mod common;
 mod config_rejection;
 mod experiment;
 mod plan_cli;
+mod runtime;
 mod sim_cli;

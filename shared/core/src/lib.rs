@@ -10,3 +10,4 @@ pub mod packed;
 pub mod plan;
 pub mod scenario;
 pub mod sim;
+pub use nalgebra;

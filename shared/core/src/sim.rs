@@ -12,6 +12,7 @@ use crate::plan::{
 };
 use crate::scenario::{self, Stream, World};
 use nalgebra::Vector3;
+use std::fmt::Write as _;
 use std::time::Instant;
 
 /// One agent's measurement position at one step.
@@ -70,6 +71,49 @@ impl SimResult {
             })
             .collect()
     }
+}
+
+/// trajectory.csv: `step,agent,x,y,z`, one row per measurement. Numbers are written in Rust's
+/// shortest round-trip form, so the text is a pure function of the values.
+pub fn trajectory_csv(points: &[TrajectoryPoint]) -> String {
+    let mut s = String::from("step,agent,x,y,z\n");
+    for p in points {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{}",
+            p.step, p.agent, p.position.x, p.position.y, p.position.z
+        );
+    }
+    s
+}
+
+/// estimates.csv: `step,sensor,gamma,k,x,y,z`, the estimate after each step.
+pub fn estimates_csv(estimates: &[Vec<NodeParams>]) -> String {
+    let mut s = String::from("step,sensor,gamma,k,x,y,z\n");
+    for (step, est) in estimates.iter().enumerate() {
+        for (j, e) in est.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "{step},{j},{},{},{},{},{}",
+                e.gamma, e.k, e.position.x, e.position.y, e.position.z
+            );
+        }
+    }
+    s
+}
+
+/// truth.csv: `sensor,gamma,k,x,y,z,noise_var`.
+pub fn truth_csv(truth: &[Sensor]) -> String {
+    let mut s = String::from("sensor,gamma,k,x,y,z,noise_var\n");
+    for (j, t) in truth.iter().enumerate() {
+        let p = &t.params;
+        let _ = writeln!(
+            s,
+            "{j},{},{},{},{},{},{}",
+            p.gamma, p.k, p.position.x, p.position.y, p.position.z, t.noise_var
+        );
+    }
+    s
 }
 
 /// Planner settings of a config for `method`.

@@ -272,12 +272,7 @@ pub fn plan<R: Rng + ?Sized>(problem: &PlanProblem, rng: &mut R) -> Result<Plan,
         Method::Greedy => exhaustive(&SearchTree::new(problem, 1)?, None),
         Method::Dp | Method::DpS => {
             let tree = SearchTree::new(problem, s.horizon)?;
-            // A beam of 24 gives a good incumbent cheaply, which makes branch and bound bite.
-            let incumbent = if s.branch_and_bound && tree.horizon() > 2 {
-                Some(tree.beam_search(N_MOVES)?)
-            } else {
-                None
-            };
+            let incumbent = exact_incumbent(&tree, s)?;
             let mut plan = exhaustive(&tree, incumbent.map(|b| b.0))?;
             if let Some((_, st)) = incumbent {
                 plan.stats.merge(&st);
@@ -293,6 +288,33 @@ pub fn plan<R: Rng + ?Sized>(problem: &PlanProblem, rng: &mut R) -> Result<Plan,
                 stats,
             })
         }
+    }
+}
+
+/// The incumbent the exact search starts from: with branch and bound and T > 2, the best plan of
+/// a beam search of 24 (cheap, and good enough to make the bound bite); otherwise none.
+pub fn exact_incumbent(
+    tree: &SearchTree,
+    settings: &PlannerSettings,
+) -> Result<Option<(Best, SearchStats)>, PlanError> {
+    if settings.branch_and_bound && tree.horizon() > 2 {
+        tree.beam_search(N_MOVES).map(Some)
+    } else {
+        Ok(None)
+    }
+}
+
+/// The move prefixes that split an exhaustive search of horizon `horizon` into subtrees for a
+/// pool: depth 1 (24 subtrees) up to T = 4, depth 2 (576) beyond; empty below T = 2, where the
+/// whole search is too small to hand out.
+pub fn split_prefixes(horizon: usize) -> Vec<Vec<u8>> {
+    let n = N_MOVES as u8;
+    match horizon {
+        0 | 1 => Vec::new(),
+        2..=4 => (0..n).map(|a| vec![a]).collect(),
+        _ => (0..n)
+            .flat_map(|a| (0..n).map(move |b| vec![a, b]))
+            .collect(),
     }
 }
 

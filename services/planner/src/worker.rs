@@ -1,0 +1,120 @@
+//! A planner worker: searches the subtrees the coordinator hands it.
+
+use crate::plan_problem_of;
+use fimrh_core::plan::{better, SearchStats, SearchTree, N_MOVES};
+use fimrh_ipc::Control;
+use fimrh_ipc::{
+    node, open_node, IpcError, Job, JobResult, Problem, Receiver, RunContext, Sender, ServiceError,
+    WirePlan,
+};
+use rayon::prelude::*;
+use std::time::{Duration, Instant};
+
+/// What a worker did.
+#[derive(Debug, Clone, Default)]
+pub struct WorkerReport {
+    /// Jobs answered.
+    pub jobs: usize,
+}
+
+/// Run worker `index` of `ctx` until the coordinator announces the end of the run. With
+/// `threads` > 1 each job's subtree is split once more over a thread pool.
+pub fn run(ctx: &RunContext, index: usize, threads: usize) -> Result<WorkerReport, ServiceError> {
+    let names = ctx.names();
+    let node = open_node(&node::worker(index))?;
+    let problems = Receiver::<Problem>::open(&node, &names.problems())?;
+    let jobs = Receiver::<Job>::open(&node, &names.jobs(index))?;
+    let results = Sender::<JobResult>::open(&node, &names.results())?;
+    let control = Control::open(&node, &names.control())?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()
+        .map_err(|e| ServiceError::Protocol(format!("cannot start the worker's threads: {e}")))?;
+    let mut report = WorkerReport::default();
+    let mut current: Option<(u64, SearchTree)> = None;
+    let mut latest: Option<Problem> = None;
+    let mut idle = Instant::now();
+    loop {
+        if control.shutdown_requested() {
+            return Ok(report);
+        }
+        let job = match jobs.recv(&node, ctx.wait, Duration::from_millis(100)) {
+            Ok(j) => j,
+            Err(IpcError::Timeout { .. }) => {
+                if idle.elapsed() > ctx.timeout {
+                    return Err(IpcError::Timeout {
+                        service: jobs.name().to_string(),
+                        timeout: ctx.timeout,
+                    }
+                    .into());
+                }
+                continue;
+            }
+            Err(e) => return Err(e.into()),
+        };
+        idle = Instant::now();
+        if current.as_ref().is_none_or(|(s, _)| *s != job.seq) {
+            // The problem is published before its jobs; read up to it.
+            let start = Instant::now();
+            while latest.is_none_or(|p| p.seq < job.seq) {
+                match problems.try_recv()? {
+                    Some(p) => latest = Some(p),
+                    None if start.elapsed() > ctx.timeout => {
+                        return Err(ServiceError::Protocol(format!(
+                            "problem {} never arrived",
+                            job.seq
+                        )))
+                    }
+                    None => std::thread::yield_now(),
+                }
+            }
+            problems.drain_events();
+            let p = latest.filter(|p| p.seq == job.seq).ok_or_else(|| {
+                ServiceError::Protocol(format!(
+                    "job for problem {} but the latest problem is another",
+                    job.seq
+                ))
+            })?;
+            let problem = plan_problem_of(&ctx.config, &p);
+            current = Some((
+                job.seq,
+                SearchTree::new(&problem, problem.settings.horizon)?,
+            ));
+        }
+        let Some((_, tree)) = &current else { continue };
+        let prefix = &job.prefix[..(job.prefix_len as usize).min(job.prefix.len())];
+        let incumbent = job.incumbent.to_best();
+        let (best, stats) = if threads > 1 && prefix.len() + 1 < tree.horizon() {
+            let parts: Vec<_> = pool.install(|| {
+                (0..N_MOVES as u8)
+                    .into_par_iter()
+                    .map(|m| {
+                        let mut p = prefix.to_vec();
+                        p.push(m);
+                        tree.best_in_subtree(&p, incumbent)
+                    })
+                    .collect()
+            });
+            let mut best = None;
+            let mut stats = SearchStats::default();
+            for part in parts {
+                let (b, s) = part?;
+                best = better(best, b);
+                stats.merge(&s);
+            }
+            (best, stats)
+        } else {
+            tree.best_in_subtree(prefix, incumbent)?
+        };
+        results.send(&JobResult {
+            seq: job.seq,
+            id: job.id,
+            worker: index as u32,
+            best: WirePlan::from_best(best),
+            leaves: stats.leaves,
+            leaves_skipped: stats.leaves_skipped,
+            subtrees_pruned: stats.subtrees_pruned,
+        })?;
+        report.jobs += 1;
+    }
+}

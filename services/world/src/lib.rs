@@ -1,0 +1,105 @@
+//! The world: holds the truth (sensors, agents), applies moves, and draws noisy measurements
+//! from its seeded stream. It is the only process that knows the truth; it writes
+//! trajectory.csv and truth.csv.
+
+use fimrh_core::scenario::World;
+use fimrh_core::sim::{self, TrajectoryPoint};
+use fimrh_ipc::{
+    node, open_node, wait_until, write_out, Control, Measurement, Move, Receiver, RunContext,
+    Sender, ServiceError, MAX_SENSORS,
+};
+use std::time::Duration;
+
+/// What the world did.
+#[derive(Debug, Clone, Default)]
+pub struct WorldReport {
+    /// Measurements sent.
+    pub measurements: usize,
+    /// Move messages rejected (wrong step, agent or index; duplicates).
+    pub rejected_moves: usize,
+}
+
+/// Run the world of `ctx` to the end of its steps.
+pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
+    let config = &ctx.config;
+    let names = ctx.names();
+    let node = open_node(node::WORLD)?;
+    let measurements = Sender::<Measurement>::open(&node, &names.measurements())?;
+    let moves = Receiver::<Move>::open(&node, &names.moves())?;
+    let control = Control::open(&node, &names.control())?;
+    wait_until(
+        &node,
+        "the estimator and the planner to connect",
+        ctx.timeout,
+        || measurements.subscribers() >= 1 && moves.publishers() >= 1,
+    )?;
+
+    let mut world = World::new(config, ctx.realization);
+    let agents = config.agents.len();
+    let mut report = WorldReport::default();
+    let mut trajectory = Vec::with_capacity(config.steps * agents);
+    let mut rss = vec![0.0; config.world.sensors];
+    let mut noise_var = [0.0; MAX_SENSORS];
+    for (n, s) in noise_var.iter_mut().zip(world.sensors()) {
+        *n = s.noise_var;
+    }
+    for step in 0..config.steps {
+        for agent in 0..agents {
+            world.measure_into(agent, &mut rss);
+            let x = world.agents()[agent];
+            let mut m = Measurement {
+                step: step as u64,
+                agent: agent as u32,
+                sensors: rss.len() as u32,
+                position: [x.x, x.y, x.z],
+                rss: [0.0; MAX_SENSORS],
+                noise_var,
+            };
+            m.rss[..rss.len()].copy_from_slice(&rss);
+            measurements.send(&m)?;
+            report.measurements += 1;
+            trajectory.push(TrajectoryPoint {
+                step,
+                agent,
+                position: x,
+            });
+        }
+        if step + 1 == config.steps {
+            break;
+        }
+        let mut chosen: Vec<Option<usize>> = vec![None; agents];
+        while chosen.iter().any(Option::is_none) {
+            let mv = moves.recv(&node, ctx.wait, ctx.timeout)?;
+            let a = mv.agent as usize;
+            let valid = mv.step == step as u64
+                && a < agents
+                && (mv.index as usize) < fimrh_core::plan::N_MOVES;
+            if !valid || chosen[a].is_some() {
+                report.rejected_moves += 1;
+                tracing::warn!(
+                    step,
+                    agent = mv.agent,
+                    index = mv.index,
+                    got_step = mv.step,
+                    "rejected a move"
+                );
+                continue;
+            }
+            chosen[a] = Some(mv.index as usize);
+        }
+        for (agent, m) in chosen.into_iter().enumerate() {
+            if let Some(m) = m {
+                world.apply(agent, m);
+            }
+        }
+    }
+    write_out(
+        &ctx.out,
+        "trajectory.csv",
+        &sim::trajectory_csv(&trajectory),
+    )?;
+    write_out(&ctx.out, "truth.csv", &sim::truth_csv(world.sensors()))?;
+    // Stay until the run is over, so that the last measurement outlives its publisher.
+    control.wait_shutdown(&node, ctx.timeout.max(Duration::from_secs(1)))?;
+    Ok(report)
+}

@@ -1,0 +1,444 @@
+//! Pub-sub services paired with event services, opened with the QoS the runtime needs.
+
+use iceoryx2::node::NodeWaitFailure;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
+use iceoryx2::prelude::*;
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+
+/// How a receiver waits for its next message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitMode {
+    /// Poll the subscriber (lowest latency); after [`SPIN_BUDGET`] of silence, yield the CPU
+    /// between polls, and after [`YIELD_BUDGET`] block on the event like [`WaitMode::Event`], so
+    /// that spinning processes never starve the ones that compute.
+    Spin,
+    /// Block on the paired event service: no CPU while idle.
+    Event,
+}
+
+impl std::str::FromStr for WaitMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "spin" => Ok(WaitMode::Spin),
+            "event" => Ok(WaitMode::Event),
+            _ => Err(format!(
+                "unknown wait mode `{s}`, expected `spin` or `event`"
+            )),
+        }
+    }
+}
+
+/// Busy polling before a spinning receiver starts to yield.
+pub const SPIN_BUDGET: Duration = Duration::from_micros(50);
+/// Polling with `yield_now` before a spinning receiver blocks.
+pub const YIELD_BUDGET: Duration = Duration::from_millis(2);
+/// Longest a blocked receiver sleeps before it checks for a termination signal.
+const SIGNAL_CHECK: Duration = Duration::from_millis(50);
+/// Longest a send waits for a full receiver before it gives up on that receiver.
+const SEND_PATIENCE: Duration = Duration::from_secs(10);
+/// Samples a subscriber buffers.
+const BUFFER: usize = 1024;
+/// Most publishers (and notifiers) per service.
+const MAX_PUBLISHERS: usize = 80;
+/// Most subscribers (and listeners) per service.
+const MAX_SUBSCRIBERS: usize = 80;
+
+/// Failures of the IPC layer; each names the service or node.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum IpcError {
+    /// The node could not be created.
+    #[error("cannot create node `{name}`: {reason}")]
+    Node {
+        /// Node name.
+        name: String,
+        /// Why.
+        reason: String,
+    },
+    /// A service or port could not be opened.
+    #[error("cannot open service `{service}`: {reason}")]
+    Open {
+        /// Service name.
+        service: String,
+        /// Why.
+        reason: String,
+    },
+    /// Sending failed.
+    #[error("cannot send on `{service}`: {reason}")]
+    Send {
+        /// Service name.
+        service: String,
+        /// Why.
+        reason: String,
+    },
+    /// Receiving failed.
+    #[error("cannot receive on `{service}`: {reason}")]
+    Receive {
+        /// Service name.
+        service: String,
+        /// Why.
+        reason: String,
+    },
+    /// Nothing arrived in time.
+    #[error("nothing arrived on `{service}` within {timeout:?}")]
+    Timeout {
+        /// Service name.
+        service: String,
+        /// The deadline.
+        timeout: Duration,
+    },
+    /// SIGINT or SIGTERM.
+    #[error("stopped by a termination signal")]
+    Terminated,
+}
+
+fn open_err(service: &str, e: impl Debug) -> IpcError {
+    IpcError::Open {
+        service: service.to_string(),
+        reason: format!("{e:?}"),
+    }
+}
+
+fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(name).map_err(|e| open_err(name, e))
+}
+
+/// Create the node of a role (stale resources of dead nodes are removed by iceoryx2 on
+/// creation).
+pub fn open_node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    // iceoryx2 warns that it runs on its default config, which is intended here (its own
+    // tools see the runtime with the same defaults); keep its log to errors unless
+    // IOX2_LOG_LEVEL says otherwise.
+    set_log_level_from_env_or(LogLevel::Error);
+    let node_name = NodeName::new(name).map_err(|e| IpcError::Node {
+        name: name.to_string(),
+        reason: format!("{e:?}"),
+    })?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .create::<ipc::Service>()
+        .map_err(|e| IpcError::Node {
+            name: name.to_string(),
+            reason: format!("{e:?}"),
+        })
+}
+
+/// Err(Terminated) if a termination signal arrived.
+fn check_signal(node: &Node<ipc::Service>) -> Result<(), IpcError> {
+    match node.wait(Duration::ZERO) {
+        Ok(()) => Ok(()),
+        Err(NodeWaitFailure::Interrupt | NodeWaitFailure::TerminationRequest) => {
+            Err(IpcError::Terminated)
+        }
+    }
+}
+
+type PubSub<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type EventService = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+fn open_pair<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<(PubSub<T>, EventService), IpcError> {
+    let sn = service_name(name)?;
+    let pubsub = node
+        .service_builder(&sn)
+        .publish_subscribe::<T>()
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .subscriber_max_buffer_size(BUFFER)
+        .history_size(0)
+        .enable_safe_overflow(false)
+        .open_or_create()
+        .map_err(|e| open_err(name, e))?;
+    let event = node
+        .service_builder(&sn)
+        .event()
+        .max_notifiers(MAX_PUBLISHERS)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .open_or_create()
+        .map_err(|e| open_err(name, e))?;
+    Ok((pubsub, event))
+}
+
+/// The sending side of a channel: a publisher and the notifier of the paired event.
+pub struct Sender<T: Debug + ZeroCopySend + 'static> {
+    name: String,
+    service: PubSub<T>,
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+}
+
+impl<T: Debug + ZeroCopySend + 'static> Debug for Sender<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Sender").field("name", &self.name).finish()
+    }
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
+    /// Open (or create) service `name` and a publisher on it. A send to a full receiver retries
+    /// for at most `SEND_PATIENCE` and then gives up on that receiver, so a dead subscriber
+    /// cannot hang the sender.
+    pub fn open(node: &Node<ipc::Service>, name: &str) -> Result<Self, IpcError> {
+        let (service, event) = open_pair::<T>(node, name)?;
+        let publisher = service
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(|info: &BackpressureInfo| {
+                if info.elapsed_time < SEND_PATIENCE {
+                    std::thread::yield_now();
+                    BackpressureAction::Retry
+                } else {
+                    BackpressureAction::DiscardDataAndFail
+                }
+            })
+            .create()
+            .map_err(|e| open_err(name, e))?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(|e| open_err(name, e))?;
+        Ok(Self {
+            name: name.to_string(),
+            service,
+            publisher,
+            notifier,
+        })
+    }
+
+    /// Send a copy of `value` and notify the receivers.
+    pub fn send(&self, value: &T) -> Result<(), IpcError> {
+        let err = |e: &dyn Debug| IpcError::Send {
+            service: self.name.clone(),
+            reason: format!("{e:?}"),
+        };
+        let sample = self.publisher.loan_uninit().map_err(|e| err(&e))?;
+        let sample = sample.write_payload(*value);
+        sample.send().map_err(|e| err(&e))?;
+        self.notifier.notify().map_err(|e| err(&e))?;
+        Ok(())
+    }
+
+    /// Subscribers currently connected.
+    pub fn subscribers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// The service name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// The receiving side of a channel: a subscriber and the listener of the paired event.
+pub struct Receiver<T: Debug + ZeroCopySend + 'static> {
+    name: String,
+    service: PubSub<T>,
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    listener: Listener<ipc::Service>,
+}
+
+impl<T: Debug + ZeroCopySend + 'static> Debug for Receiver<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Receiver")
+            .field("name", &self.name)
+            .finish()
+    }
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
+    /// Open (or create) service `name` and a subscriber on it.
+    pub fn open(node: &Node<ipc::Service>, name: &str) -> Result<Self, IpcError> {
+        let (service, event) = open_pair::<T>(node, name)?;
+        let subscriber = service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| open_err(name, e))?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(|e| open_err(name, e))?;
+        Ok(Self {
+            name: name.to_string(),
+            service,
+            subscriber,
+            listener,
+        })
+    }
+
+    /// The next message if one is there.
+    pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
+        self.subscriber
+            .receive()
+            .map(|s| s.map(|s| *s))
+            .map_err(|e| IpcError::Receive {
+                service: self.name.clone(),
+                reason: format!("{e:?}"),
+            })
+    }
+
+    /// Wait for the next message for at most `timeout`.
+    pub fn recv(
+        &self,
+        node: &Node<ipc::Service>,
+        mode: WaitMode,
+        timeout: Duration,
+    ) -> Result<T, IpcError> {
+        let start = Instant::now();
+        loop {
+            if let Some(v) = self.try_recv()? {
+                return Ok(v);
+            }
+            let waited = start.elapsed();
+            if waited >= timeout {
+                return Err(IpcError::Timeout {
+                    service: self.name.clone(),
+                    timeout,
+                });
+            }
+            match mode {
+                WaitMode::Spin if waited < SPIN_BUDGET => std::hint::spin_loop(),
+                WaitMode::Spin if waited < YIELD_BUDGET => std::thread::yield_now(),
+                _ => {
+                    check_signal(node)?;
+                    let slice = (timeout - waited).min(SIGNAL_CHECK);
+                    self.listener
+                        .timed_wait(|_| {}, slice)
+                        .map_err(|e| IpcError::Receive {
+                            service: self.name.clone(),
+                            reason: format!("{e:?}"),
+                        })?;
+                }
+            }
+        }
+    }
+
+    /// Drain pending event notifications (after a burst of `try_recv`).
+    pub fn drain_events(&self) {
+        let _ = self.listener.try_wait(|_| {});
+    }
+
+    /// Publishers currently connected.
+    pub fn publishers(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
+    }
+
+    /// The service name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// The run's control event (shutdown).
+pub struct Control {
+    name: String,
+    notifier: Notifier<ipc::Service>,
+    listener: Listener<ipc::Service>,
+}
+
+impl Debug for Control {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Control").field("name", &self.name).finish()
+    }
+}
+
+impl Control {
+    /// Open the control event service.
+    pub fn open(node: &Node<ipc::Service>, name: &str) -> Result<Self, IpcError> {
+        let sn = service_name(name)?;
+        let event = node
+            .service_builder(&sn)
+            .event()
+            .max_notifiers(MAX_PUBLISHERS)
+            .max_listeners(MAX_SUBSCRIBERS)
+            .open_or_create()
+            .map_err(|e| open_err(name, e))?;
+        Ok(Self {
+            name: name.to_string(),
+            notifier: event
+                .notifier_builder()
+                .create()
+                .map_err(|e| open_err(name, e))?,
+            listener: event
+                .listener_builder()
+                .create()
+                .map_err(|e| open_err(name, e))?,
+        })
+    }
+
+    /// Tell everyone to shut down.
+    pub fn shutdown(&self) -> Result<(), IpcError> {
+        self.notifier
+            .notify_with_custom_event_id(crate::SHUTDOWN_EVENT)
+            .map(|_| ())
+            .map_err(|e| IpcError::Send {
+                service: self.name.clone(),
+                reason: format!("{e:?}"),
+            })
+    }
+
+    /// Block until a shutdown is announced (Err(Timeout) after `timeout`).
+    pub fn wait_shutdown(
+        &self,
+        node: &Node<ipc::Service>,
+        timeout: Duration,
+    ) -> Result<(), IpcError> {
+        let start = Instant::now();
+        loop {
+            let mut seen = false;
+            self.listener
+                .timed_wait(|a| seen |= a.id == crate::SHUTDOWN_EVENT, SIGNAL_CHECK)
+                .map_err(|e| IpcError::Receive {
+                    service: self.name.clone(),
+                    reason: format!("{e:?}"),
+                })?;
+            if seen {
+                return Ok(());
+            }
+            check_signal(node)?;
+            if start.elapsed() > timeout {
+                return Err(IpcError::Timeout {
+                    service: self.name.clone(),
+                    timeout,
+                });
+            }
+        }
+    }
+
+    /// True if a shutdown was announced since the last call.
+    pub fn shutdown_requested(&self) -> bool {
+        let mut seen = false;
+        let _ = self
+            .listener
+            .try_wait(|a| seen |= a.id == crate::SHUTDOWN_EVENT);
+        seen
+    }
+}
+
+/// Wait until `ready()` holds, checking every millisecond, for at most `timeout`.
+pub fn wait_until(
+    node: &Node<ipc::Service>,
+    what: &str,
+    timeout: Duration,
+    mut ready: impl FnMut() -> bool,
+) -> Result<(), IpcError> {
+    let start = Instant::now();
+    while !ready() {
+        if start.elapsed() > timeout {
+            return Err(IpcError::Timeout {
+                service: what.to_string(),
+                timeout,
+            });
+        }
+        check_signal(node)?;
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    Ok(())
+}

@@ -1,0 +1,61 @@
+//! What every service of a run shares: the run's identity, config and waiting policy.
+
+use crate::{IpcError, ServiceNames, WaitMode};
+use fimrh_core::config::Config;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// The context a service runs in.
+#[derive(Debug, Clone)]
+pub struct RunContext {
+    /// The run id (service names start with `fimrh/<run id>/`).
+    pub run_id: String,
+    /// The validated run configuration (overrides applied).
+    pub config: Config,
+    /// Which realization of the seed.
+    pub realization: usize,
+    /// The run directory.
+    pub out: PathBuf,
+    /// How receivers wait.
+    pub wait: WaitMode,
+    /// Longest silence from a peer before a service gives up.
+    pub timeout: Duration,
+}
+
+impl RunContext {
+    /// The run's service names.
+    pub fn names(&self) -> ServiceNames {
+        ServiceNames::new(&self.run_id)
+    }
+}
+
+/// Failures of a service.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ServiceError {
+    /// IPC failed (including a termination signal).
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// Writing an output file failed.
+    #[error("cannot write {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A peer broke the protocol.
+    #[error("{0}")]
+    Protocol(String),
+    /// The planner rejected its problem.
+    #[error(transparent)]
+    Plan(#[from] fimrh_core::plan::PlanError),
+}
+
+/// Write `contents` to `dir/name`, creating `dir`.
+pub fn write_out(dir: &Path, name: &str, contents: &str) -> Result<(), ServiceError> {
+    let path = dir.join(name);
+    std::fs::create_dir_all(dir)
+        .and_then(|_| std::fs::write(&path, contents))
+        .map_err(|source| ServiceError::Io { path, source })
+}

@@ -1,0 +1,24 @@
+//! fimrh-ipc: every message the fimrh processes exchange, the names of their services, and
+//! the iceoryx2 plumbing that opens them.
+//!
+//! Payloads are `#[repr(C)]`, heap-free and `ZeroCopySend`, with a `#[type_name]` so that every
+//! process agrees on the type whatever it was compiled as. Arrays are sized for the largest run a
+//! config may describe ([`MAX_SENSORS`], [`MAX_AGENTS`], [`MAX_HORIZON`]); the `sensors` and
+//! `agents` fields say how much of them is used.
+//!
+//! Every pub-sub service has an event service of the same name beside it: the sender notifies
+//! after each send, so a receiver can block on the event (no CPU while idle) or poll the
+//! subscriber (lowest latency), see [`WaitMode`].
+
+mod channel;
+mod context;
+mod messages;
+mod names;
+
+pub use channel::{open_node, wait_until, Control, IpcError, Receiver, Sender, WaitMode};
+pub use context::{write_out, RunContext, ServiceError};
+pub use messages::*;
+pub use names::{node, ServiceNames, SHUTDOWN_EVENT};
+
+/// The iceoryx2 node type every fimrh process uses.
+pub type Node = iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>;

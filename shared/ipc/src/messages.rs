@@ -1,0 +1,201 @@
+//! The wire types.
+
+use fimrh_core::model::NodeParams;
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Most sensors a message can carry (= `fimrh_core::config::MAX_SENSORS`).
+pub const MAX_SENSORS: usize = fimrh_core::config::MAX_SENSORS;
+/// Most agents a message can carry (= `fimrh_core::config::MAX_AGENTS`).
+pub const MAX_AGENTS: usize = fimrh_core::config::MAX_AGENTS;
+/// Longest plan a message can carry (= `fimrh_core::plan::MAX_HORIZON`).
+pub const MAX_HORIZON: usize = fimrh_core::plan::MAX_HORIZON;
+
+/// One agent's measurement of every sensor at one step (world → estimator).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("fimrh::Measurement")]
+pub struct Measurement {
+    /// Step (0-based).
+    pub step: u64,
+    /// Agent index.
+    pub agent: u32,
+    /// Sensors used in `rss` and `noise_var`.
+    pub sensors: u32,
+    /// Where the measurement was taken.
+    pub position: [f64; 3],
+    /// Received signal strength of each sensor (dB).
+    pub rss: [f64; MAX_SENSORS],
+    /// Each sensor's (known) noise variance.
+    pub noise_var: [f64; MAX_SENSORS],
+}
+
+impl Measurement {
+    /// True if every used value is finite (and variances positive).
+    pub fn is_valid(&self) -> bool {
+        let m = self.sensors as usize;
+        (1..=MAX_SENSORS).contains(&m)
+            && self.position.iter().all(|v| v.is_finite())
+            && self.rss[..m].iter().all(|v| v.is_finite())
+            && self.noise_var[..m]
+                .iter()
+                .all(|v| v.is_finite() && *v > 0.0)
+    }
+}
+
+/// The estimate after one step and the information accumulated at it (estimator → planner).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("fimrh::Estimate")]
+pub struct Estimate {
+    /// Step (0-based) whose measurements are included.
+    pub step: u64,
+    /// Sensors used.
+    pub sensors: u32,
+    /// Agents used.
+    pub agents: u32,
+    /// Where each agent measured at this step.
+    pub positions: [[f64; 3]; MAX_AGENTS],
+    /// θ̂ per sensor: [γ, K, s_x, s_y, s_z].
+    pub params: [[f64; 5]; MAX_SENSORS],
+    /// Known noise variance per sensor.
+    pub noise_var: [f64; MAX_SENSORS],
+    /// Accumulated information per sensor (row-major 5×5, prior included) at θ̂.
+    pub information: [[f64; 25]; MAX_SENSORS],
+    /// tr(F⁻¹) at θ̂.
+    pub trace: f64,
+    /// Seconds the estimator spent on this step.
+    pub seconds: f64,
+}
+
+impl Estimate {
+    /// θ̂ of sensor `j`.
+    pub fn node(&self, j: usize) -> NodeParams {
+        let p = &self.params[j];
+        NodeParams::from_vector(&nalgebra_vector(p))
+    }
+}
+
+fn nalgebra_vector(p: &[f64; 5]) -> fimrh_core::nalgebra::Vector5<f64> {
+    fimrh_core::nalgebra::Vector5::from_column_slice(p)
+}
+
+/// One agent's next move (planner → world).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("fimrh::Move")]
+pub struct Move {
+    /// Step after which the move is applied.
+    pub step: u64,
+    /// Agent index.
+    pub agent: u32,
+    /// Move index 0..24 (3a + v).
+    pub index: u32,
+    /// Displacement (m).
+    pub u: [f64; 3],
+    /// J of the chosen plan.
+    pub cost: f64,
+}
+
+/// The state every worker needs to search one planning problem (coordinator → workers).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("fimrh::Problem")]
+pub struct Problem {
+    /// Sequence number, unique within a run; jobs refer to it.
+    pub seq: u64,
+    /// k: steps taken so far.
+    pub step: u64,
+    /// Agent being planned for.
+    pub agent: u32,
+    /// Sensors used.
+    pub sensors: u32,
+    /// Current position of the agent.
+    pub position: [f64; 3],
+    /// θ̂ per sensor.
+    pub params: [[f64; 5]; MAX_SENSORS],
+    /// Known noise variance per sensor.
+    pub noise_var: [f64; MAX_SENSORS],
+    /// Information per sensor the plan starts from (row-major 5×5).
+    pub information: [[f64; 25]; MAX_SENSORS],
+}
+
+/// A plan: up to [`MAX_HORIZON`] move indices and a cost.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("fimrh::WirePlan")]
+pub struct WirePlan {
+    /// Cost.
+    pub cost: f64,
+    /// Move indices; the first `len` are used.
+    pub moves: [u8; MAX_HORIZON],
+    /// Number of moves; 0 for "none".
+    pub len: u32,
+}
+
+impl WirePlan {
+    /// "No plan".
+    pub const NONE: WirePlan = WirePlan {
+        cost: f64::INFINITY,
+        moves: [0; MAX_HORIZON],
+        len: 0,
+    };
+
+    /// From the planner's type.
+    pub fn from_best(b: Option<fimrh_core::plan::Best>) -> Self {
+        match b {
+            Some(b) => WirePlan {
+                cost: b.cost,
+                moves: b.moves,
+                len: b.len as u32,
+            },
+            None => WirePlan::NONE,
+        }
+    }
+
+    /// To the planner's type.
+    pub fn to_best(&self) -> Option<fimrh_core::plan::Best> {
+        (self.len > 0 && self.len as usize <= MAX_HORIZON).then_some(fimrh_core::plan::Best {
+            cost: self.cost,
+            moves: self.moves,
+            len: self.len as usize,
+        })
+    }
+}
+
+/// One subtree to search: the best leaf under `prefix` (coordinator → one worker).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("fimrh::Job")]
+pub struct Job {
+    /// The problem this job belongs to.
+    pub seq: u64,
+    /// Job index within the problem.
+    pub id: u32,
+    /// Prefix length.
+    pub prefix_len: u32,
+    /// The move prefix.
+    pub prefix: [u8; MAX_HORIZON],
+    /// Best plan known so far (sharpens branch and bound; `len` 0 if none).
+    pub incumbent: WirePlan,
+}
+
+/// A worker's answer to a [`Job`] (worker → coordinator).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("fimrh::JobResult")]
+pub struct JobResult {
+    /// The problem.
+    pub seq: u64,
+    /// The job.
+    pub id: u32,
+    /// Which worker.
+    pub worker: u32,
+    /// Best leaf of the subtree that beats the job's incumbent (`len` 0 if none).
+    pub best: WirePlan,
+    /// Leaves evaluated.
+    pub leaves: u64,
+    /// Leaves skipped by branch and bound.
+    pub leaves_skipped: u64,
+    /// Subtrees pruned.
+    pub subtrees_pruned: u64,
+}
