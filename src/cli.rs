@@ -33,6 +33,11 @@ enum Command {
         #[command(subcommand)]
         role: crate::runtime::Role,
     },
+    /// Measure the runtime: `ipc` latency, `runtime` step overhead and pool speedup.
+    Bench {
+        #[command(subcommand)]
+        bench: crate::bench::Bench,
+    },
     /// Print the embedded default configuration (config/paper.toml).
     Config,
 }
@@ -169,6 +174,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         }
         Command::Run(a) => crate::runtime::run(a),
         Command::Service { role } => crate::runtime::service(role),
+        Command::Bench { bench } => crate::bench::run(bench),
         Command::Config => {
             print!("{PAPER_TOML}");
             Ok(())

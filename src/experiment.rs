@@ -309,11 +309,22 @@ fn report(config: &Config, methods: &[Method], runs: &[Run], wall: f64, threads:
     } else {
         let dp_mean = mean(&dp_means);
         let _ = writeln!(s, "Ratio of mean one-step planning time to `dp`'s (± std over realizations of the per-realization ratio), beside the paper's Table I. `dp` here takes {:.3} ms per step on average.\n", dp_mean * 1e3);
-        let _ = writeln!(
-            s,
-            "| method | mean step (ms) | median step (ms) | relative to dp | paper's Table I |"
-        );
-        let _ = writeln!(s, "|---|---|---|---|---|");
+        let _ = writeln!(s, "The last column adds each step's estimation to its planning (the paper does not say which it timed).\n");
+        let _ = writeln!(s, "| method | mean planning step (ms) | median (ms) | planning relative to dp | paper's Table I | planning + estimation relative to dp |");
+        let _ = writeln!(s, "|---|---|---|---|---|---|");
+        let with_estimation = |m: Method| -> f64 {
+            let v: Vec<f64> = of_method(runs, m)
+                .flat_map(|r| {
+                    r.result
+                        .plan_seconds
+                        .iter()
+                        .zip(&r.result.estimate_seconds)
+                        .map(|(p, e)| p + e)
+                })
+                .collect();
+            mean(&v)
+        };
+        let dp_total = with_estimation(Method::Dp);
         for &m in methods {
             let per_real = step_times(m);
             let all: Vec<f64> = per_real.iter().flatten().copied().collect();
@@ -328,11 +339,12 @@ fn report(config: &Config, methods: &[Method], runs: &[Run], wall: f64, threads:
                 .map_or("–".to_string(), |(_, a, b)| format!("{a:.3} ± {b:.3}"));
             let _ = writeln!(
                 s,
-                "| {m} | {:.3} | {:.3} | {:.3} ± {:.3} | {paper} |",
+                "| {m} | {:.3} | {:.3} | {:.3} ± {:.3} | {paper} | {:.3} |",
                 mean(&all) * 1e3,
                 median(all.clone()) * 1e3,
                 mean(&all) / dp_mean,
-                std_dev(&ratios)
+                std_dev(&ratios),
+                with_estimation(m) / dp_total
             );
         }
     }

@@ -1,6 +1,7 @@
 //! `fimrh`: the one command-line binary. `main` only parses arguments and maps errors to exit
 //! codes; the work lives in the modules.
 
+mod bench;
 mod cli;
 mod experiment;
 mod figures;

@@ -60,6 +60,9 @@ pub struct PlannerEntry {
     /// Seed of the `random` method.
     #[serde(default)]
     seed: u64,
+    /// Anytime mode of `dp`/`dp_s` (milliseconds).
+    #[serde(default)]
+    deadline_ms: Option<u64>,
 }
 
 fn one() -> f64 {
@@ -79,6 +82,9 @@ fn yes() -> bool {
 struct Answer {
     cost: f64,
     moves: Vec<[f64; 3]>,
+    /// Only when a deadline stopped the search: the certified gap.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    gap: Option<f64>,
 }
 
 fn finite3(v: &[f64; 3], what: &str) -> anyhow::Result<Vector3<f64>> {
@@ -151,6 +157,11 @@ pub fn to_problem(f: ProblemFile) -> anyhow::Result<(PlanProblem, u64)> {
     if p.beam == 0 {
         return Err(anyhow!("planner.beam must be at least 1, got 0"));
     }
+    if p.deadline_ms == Some(0) {
+        return Err(anyhow!(
+            "planner.deadline_ms must be at least 1 (or absent), got 0"
+        ));
+    }
     if p.method == Method::DpS && !(p.beta.is_finite() && p.beta > 1.0) {
         return Err(anyhow!(
             "planner.beta must be a finite number > 1 for dp_s, got {}",
@@ -173,6 +184,7 @@ pub fn to_problem(f: ProblemFile) -> anyhow::Result<(PlanProblem, u64)> {
             beta: p.beta,
             criterion: p.criterion,
             branch_and_bound: p.branch_and_bound,
+            deadline: p.deadline_ms.map(std::time::Duration::from_millis),
         },
     };
     Ok((problem, p.seed))
@@ -242,7 +254,11 @@ pub fn run(path: &Path, threads: Option<usize>, stats: bool) -> Result<(), CliEr
                 [d.x, d.y, d.z]
             })
             .collect(),
+        gap: plan.gap,
     };
+    if let Some(g) = plan.gap {
+        eprintln!("deadline reached: best plan so far, certified gap {g} (the optimum is at most this much lower)");
+    }
     println!(
         "{}",
         serde_json::to_string(&answer).context("cannot encode the answer")?

@@ -89,6 +89,9 @@ pub enum Role {
         #[arg(long, default_value_t = 1)]
         threads: usize,
     },
+    /// The echo peer of `fimrh bench ipc`.
+    #[command(hide = true)]
+    Echo(crate::bench::EchoArgs),
 }
 
 /// Options of one service process.
@@ -160,6 +163,7 @@ pub fn service(role: Role) -> Result<(), CliError> {
                 eprintln!("coordinator: rejected {} message(s)", r.rejected);
             }
         }
+        Role::Echo(a) => crate::bench::echo(a)?,
         Role::Worker {
             args,
             index,

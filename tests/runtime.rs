@@ -88,3 +88,130 @@ fn run_rejects_bad_options_with_code_2() {
         assert_eq!(r.status.code(), Some(2), "{args:?}: {}", stderr(&r));
     }
 }
+
+/// The estimator, started by hand, rejects a non-finite measurement, one from a step that is
+/// not the current one and a duplicate, counts them, and estimates from the rest.
+#[test]
+fn estimator_rejects_bad_measurements() {
+    use fimrh_ipc::{
+        open_node, Control, Estimate, Measurement, Receiver, Sender, ServiceNames, WaitMode,
+        MAX_SENSORS,
+    };
+    use std::time::Duration;
+    let dir = scratch("estimator-bad");
+    let cfg = quick_config(&dir, |t| t.replace("steps = 30", "steps = 2"));
+    let run_id = format!("test-bad-{}", std::process::id());
+    let names = ServiceNames::new(&run_id);
+    let node = open_node("fimrh-test-feeder").expect("node");
+    let tx = Sender::<Measurement>::open(&node, &names.measurements()).expect("measurements");
+    let rx = Receiver::<Estimate>::open(&node, &names.estimates()).expect("estimates");
+    let control = Control::open(&node, &names.control()).expect("control");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_fimrh"))
+        .args([
+            "service",
+            "estimator",
+            cfg.to_str().expect("utf-8"),
+            "--run-id",
+            &run_id,
+            "--out",
+        ])
+        .arg(&dir)
+        .args(["--wait", "event", "--timeout-s", "20"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("estimator starts");
+    fimrh_ipc::wait_until(&node, "estimator", Duration::from_secs(20), || {
+        tx.subscribers() >= 1
+    })
+    .expect("connects");
+    let good = |step: u64, x: f64| Measurement {
+        step,
+        agent: 0,
+        sensors: 5,
+        position: [x, -50.0, 40.0],
+        rss: [-45.0; MAX_SENSORS],
+        noise_var: [3.0; MAX_SENSORS],
+    };
+    let mut nan = good(0, 0.0);
+    nan.rss[2] = f64::NAN;
+    for m in [
+        nan,
+        good(5, 0.0),
+        good(0, 10.0),
+        good(0, 20.0),
+        good(1, 30.0),
+    ] {
+        tx.send(&m).expect("send");
+    }
+    let e0 = rx
+        .recv(&node, WaitMode::Event, Duration::from_secs(20))
+        .expect("estimate 0");
+    let e1 = rx
+        .recv(&node, WaitMode::Event, Duration::from_secs(20))
+        .expect("estimate 1");
+    assert_eq!((e0.step, e1.step), (0, 1));
+    assert_eq!(
+        e0.positions[0],
+        [10.0, -50.0, 40.0],
+        "the valid step-0 measurement was used"
+    );
+    assert!(e1.trace.is_finite() && e1.params[..5].iter().flatten().all(|v| v.is_finite()));
+    control.shutdown().expect("shutdown");
+    let out = child.wait_with_output().expect("estimator exits");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    // NaN, step 5 while at step 0, and the second step-0 measurement (arrives while at step 1).
+    assert!(err.contains("rejected 3 measurement(s)"), "{err}");
+}
+
+/// SIGINT to the launcher stops every process and leaves none of the run's iceoryx2 services
+/// behind.
+#[test]
+fn interrupt_stops_everything_and_cleans_up() {
+    let dir = scratch("interrupt");
+    let cfg = quick_config(&dir, |t| {
+        t.replace("steps = 30", "steps = 100000")
+            .replace("horizon = 3", "horizon = 4")
+    });
+    let run_id = format!("test-interrupt-{}", std::process::id());
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_fimrh"))
+        .args([
+            "run",
+            cfg.to_str().expect("utf-8"),
+            "--workers",
+            "2",
+            "--wait",
+            "event",
+            "--run-id",
+            &run_id,
+            "--out",
+        ])
+        .arg(dir.join("out"))
+        .spawn()
+        .expect("run starts");
+    let start = std::time::Instant::now();
+    while fimrh_ipc::services_of_run(&run_id).len() < 8
+        && start.elapsed() < std::time::Duration::from_secs(20)
+    {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let running = fimrh_ipc::services_of_run(&run_id);
+    assert!(
+        running.iter().any(|s| s.ends_with("/measurements")),
+        "services while running: {running:?}"
+    );
+    assert!(
+        running.iter().any(|s| s.ends_with("/planner/jobs/1")),
+        "services while running: {running:?}"
+    );
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let pid = nix::unistd::Pid::from_raw(i32::try_from(child.id()).expect("pid"));
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGINT).expect("signal");
+    let status = child.wait().expect("launcher exits");
+    assert!(!status.success(), "an interrupted run reports failure");
+    assert_eq!(
+        fimrh_ipc::services_of_run(&run_id),
+        Vec::<String>::new(),
+        "services left behind"
+    );
+}

@@ -202,5 +202,6 @@ fn distributed(
         moves: b.moves().iter().map(|&m| m as usize).collect(),
         cost: b.cost,
         stats,
+        gap: None,
     })
 }

@@ -8,6 +8,7 @@ use fimrh_ipc::{
     node, open_node, wait_until, write_out, Control, Measurement, Move, Receiver, RunContext,
     Sender, ServiceError, MAX_SENSORS,
 };
+use std::fmt::Write as _;
 use std::time::Duration;
 
 /// What the world did.
@@ -43,7 +44,11 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
     for (n, s) in noise_var.iter_mut().zip(world.sensors()) {
         *n = s.noise_var;
     }
+    // Per step: seconds from the first measurement sent to the last move received. Minus the
+    // estimator's and the planner's compute time, this is what running as processes costs.
+    let mut log = String::from("step,seconds\n");
     for step in 0..config.steps {
+        let t0 = std::time::Instant::now();
         for agent in 0..agents {
             world.measure_into(agent, &mut rss);
             let x = world.agents()[agent];
@@ -87,6 +92,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
             }
             chosen[a] = Some(mv.index as usize);
         }
+        let _ = writeln!(log, "{step},{}", t0.elapsed().as_secs_f64());
         for (agent, m) in chosen.into_iter().enumerate() {
             if let Some(m) = m {
                 world.apply(agent, m);
@@ -99,6 +105,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
         &sim::trajectory_csv(&trajectory),
     )?;
     write_out(&ctx.out, "truth.csv", &sim::truth_csv(world.sensors()))?;
+    write_out(&ctx.out, "world.csv", &log)?;
     // Stay until the run is over, so that the last measurement outlives its publisher.
     control.wait_shutdown(&node, ctx.timeout.max(Duration::from_secs(1)))?;
     Ok(report)

@@ -101,6 +101,10 @@ pub struct PlannerConfig {
     /// Exact branch and bound in dp and dp_s.
     #[serde(default = "yes")]
     pub branch_and_bound: bool,
+    /// Anytime mode: stop `dp`/`dp_s` after this many milliseconds per planning step and use
+    /// the best plan found (runs are then not reproducible).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deadline_ms: Option<u64>,
 }
 
 /// Estimator keys.
@@ -257,6 +261,12 @@ impl Config {
         }
         if p.beam == 0 {
             return Err(invalid("planner.beam", "must be at least 1, got 0"));
+        }
+        if p.deadline_ms == Some(0) {
+            return Err(invalid(
+                "planner.deadline_ms",
+                "must be at least 1 (or absent), got 0",
+            ));
         }
         if p.methods.is_empty() {
             return Err(invalid("planner.methods", "must list at least one method"));

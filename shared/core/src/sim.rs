@@ -127,6 +127,7 @@ pub fn planner_settings(config: &Config, method: Method) -> PlannerSettings {
         beta: p.beta,
         criterion: p.criterion,
         branch_and_bound: p.branch_and_bound,
+        deadline: p.deadline_ms.map(std::time::Duration::from_millis),
     }
 }
 

@@ -17,8 +17,9 @@ mod names;
 
 pub use channel::{open_node, wait_until, Control, IpcError, Receiver, Sender, WaitMode};
 pub use context::{write_out, RunContext, ServiceError};
+pub use iceoryx2::prelude::ZeroCopySend;
 pub use messages::*;
-pub use names::{node, ServiceNames, SHUTDOWN_EVENT};
+pub use names::{node, services_of_run, ServiceNames, SHUTDOWN_EVENT};
 
 /// The iceoryx2 node type every fimrh process uses.
 pub type Node = iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>;

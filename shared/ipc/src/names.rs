@@ -70,3 +70,21 @@ pub mod node {
         format!("fimrh-worker-{k}")
     }
 }
+
+/// The names of every iceoryx2 service of run `run_id` that exists on this host (what
+/// `iox2 service list` shows, filtered to the run).
+pub fn services_of_run(run_id: &str) -> Vec<String> {
+    use iceoryx2::prelude::*;
+    let prefix = format!("{}/", ServiceNames::new(run_id).root());
+    let mut found = Vec::new();
+    let _ = ipc::Service::list(Config::global_config(), |s| {
+        let name = s.static_details.name().to_string();
+        if name.starts_with(&prefix) {
+            found.push(name);
+        }
+        CallbackProgression::Continue
+    });
+    found.sort();
+    found.dedup();
+    found
+}

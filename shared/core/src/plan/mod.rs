@@ -139,6 +139,9 @@ pub struct PlannerSettings {
     pub criterion: Criterion,
     /// Skip subtrees whose lower bound is above the best leaf (exact).
     pub branch_and_bound: bool,
+    /// Anytime mode for `dp` and `dp_s`: stop the search after this long and return the best
+    /// plan found so far with its certified gap. Results then depend on timing.
+    pub deadline: Option<std::time::Duration>,
 }
 
 /// One node as the planner sees it: the current estimate and its accumulated information.
@@ -250,6 +253,10 @@ pub struct Plan {
     pub cost: f64,
     /// Search counts.
     pub stats: SearchStats,
+    /// For an exact search stopped by its deadline: cost of the plan minus the lowest lower
+    /// bound among the subtrees it did not finish (≥ 0; the optimum is at most this much
+    /// better). `None` when the search finished.
+    pub gap: Option<f64>,
 }
 
 /// Plan one step with the problem's method. `rng` is used by `random` only.
@@ -267,13 +274,24 @@ pub fn plan<R: Rng + ?Sized>(problem: &PlanProblem, rng: &mut R) -> Result<Plan,
                     leaves: 1,
                     ..Default::default()
                 },
+                gap: None,
             })
         }
         Method::Greedy => exhaustive(&SearchTree::new(problem, 1)?, None),
         Method::Dp | Method::DpS => {
             let tree = SearchTree::new(problem, s.horizon)?;
             let incumbent = exact_incumbent(&tree, s)?;
-            let mut plan = exhaustive(&tree, incumbent.map(|b| b.0))?;
+            let mut plan = match s.deadline {
+                None => exhaustive(&tree, incumbent.map(|b| b.0))?,
+                Some(d) => {
+                    // With a deadline there must be a plan even if the search barely starts.
+                    let start = match incumbent {
+                        Some(i) => Some(i.0),
+                        None => Some(tree.beam_search(N_MOVES)?.0),
+                    };
+                    exhaustive_until(&tree, start, std::time::Instant::now() + d)?
+                }
+            };
             if let Some((_, st)) = incumbent {
                 plan.stats.merge(&st);
             }
@@ -286,6 +304,7 @@ pub fn plan<R: Rng + ?Sized>(problem: &PlanProblem, rng: &mut R) -> Result<Plan,
                 moves: b.moves().iter().map(|&m| m as usize).collect(),
                 cost: b.cost,
                 stats,
+                gap: None,
             })
         }
     }
@@ -321,21 +340,46 @@ pub fn split_prefixes(horizon: usize) -> Vec<Vec<u8>> {
 /// Exhaustive search over the whole tree, split over the 24 first moves (in parallel on the
 /// current rayon pool); the result does not depend on the split.
 pub fn exhaustive(tree: &SearchTree, incumbent: Option<Best>) -> Result<Plan, PlanError> {
+    search_parts(tree, incumbent, None)
+}
+
+/// [`exhaustive`] stopped at `deadline`: the best plan found by then, and the certified gap to
+/// the lowest lower bound among the first-move subtrees left unfinished.
+pub fn exhaustive_until(
+    tree: &SearchTree,
+    incumbent: Option<Best>,
+    deadline: std::time::Instant,
+) -> Result<Plan, PlanError> {
+    search_parts(tree, incumbent, Some(deadline))
+}
+
+fn search_parts(
+    tree: &SearchTree,
+    incumbent: Option<Best>,
+    deadline: Option<std::time::Instant>,
+) -> Result<Plan, PlanError> {
     use rayon::prelude::*;
-    let parts: Vec<Result<(Option<Best>, SearchStats), PlanError>> = if tree.horizon() >= 3 {
-        (0..N_MOVES as u8)
-            .into_par_iter()
-            .map(|m| tree.best_in_subtree(&[m], incumbent))
-            .collect()
+    let prefixes: Vec<Vec<u8>> = if tree.horizon() >= 3 {
+        (0..N_MOVES as u8).map(|m| vec![m]).collect()
     } else {
-        vec![tree.best_in_subtree(&[], incumbent)]
+        vec![Vec::new()]
     };
+    let parts: Vec<Result<tree::Outcome, PlanError>> = prefixes
+        .par_iter()
+        .map(|p| tree.search_until(p, incumbent, deadline))
+        .collect();
     let mut best = incumbent;
     let mut stats = SearchStats::default();
-    for p in parts {
-        let (b, st) = p?;
-        best = better(best, b);
-        stats.merge(&st);
+    let mut lowest_open = f64::INFINITY;
+    let mut unfinished = false;
+    for (p, part) in prefixes.iter().zip(parts) {
+        let o = part?;
+        best = better(best, o.best);
+        stats.merge(&o.stats);
+        if !o.finished {
+            unfinished = true;
+            lowest_open = lowest_open.min(tree.lower_bound(p)?);
+        }
     }
     // With no incumbent the search always finds a leaf; with one, `best` is at least it.
     let b = best.ok_or(PlanError::NoNodes)?;
@@ -343,6 +387,7 @@ pub fn exhaustive(tree: &SearchTree, incumbent: Option<Best>) -> Result<Plan, Pl
         moves: b.moves().iter().map(|&m| m as usize).collect(),
         cost: b.cost,
         stats,
+        gap: unfinished.then(|| (b.cost - lowest_open).max(0.0)),
     })
 }
 

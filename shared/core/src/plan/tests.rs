@@ -16,6 +16,7 @@ fn settings(method: Method, horizon: usize, discount: f64) -> PlannerSettings {
         beta: 1.05,
         criterion: Criterion::AOptimal,
         branch_and_bound: true,
+        deadline: None,
     }
 }
 
@@ -363,4 +364,89 @@ fn subtree_results_combine_to_the_full_search() {
         }
     }
     assert_eq!(best, full);
+}
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, .. ProptestConfig::default() })]
+
+        /// Every optimisation (Sherman–Morrison fast path, vectorised leaves, branch and bound,
+        /// beam incumbent, parallel split) agrees with the brute force: same cost within 1e-9
+        /// relative, and the same moves unless two plans tie within that tolerance.
+        #[test]
+        fn exact_planners_agree_with_brute_force(
+            seed in 0u64..1_000_000,
+            nodes in 1usize..4,
+            measurements in 0usize..9,
+            prior in any::<bool>(),
+            discount in prop_oneof![Just(1.0), 0.5f64..1.0],
+            penalised in any::<bool>(),
+            horizon in 1usize..4,
+        ) {
+            let mut p = random_problem(seed, nodes, measurements, prior);
+            let method = if penalised { Method::DpS } else { Method::Dp };
+            p.settings = settings(method, horizon, discount);
+            let plan = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+            let (min, near) = brute_force(&p, horizon, penalised);
+            if min.is_finite() {
+                prop_assert!((plan.cost - min).abs() <= 1e-9 * min.abs(), "cost {} vs brute force {}", plan.cost, min);
+                prop_assert!(near.contains(&plan.moves), "moves {:?} not among {:?}", plan.moves, near);
+            } else {
+                // Every plan is singular: all tie at +∞ and the first sequence wins.
+                prop_assert_eq!(plan.cost, f64::INFINITY);
+                prop_assert_eq!(plan.moves, vec![0; horizon]);
+            }
+        }
+
+        /// The bound is never above the true minimum of its subtree.
+        #[test]
+        fn bound_is_below_the_subtree_minimum(
+            seed in 0u64..1_000_000,
+            nodes in 1usize..4,
+            measurements in 3usize..12,
+            discount in prop_oneof![Just(1.0), 0.5f64..1.0],
+            first in 0u8..24,
+            second in 0u8..24,
+        ) {
+            let mut p = random_problem(seed, nodes, measurements, true);
+            p.settings = settings(Method::Dp, 3, discount);
+            let tree = SearchTree::new(&p, 3).expect("tree").with_branch_and_bound(false);
+            for prefix in [vec![], vec![first], vec![first, second]] {
+                let lb = tree.lower_bound(&prefix).expect("bound");
+                let (b, _) = tree.best_in_subtree(&prefix, None).expect("search");
+                let min = b.expect("a leaf").cost;
+                prop_assert!(lb <= min * (1.0 + 1e-12), "prefix {:?}: bound {} > min {}", prefix, lb, min);
+            }
+        }
+    }
+}
+
+#[test]
+fn deadline_returns_a_plan_with_a_certified_gap() {
+    let mut p = random_problem(900, 5, 10, true);
+    p.settings = settings(Method::Dp, 5, 1.0);
+    p.settings.deadline = Some(std::time::Duration::from_millis(5));
+    let stopped = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+    assert_eq!(stopped.moves.len(), 5);
+    let gap = stopped.gap.expect("5 ms cannot cover 24^5 leaves");
+    p.settings.deadline = None;
+    let exact = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+    assert_eq!(exact.gap, None);
+    // The optimum lies within the certified gap below the anytime plan.
+    assert!(stopped.cost >= exact.cost);
+    assert!(
+        stopped.cost - exact.cost <= gap * (1.0 + 1e-12),
+        "gap {gap} does not cover {}",
+        stopped.cost - exact.cost
+    );
+    // A generous deadline finishes and agrees with the exact search.
+    p.settings.deadline = Some(std::time::Duration::from_secs(600));
+    let long = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+    assert_eq!(
+        (long.moves, long.cost, long.gap),
+        (exact.moves, exact.cost, None)
+    );
 }

@@ -22,6 +22,7 @@ use crate::fisher::Criterion;
 use crate::model::PARAMS;
 use crate::packed::{self, Packed, DIAG, UNPACK};
 use std::collections::HashMap;
+use std::time::Instant;
 
 /// Relative margin by which a lower bound must exceed the best cost before a subtree is skipped;
 /// it covers the rounding differences between the bound and the leaf arithmetic.
@@ -425,18 +426,31 @@ impl SearchTree {
             }
         }
         if let LeafCost::Penalised(coef) = self.leaf_cost {
-            let s = &sc.sums[base..base + nodes];
-            for c in 0..N_MOVES {
-                let diag = s.iter().enumerate().map(|(j, s)| {
-                    let mut dj = DIAG.map(|k| s[k]);
-                    dj[1] += w * self.inv_sd[j] * self.inv_sd[j];
-                    for (i, &a) in KID_PARAMS.iter().enumerate() {
-                        let h = kids[j][i][c];
-                        dj[a] += w * h * h;
+            // Var(diag) = E[d²] − E[d]² over the 5M diagonal entries d = S_aa + w h_a², summed
+            // for all 24 children at once.
+            let mut s1 = [0.0; N_MOVES];
+            let mut s2 = [0.0; N_MOVES];
+            for (j, s) in sc.sums[base..base + nodes].iter().enumerate() {
+                let dk = s[DIAG[1]] + w * self.inv_sd[j] * self.inv_sd[j];
+                for c in 0..N_MOVES {
+                    s1[c] += dk;
+                    s2[c] = dk.mul_add(dk, s2[c]);
+                }
+                for (i, &a) in KID_PARAMS.iter().enumerate() {
+                    let d0 = s[DIAG[a]];
+                    let h = &kids[j][i];
+                    for c in 0..N_MOVES {
+                        let d = (w * h[c]).mul_add(h[c], d0);
+                        s1[c] += d;
+                        s2[c] = d.mul_add(d, s2[c]);
                     }
-                    dj
-                });
-                costs[c] += coef * diag_variance(diag);
+                }
+            }
+            let n = (nodes * PARAMS) as f64;
+            for c in 0..N_MOVES {
+                let mean = s1[c] / n;
+                let var = (s2[c] / n - mean * mean).max(0.0);
+                costs[c] += coef * var;
             }
         }
         costs
@@ -522,21 +536,35 @@ impl SearchTree {
         self.bound_at(sc, d) > b.cost + PRUNE_MARGIN * b.cost.abs()
     }
 
-    fn visit(&self, sc: &mut Scratch, d: usize, best: &mut Option<Best>, stats: &mut SearchStats) {
+    /// Search below depth `d`; false if `deadline` passed first.
+    fn visit(
+        &self,
+        sc: &mut Scratch,
+        d: usize,
+        best: &mut Option<Best>,
+        stats: &mut SearchStats,
+        deadline: Option<Instant>,
+    ) -> bool {
         if d + 1 == self.horizon {
             self.leaves(sc, 0..N_MOVES, best);
             stats.leaves += N_MOVES as u64;
-            return;
+            return true;
         }
         for m in 0..N_MOVES as u8 {
+            if deadline.is_some_and(|t| Instant::now() >= t) {
+                return false;
+            }
             self.descend(sc, d, m);
             if self.prune_here(sc, d + 1, best) {
                 stats.subtrees_pruned += 1;
                 stats.leaves_skipped += self.leaves_under(d + 1);
                 continue;
             }
-            self.visit(sc, d + 1, best, stats);
+            if !self.visit(sc, d + 1, best, stats, deadline) {
+                return false;
+            }
         }
+        true
     }
 
     /// The best leaf of the subtree under `prefix`, or `None` if branch and bound showed that no
@@ -546,10 +574,22 @@ impl SearchTree {
         prefix: &[u8],
         incumbent: Option<Best>,
     ) -> Result<(Option<Best>, SearchStats), PlanError> {
+        let o = self.search_until(prefix, incumbent, None)?;
+        Ok((o.best, o.stats))
+    }
+
+    /// [`SearchTree::best_in_subtree`] that stops at `deadline` (if any).
+    pub fn search_until(
+        &self,
+        prefix: &[u8],
+        incumbent: Option<Best>,
+        deadline: Option<Instant>,
+    ) -> Result<Outcome, PlanError> {
         self.check_prefix(prefix)?;
         let mut sc = self.scratch();
         let mut stats = SearchStats::default();
         let mut best = incumbent;
+        let mut finished = true;
         let full = prefix.len() == self.horizon;
         let walk = if full { prefix.len() - 1 } else { prefix.len() };
         for (d, &m) in prefix[..walk].iter().enumerate() {
@@ -563,14 +603,18 @@ impl SearchTree {
             stats.subtrees_pruned += 1;
             stats.leaves_skipped += self.leaves_under(walk);
         } else {
-            self.visit(&mut sc, walk, &mut best, &mut stats);
+            finished = self.visit(&mut sc, walk, &mut best, &mut stats, deadline);
         }
         // Report only a leaf found here (one that beat the incumbent).
         let found = match (best, incumbent) {
             (Some(b), Some(i)) if b == i => None,
             (b, _) => b,
         };
-        Ok((found, stats))
+        Ok(Outcome {
+            best: found,
+            stats,
+            finished,
+        })
     }
 
     /// Lower bound on every leaf under `prefix` (the bound branch and bound uses; −∞ where the
@@ -652,6 +696,17 @@ impl SearchTree {
         // `kept` is never empty: the first stage has 24 candidates and beam ≥ 1.
         best.map(|b| (b, stats)).ok_or(PlanError::Beam(beam))
     }
+}
+
+/// What one subtree search produced.
+#[derive(Debug, Clone, Copy)]
+pub struct Outcome {
+    /// Best leaf found that beats the incumbent.
+    pub best: Option<Best>,
+    /// Search counts.
+    pub stats: SearchStats,
+    /// False if the deadline stopped the search before the subtree was covered.
+    pub finished: bool,
 }
 
 /// A partial plan kept by the beam search, with its state at its depth.
