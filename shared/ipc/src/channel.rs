@@ -1,7 +1,7 @@
 //! Pub-sub services paired with event services, opened with the QoS the runtime needs.
 
 use iceoryx2::node::NodeWaitFailure;
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -307,14 +307,19 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
                 WaitMode::Spin if waited < SPIN_BUDGET => std::hint::spin_loop(),
                 WaitMode::Spin if waited < YIELD_BUDGET => std::thread::yield_now(),
                 _ => {
-                    check_signal(node)?;
                     let slice = (timeout - waited).min(SIGNAL_CHECK);
-                    self.listener
-                        .timed_wait(|_| {}, slice)
-                        .map_err(|e| IpcError::Receive {
+                    let woken = self.listener.timed_wait(|_| {}, slice).map_err(|e| match e {
+                        ListenerWaitError::InterruptSignal => IpcError::Terminated,
+                        e => IpcError::Receive {
                             service: self.name.clone(),
                             reason: format!("{e:?}"),
-                        })?;
+                        },
+                    })?;
+                    // A signal that lands outside the wait is seen here, once per silent slice
+                    // (not before every wait: `Node::wait` sleeps, which costs a wake-up).
+                    if woken == 0 {
+                        check_signal(node)?;
+                    }
                 }
             }
         }
