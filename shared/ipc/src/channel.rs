@@ -308,13 +308,16 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
                 WaitMode::Spin if waited < YIELD_BUDGET => std::thread::yield_now(),
                 _ => {
                     let slice = (timeout - waited).min(SIGNAL_CHECK);
-                    let woken = self.listener.timed_wait(|_| {}, slice).map_err(|e| match e {
-                        ListenerWaitError::InterruptSignal => IpcError::Terminated,
-                        e => IpcError::Receive {
-                            service: self.name.clone(),
-                            reason: format!("{e:?}"),
-                        },
-                    })?;
+                    let woken = self
+                        .listener
+                        .timed_wait(|_| {}, slice)
+                        .map_err(|e| match e {
+                            ListenerWaitError::InterruptSignal => IpcError::Terminated,
+                            e => IpcError::Receive {
+                                service: self.name.clone(),
+                                reason: format!("{e:?}"),
+                            },
+                        })?;
                     // A signal that lands outside the wait is seen here, once per silent slice
                     // (not before every wait: `Node::wait` sleeps, which costs a wake-up).
                     if woken == 0 {
