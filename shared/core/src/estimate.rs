@@ -59,6 +59,9 @@ pub enum Solver {
     /// Box-constrained Levenberg–Marquardt with the analytic Jacobian.
     #[default]
     Lm,
+    /// Nonlinear conjugate gradients (Polak–Ribière, Moré–Thuente line search; the `argmin`
+    /// crate), the paper's method, on the box-transformed parameters.
+    Cg,
 }
 
 /// Estimator settings.
@@ -177,6 +180,114 @@ fn levenberg_marquardt(
     (theta, obj, evaluations)
 }
 
+/// The objective in unconstrained variables φ for the conjugate-gradient solver: θ = lo + (hi −
+/// lo)(1 + sin φ)/2 maps every φ into the box (the bounded-variable transform of MINUIT).
+struct Transformed<'a> {
+    positions: &'a [Vector3<f64>],
+    rss: &'a [f64],
+    noise_var: f64,
+    bounds: &'a Bounds,
+}
+
+impl Transformed<'_> {
+    fn theta(&self, phi: &[f64]) -> Vector5<f64> {
+        let b = self.bounds;
+        Vector5::from_fn(|i, _| b.lo[i] + (b.hi[i] - b.lo[i]) * 0.5 * (1.0 + phi[i].sin()))
+    }
+
+    fn phi(&self, theta: &Vector5<f64>) -> Vec<f64> {
+        let b = self.bounds;
+        (0..PARAMS)
+            .map(|i| {
+                let span = b.hi[i] - b.lo[i];
+                if span <= 0.0 {
+                    return 0.0;
+                }
+                // Off the bounds, where the transform's derivative vanishes.
+                let u = ((theta[i] - b.lo[i]) / span).clamp(1e-6, 1.0 - 1e-6);
+                (2.0 * u - 1.0).asin()
+            })
+            .collect()
+    }
+}
+
+impl argmin::core::CostFunction for Transformed<'_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, phi: &Vec<f64>) -> Result<f64, argmin::core::Error> {
+        Ok(objective(
+            self.positions,
+            self.rss,
+            self.noise_var,
+            &NodeParams::from_vector(&self.theta(phi)),
+        ))
+    }
+}
+
+impl argmin::core::Gradient for Transformed<'_> {
+    type Param = Vec<f64>;
+    type Gradient = Vec<f64>;
+    fn gradient(&self, phi: &Vec<f64>) -> Result<Vec<f64>, argmin::core::Error> {
+        let (_, g, _) = linearise(self.positions, self.rss, self.noise_var, &self.theta(phi));
+        let b = self.bounds;
+        Ok((0..PARAMS)
+            .map(|i| g[i] * 0.5 * (b.hi[i] - b.lo[i]) * phi[i].cos())
+            .collect())
+    }
+}
+
+/// Nonlinear conjugate gradients from `theta0`; returns (θ̂, objective, cost evaluations).
+fn conjugate_gradients(
+    positions: &[Vector3<f64>],
+    rss: &[f64],
+    noise_var: f64,
+    bounds: &Bounds,
+    theta0: &Vector5<f64>,
+) -> (Vector5<f64>, f64, usize) {
+    use argmin::core::{Executor, State};
+    use argmin::solver::conjugategradient::{beta::PolakRibiere, NonlinearConjugateGradient};
+    use argmin::solver::linesearch::MoreThuenteLineSearch;
+    let problem = Transformed {
+        positions,
+        rss,
+        noise_var,
+        bounds,
+    };
+    let start = problem.phi(&bounds.clamp(theta0));
+    let at = |phi: &[f64]| {
+        let t = Transformed {
+            positions,
+            rss,
+            noise_var,
+            bounds,
+        }
+        .theta(phi);
+        (
+            t,
+            objective(positions, rss, noise_var, &NodeParams::from_vector(&t)),
+        )
+    };
+    let solver = NonlinearConjugateGradient::new(MoreThuenteLineSearch::new(), PolakRibiere::new())
+        .restart_iters(PARAMS as u64)
+        .restart_orthogonality(0.1);
+    let result = Executor::new(problem, solver)
+        .configure(|s| s.param(start.clone()).max_iters(MAX_ITERATIONS as u64))
+        .run();
+    match result {
+        Ok(r) => {
+            let st = r.state();
+            let evals = st.get_func_counts().values().sum::<u64>() as usize;
+            let (t, obj) = at(st.get_best_param().unwrap_or(&start));
+            (t, obj, evals)
+        }
+        // A line search that cannot make progress ends the fit where it started.
+        Err(_) => {
+            let (t, obj) = at(&start);
+            (t, obj, 1)
+        }
+    }
+}
+
 /// The fixed, spread-out starts after the warm start: a Kronecker (golden-ratio) sequence over
 /// the horizontal box, the centre of the other ranges.
 fn start_point(bounds: &Bounds, warm: &Vector5<f64>, index: usize) -> Vector5<f64> {
@@ -225,6 +336,7 @@ pub fn fit_node(
         let theta0 = start_point(b, &warm_v, s);
         let (theta, obj, evals) = match settings.solver {
             Solver::Lm => levenberg_marquardt(positions, rss, noise_var, b, &theta0),
+            Solver::Cg => conjugate_gradients(positions, rss, noise_var, b, &theta0),
         };
         evaluations += evals;
         if obj.is_finite() && best.is_none_or(|f| obj < f.objective) {
@@ -328,6 +440,24 @@ mod tests {
         }
         assert!(errs[0] > errs[1] && errs[1] > errs[2], "errors {errs:?}");
         assert!(errs[2] < 0.5 * errs[0], "errors {errs:?}");
+    }
+
+    #[test]
+    fn conjugate_gradients_fit_noise_free_data() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let t = truth();
+        let xs = positions(30, &mut rng);
+        let ys: Vec<f64> = xs.iter().map(|x| t.mean_rss(x)).collect();
+        let warm = NodeParams::from_vector(&bounds().centre());
+        let cg = EstimatorSettings {
+            solver: Solver::Cg,
+            ..settings()
+        };
+        let fit = fit_node(&xs, &ys, 3.0, &warm, &cg);
+        let err = (fit.params.position - t.position).norm();
+        // CG converges more slowly than LM; it still finds the truth's basin and fits closely.
+        assert!(fit.objective < 1e-4, "objective {}", fit.objective);
+        assert!(err < 0.5, "location error {err}");
     }
 
     #[test]
