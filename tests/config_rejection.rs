@@ -50,7 +50,7 @@ fn invalid_configs_are_rejected_naming_their_key() {
 
 #[test]
 fn bundled_configs_are_valid() {
-    for name in ["paper.toml", "quick.toml"] {
+    for name in ["paper.toml", "quick.toml", "multi-agent.toml"] {
         let text = read(&root().join("config").join(name));
         fimrh_core::config::Config::from_toml(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
     }

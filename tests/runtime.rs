@@ -68,6 +68,43 @@ fn run_matches_sim_byte_for_byte_with_any_pool_size() {
 }
 
 #[test]
+fn several_agents_run_matches_sim() {
+    let dir = scratch("determinism-agents");
+    for coordination in ["independent", "sequential", "rounds"] {
+        let cfg = quick_config(&dir, |t| {
+            t.replace("steps = 30", "steps = 6")
+                .replace(
+                    "[[agents]]\nstart = [100.0, -100.0, 50.0]\n",
+                    "[[agents]]\nstart = [100.0, -100.0, 50.0]\n\n[[agents]]\nstart = [-100.0, 100.0, 40.0]\n",
+                )
+                .replace("beta = 1.02", &format!("beta = 1.02\ncoordination = \"{coordination}\""))
+        });
+        let cfg = cfg.to_str().expect("utf-8");
+        let sim = dir.join(format!("sim-{coordination}"));
+        run_ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
+        assert_eq!(read(&sim.join("trajectory.csv")).lines().count(), 1 + 6 * 2);
+        for workers in ["0", "2"] {
+            let out = dir.join(format!("run-{coordination}-{workers}"));
+            run_ok(&[
+                "run",
+                cfg,
+                "--out",
+                out.to_str().expect("utf-8"),
+                "--workers",
+                workers,
+            ]);
+            for f in ["trajectory.csv", "estimates.csv"] {
+                assert_eq!(
+                    read(&sim.join(f)),
+                    read(&out.join(f)),
+                    "{coordination}, {workers} workers: {f}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
 fn run_rejects_bad_options_with_code_2() {
     let dir = scratch("run-bad");
     let o = dir.to_str().expect("utf-8");

@@ -6,6 +6,7 @@ use fimrh_core::nalgebra::{Vector3, Vector5};
 use fimrh_core::plan::{self, better, Best, Method, Plan, PlanProblem, SearchStats, SearchTree};
 use fimrh_core::scenario::{self, Stream};
 use fimrh_core::sim;
+use fimrh_core::team;
 use fimrh_ipc::{
     node, open_node, wait_until, write_out, Control, Estimate, Job, JobResult, Move, Problem,
     Receiver, RunContext, Sender, ServiceError, WirePlan, MAX_HORIZON,
@@ -87,30 +88,44 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
             .iter()
             .map(block_from_row_major)
             .collect();
-        for agent in 0..agents {
-            let problem = sim::plan_problem(
-                config,
-                config.planner.method,
-                step + 1,
-                Vector3::from(e.positions[agent]),
-                &params,
-                &e.noise_var[..n],
-                &info,
-            );
-            let t0 = Instant::now();
-            let p = match problem.settings.method {
-                Method::Dp | Method::DpS
-                    if workers > 0
-                        && !plan::split_prefixes(problem.settings.horizon).is_empty() =>
-                {
+        let t0 = Instant::now();
+        let problems: Vec<PlanProblem> = (0..agents)
+            .map(|a| {
+                sim::plan_problem(
+                    config,
+                    config.planner.method,
+                    step + 1,
+                    Vector3::from(e.positions[a]),
+                    &params,
+                    &e.noise_var[..n],
+                    &info,
+                )
+            })
+            .collect();
+        let mut agent_of = 0usize;
+        let plans = team::plan_team(
+            &problems,
+            config.planner.coordination,
+            config.planner.rounds,
+            |problem| {
+                let pooled = matches!(problem.settings.method, Method::Dp | Method::DpS)
+                    && workers > 0
+                    && problem.settings.deadline.is_none()
+                    && !plan::split_prefixes(problem.settings.horizon).is_empty();
+                let agent = agent_of % agents;
+                agent_of += 1;
+                if pooled {
                     seq += 1;
-                    distributed(ctx, &node, &pool, &problem, seq, agent, &mut report)?
+                    distributed(ctx, &node, &pool, problem, seq, agent, &mut report)
+                } else {
+                    plan::plan(problem, &mut rng).map_err(ServiceError::from)
                 }
-                _ => plan::plan(&problem, &mut rng)?,
-            };
-            let seconds = t0.elapsed().as_secs_f64();
+            },
+        )?;
+        let seconds = t0.elapsed().as_secs_f64();
+        for (agent, p) in plans.iter().enumerate() {
             let index = p.moves[0];
-            let u = problem.moves.delta(index);
+            let u = problems[agent].moves.delta(index);
             moves.send(&Move {
                 step: step as u64,
                 agent: agent as u32,
@@ -121,9 +136,11 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
             report.plans += 1;
             report.search.merge(&p.stats);
             let st = p.stats;
+            // The step's planning time is logged once, on agent 0's row.
+            let secs = if agent == 0 { seconds } else { 0.0 };
             let _ = writeln!(
                 log,
-                "{step},{agent},{seconds},{},{},{},{}",
+                "{step},{agent},{secs},{},{},{},{}",
                 p.cost, st.leaves, st.leaves_skipped, st.subtrees_pruned
             );
         }

@@ -101,6 +101,12 @@ pub struct PlannerConfig {
     /// Exact branch and bound in dp and dp_s.
     #[serde(default = "yes")]
     pub branch_and_bound: bool,
+    /// How several agents' plans are coordinated.
+    #[serde(default)]
+    pub coordination: crate::team::Coordination,
+    /// Most coordinate-descent rounds of `coordination = "rounds"`.
+    #[serde(default = "ten")]
+    pub rounds: usize,
     /// Anytime mode: stop `dp`/`dp_s` after this many milliseconds per planning step and use
     /// the best plan found (runs are then not reproducible).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -122,6 +128,10 @@ pub struct EstimatorConfig {
 
 fn yes() -> bool {
     true
+}
+
+fn ten() -> usize {
+    10
 }
 
 /// A config that failed to parse or validate.
@@ -261,6 +271,9 @@ impl Config {
         }
         if p.beam == 0 {
             return Err(invalid("planner.beam", "must be at least 1, got 0"));
+        }
+        if p.rounds == 0 {
+            return Err(invalid("planner.rounds", "must be at least 1, got 0"));
         }
         if p.deadline_ms == Some(0) {
             return Err(invalid(

@@ -10,4 +10,5 @@ pub mod packed;
 pub mod plan;
 pub mod scenario;
 pub mod sim;
+pub mod team;
 pub use nalgebra;

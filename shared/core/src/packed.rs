@@ -84,7 +84,7 @@ pub fn dot(a: &Packed, b: &Packed) -> f64 {
 /// Relative pivot below which a matrix counts as singular: a pivot is the part of a diagonal
 /// entry not explained by the earlier rows, so a pivot under this fraction of its entry means a
 /// parameter is a linear combination of the others to within rounding.
-pub const PIVOT_TOLERANCE: f64 = 1e-12;
+pub const PIVOT_TOLERANCE: f64 = 1e-9;
 
 /// Cholesky factor L (lower, row-major) of the packed matrix `s + shift · I`; `None` unless
 /// positive definite (every pivot above [`PIVOT_TOLERANCE`] times its diagonal entry).

@@ -1,7 +1,7 @@
 //! The in-process closed loop: measure → estimate → plan → move, for N steps (the paper's
 //! Algorithm 1). With several agents every agent measures once per step, all measurements go into
-//! the one estimator, and each agent plans on the shared information (independently of the
-//! others' plans).
+//! the one estimator, and the agents' plans are coordinated over the shared information as
+//! `planner.coordination` says (see [`crate::team`]).
 
 use crate::config::Config;
 use crate::estimate::{Bounds, Estimator, EstimatorSettings};
@@ -11,6 +11,7 @@ use crate::plan::{
     self, Method, MoveSet, PlanError, PlanNode, PlanProblem, PlannerSettings, SearchStats,
 };
 use crate::scenario::{self, Stream, World};
+use crate::team;
 use nalgebra::Vector3;
 use std::fmt::Write as _;
 use std::time::Instant;
@@ -226,18 +227,29 @@ pub fn simulate(
             break;
         }
         let t0 = Instant::now();
+        let problems: Vec<PlanProblem> = world
+            .agents()
+            .iter()
+            .map(|&x| {
+                plan_problem(
+                    config,
+                    method,
+                    step + 1,
+                    x,
+                    estimator.estimate(),
+                    &noise_var,
+                    &information,
+                )
+            })
+            .collect();
+        let plans = team::plan_team(
+            &problems,
+            config.planner.coordination,
+            config.planner.rounds,
+            |p| plan::plan(p, &mut planner_rng),
+        )?;
         let mut chosen = Vec::with_capacity(agents);
-        for agent in 0..agents {
-            let problem = plan_problem(
-                config,
-                method,
-                step + 1,
-                world.agents()[agent],
-                estimator.estimate(),
-                &noise_var,
-                &information,
-            );
-            let p = plan::plan(&problem, &mut planner_rng)?;
+        for p in &plans {
             out.search.merge(&p.stats);
             chosen.push(p.moves[0]);
         }

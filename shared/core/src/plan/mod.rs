@@ -392,4 +392,4 @@ fn search_parts(
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;
