@@ -47,7 +47,7 @@ enum Command {
 pub struct RunOptions {
     /// Configuration file (TOML); the embedded config/paper.toml when omitted.
     pub config: Option<PathBuf>,
-    /// Output directory.
+    /// Output (run) directory.
     #[arg(long)]
     pub out: PathBuf,
     /// Override planner.method.

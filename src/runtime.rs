@@ -4,7 +4,7 @@
 //! as copies of this binary, watches them, stops them all when one fails or on Ctrl-C, and
 //! writes the same files as `fimrh sim`.
 
-use crate::cli::{load_config, user, CliError};
+use crate::cli::{load_config, user, CliError, RunOptions};
 use crate::output::{summary_json, write_file};
 use anyhow::{anyhow, Context, Result};
 use clap::{Args, Subcommand};
@@ -18,24 +18,15 @@ use fimrh_core::sim::{self, SimResult, TrajectoryPoint};
 use fimrh_ipc::{node, open_node, RunContext, WaitMode};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, ExitStatus};
 use std::time::{Duration, Instant};
 
 /// Options of every process of a run.
-#[derive(Debug, Args, Clone)]
+#[derive(Debug, Args)]
 pub struct ProcessOptions {
-    /// Configuration file (TOML); the embedded config/paper.toml when omitted.
-    pub config: Option<PathBuf>,
-    /// Output (run) directory.
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Override planner.method.
-    #[arg(long)]
-    pub method: Option<String>,
-    /// Override the seed.
-    #[arg(long)]
-    pub seed: Option<u64>,
+    #[command(flatten)]
+    pub run: RunOptions,
     /// Which realization of the seed to run (0-based).
     #[arg(long, default_value_t = 0)]
     pub realization: usize,
@@ -105,7 +96,7 @@ pub struct ServiceArgs {
 }
 
 fn context(p: &ProcessOptions, run_id: &str) -> Result<RunContext, CliError> {
-    let config = load_config(p.config.as_deref(), p.seed, p.method.as_deref())?;
+    let config = load_config(p.run.config.as_deref(), p.run.seed, p.run.method.as_deref())?;
     if p.realization >= config.realizations {
         return Err(user(anyhow!(
             "--realization {} is out of range: the config has realizations = {}",
@@ -132,7 +123,7 @@ fn context(p: &ProcessOptions, run_id: &str) -> Result<RunContext, CliError> {
         run_id: run_id.to_string(),
         config,
         realization: p.realization,
-        out: p.out.clone(),
+        out: p.run.out.clone(),
         wait: p.wait,
         timeout: Duration::from_secs_f64(p.timeout_s),
     })
@@ -199,7 +190,7 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
         return Err(user(anyhow!("--worker-threads must be at least 1")));
     }
     let ctx = context(&a.process, &run_id)?;
-    let out = &a.process.out;
+    let out = &a.process.run.out;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let config_path = out.join("config.toml");
     let text = toml::to_string(&ctx.config).context("cannot encode the config")?;
