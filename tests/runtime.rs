@@ -70,9 +70,15 @@ fn run_matches_sim_byte_for_byte_with_any_pool_size() {
 #[test]
 fn several_agents_run_matches_sim() {
     let dir = scratch("determinism-agents");
-    for coordination in ["independent", "sequential", "rounds"] {
+    for coordination in ["independent", "sequential", "rounds", "joint"] {
+        let horizon = if coordination == "joint" {
+            "horizon = 2"
+        } else {
+            "horizon = 3"
+        };
         let cfg = quick_config(&dir, |t| {
             t.replace("steps = 30", "steps = 6")
+                .replace("horizon = 3", horizon)
                 .replace(
                     "[[agents]]\nstart = [100.0, -100.0, 50.0]\n",
                     "[[agents]]\nstart = [100.0, -100.0, 50.0]\n\n[[agents]]\nstart = [-100.0, 100.0, 40.0]\n",

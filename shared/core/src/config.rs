@@ -272,6 +272,20 @@ impl Config {
         if p.beam == 0 {
             return Err(invalid("planner.beam", "must be at least 1, got 0"));
         }
+        if p.coordination == crate::team::Coordination::Joint
+            && self.agents.len() > 1
+            && self.agents.len() * p.horizon > crate::team::MAX_JOINT_MOVES
+        {
+            return Err(invalid(
+                "planner.coordination",
+                format!(
+                    "`joint` searches 24^(agents × horizon) plans and needs agents × horizon ≤ {}, got {} × {}",
+                    crate::team::MAX_JOINT_MOVES,
+                    self.agents.len(),
+                    p.horizon
+                ),
+            ));
+        }
         if p.rounds == 0 {
             return Err(invalid("planner.rounds", "must be at least 1, got 0"));
         }

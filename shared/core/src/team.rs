@@ -9,11 +9,14 @@
 //!   information plus what all the others' current plans add, until a round changes no plan or
 //!   `planner.rounds` rounds have run. With an exact planner each replan cannot raise the joint
 //!   cost, so `rounds` never ends worse than `sequential`.
+//! - `joint`: the exact minimum of the joint cost over every combination of the agents' move
+//!   sequences, for agents × T ≤ [`MAX_JOINT_MOVES`]; ties go to the lexicographically smallest
+//!   concatenation (agent 0's moves first).
 //!
 //! With one agent every scheme is the single-agent planner.
 
 use crate::fisher::{self, Block};
-use crate::plan::{Plan, PlanProblem};
+use crate::plan::{Plan, PlanProblem, N_MOVES};
 use serde::{Deserialize, Serialize};
 
 /// How the agents' plans are coordinated.
@@ -27,7 +30,13 @@ pub enum Coordination {
     Sequential,
     /// Sequential, then coordinate descent until no plan changes.
     Rounds,
+    /// The exact joint search over all agents' move sequences (24^(agents·T) of them): the
+    /// yardstick for the others, for small teams and horizons only.
+    Joint,
 }
+
+/// Largest agents × horizon the joint search accepts (24⁴ = 331,776 joint plans).
+pub const MAX_JOINT_MOVES: usize = 4;
 
 /// Information (at the estimate `params`) that a plan from `start` adds:
 /// Σ_l λ^l g(x̂_l) g(x̂_l)ᵀ / σ², x̂_l the plan's predicted positions.
@@ -80,6 +89,9 @@ where
     F: FnMut(&PlanProblem) -> Result<Plan, E>,
 {
     let n = problems.len();
+    if coordination == Coordination::Joint && n > 1 {
+        return Ok(joint_search(problems));
+    }
     let mut plans: Vec<Plan> = Vec::with_capacity(n);
     let added_by = |plans: &[Plan], skip: Option<usize>, upto: usize| -> Vec<Block> {
         let m = problems.first().map_or(0, |p| p.nodes.len());
@@ -99,7 +111,7 @@ where
     };
     for (a, problem) in problems.iter().enumerate() {
         let plan = match coordination {
-            Coordination::Independent => planner(problem)?,
+            Coordination::Independent | Coordination::Joint => planner(problem)?,
             Coordination::Sequential | Coordination::Rounds => {
                 planner(&with_added(problem, &added_by(&plans, None, a)))?
             }
@@ -122,6 +134,63 @@ where
         }
     }
     Ok(plans)
+}
+
+/// The cost the team's planner minimises for the shared information `blocks`.
+fn team_cost(problem: &PlanProblem, blocks: &[Block], horizon: usize) -> f64 {
+    let s = &problem.settings;
+    match s.method {
+        crate::plan::Method::DpS => {
+            fisher::penalised(blocks, s.beta.powi((problem.step + horizon) as i32))
+        }
+        _ => fisher::cost(blocks, s.criterion),
+    }
+}
+
+/// Exhaustive joint search: every combination of every agent's T-move sequence, scored by the
+/// cost of the shared information plus all of them. Callers keep agents × T small
+/// ([`MAX_JOINT_MOVES`], checked by the config).
+fn joint_search(problems: &[PlanProblem]) -> Vec<Plan> {
+    let n = problems.len();
+    let horizon = problems[0].settings.horizon;
+    let digits = n * horizon;
+    let total = N_MOVES.pow(digits as u32);
+    let base: Vec<Block> = problems[0].nodes.iter().map(|x| x.information).collect();
+    let mut best: Option<(f64, Vec<usize>)> = None;
+    let mut code_moves = vec![0usize; digits];
+    for code in 0..total {
+        let mut c = code;
+        for d in (0..digits).rev() {
+            code_moves[d] = c % N_MOVES;
+            c /= N_MOVES;
+        }
+        let mut blocks = base.clone();
+        for (a, p) in problems.iter().enumerate() {
+            for (b, add) in blocks.iter_mut().zip(plan_information(
+                p,
+                &code_moves[a * horizon..(a + 1) * horizon],
+            )) {
+                *b += add;
+            }
+        }
+        let cost = team_cost(&problems[0], &blocks, horizon);
+        // Counting up visits the concatenations in lexicographic order: strict < keeps the first.
+        if best.as_ref().is_none_or(|(bc, _)| cost < *bc) {
+            best = Some((cost, code_moves.clone()));
+        }
+    }
+    let (cost, moves) = best.unwrap_or((f64::INFINITY, vec![0; digits]));
+    (0..n)
+        .map(|a| Plan {
+            moves: moves[a * horizon..(a + 1) * horizon].to_vec(),
+            cost,
+            stats: crate::plan::SearchStats {
+                leaves: if a == 0 { total as u64 } else { 0 },
+                ..Default::default()
+            },
+            gap: None,
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -225,6 +294,51 @@ mod tests {
                 joint_cost(&problems, &seq) <= joint_cost(&problems, &ind) * (1.0 + 1e-12),
                 "seed {seed}"
             );
+        }
+    }
+
+    #[test]
+    fn joint_is_the_brute_force_optimum_and_bounds_the_others() {
+        for seed in 0..3 {
+            let problems = team(seed, &[[0.0, 0.0, 25.0], [30.0, -10.0, 40.0]], 1);
+            let joint = plan_team(&problems, Coordination::Joint, 10, exact).expect("team");
+            // Brute force over all 24 × 24 pairs through the public joint cost.
+            let mut best = (f64::INFINITY, (0, 0));
+            for a in 0..24 {
+                for b in 0..24 {
+                    let plans: Vec<Plan> = [a, b]
+                        .iter()
+                        .map(|&m| Plan {
+                            moves: vec![m],
+                            cost: 0.0,
+                            stats: Default::default(),
+                            gap: None,
+                        })
+                        .collect();
+                    let c = joint_cost(&problems, &plans);
+                    if c < best.0 {
+                        best = (c, (a, b));
+                    }
+                }
+            }
+            assert_eq!(
+                (joint[0].moves[0], joint[1].moves[0]),
+                best.1,
+                "seed {seed}"
+            );
+            let jc = joint_cost(&problems, &joint);
+            assert!((jc - best.0).abs() <= 1e-9 * best.0);
+            for c in [
+                Coordination::Independent,
+                Coordination::Sequential,
+                Coordination::Rounds,
+            ] {
+                let plans = plan_team(&problems, c, 10, exact).expect("team");
+                assert!(
+                    joint_cost(&problems, &plans) >= jc * (1.0 - 1e-12),
+                    "{c:?} beat the joint optimum"
+                );
+            }
         }
     }
 
