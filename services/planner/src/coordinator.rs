@@ -1,8 +1,7 @@
 //! The planner coordinator.
 
-use crate::{block_from_row_major, problem_message, JOBS_IN_FLIGHT};
-use fimrh_core::model::NodeParams;
-use fimrh_core::nalgebra::{Vector3, Vector5};
+use crate::{nodes_from_wire, problem_message, JOBS_IN_FLIGHT};
+use fimrh_core::nalgebra::Vector3;
 use fimrh_core::plan::{self, better, Best, Method, Plan, PlanProblem, SearchStats, SearchTree};
 use fimrh_core::scenario::{self, Stream};
 use fimrh_core::sim;
@@ -80,14 +79,7 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
             break;
         }
         let n = e.sensors as usize;
-        let params: Vec<NodeParams> = e.params[..n]
-            .iter()
-            .map(|p| NodeParams::from_vector(&Vector5::from_column_slice(p)))
-            .collect();
-        let info: Vec<_> = e.information[..n]
-            .iter()
-            .map(block_from_row_major)
-            .collect();
+        let (params, info) = nodes_from_wire(&e.params, &e.information, n);
         let t0 = Instant::now();
         let problems: Vec<PlanProblem> = (0..agents)
             .map(|a| {

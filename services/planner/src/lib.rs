@@ -45,17 +45,25 @@ pub fn problem_message(seq: u64, agent: usize, p: &PlanProblem) -> Problem {
     m
 }
 
-/// The planning problem of a wire problem under the run's config.
-pub fn plan_problem_of(config: &Config, m: &Problem) -> PlanProblem {
-    let n = (m.sensors as usize).min(MAX_SENSORS);
-    let params: Vec<NodeParams> = m.params[..n]
+/// The estimates and information blocks of the first `n` sensors of a wire message.
+pub fn nodes_from_wire(
+    params: &[[f64; 5]],
+    information: &[[f64; 25]],
+    n: usize,
+) -> (Vec<NodeParams>, Vec<Block>) {
+    let n = n.min(params.len()).min(information.len());
+    let params = params[..n]
         .iter()
         .map(|p| NodeParams::from_vector(&Vector5::from_column_slice(p)))
         .collect();
-    let info: Vec<Block> = m.information[..n]
-        .iter()
-        .map(block_from_row_major)
-        .collect();
+    let info = information[..n].iter().map(block_from_row_major).collect();
+    (params, info)
+}
+
+/// The planning problem of a wire problem under the run's config.
+pub fn plan_problem_of(config: &Config, m: &Problem) -> PlanProblem {
+    let n = (m.sensors as usize).min(MAX_SENSORS);
+    let (params, info) = nodes_from_wire(&m.params, &m.information, n);
     sim::plan_problem(
         config,
         config.planner.method,
