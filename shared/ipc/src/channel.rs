@@ -158,14 +158,17 @@ fn open_pair<T: Debug + ZeroCopySend + 'static>(
         .enable_safe_overflow(false)
         .open_or_create()
         .map_err(|e| open_err(name, e))?;
-    let event = node
-        .service_builder(&sn)
+    Ok((pubsub, open_event(node, name)?))
+}
+
+/// Open (or create) the event service `name` with the runtime's port limits.
+fn open_event(node: &Node<ipc::Service>, name: &str) -> Result<EventService, IpcError> {
+    node.service_builder(&service_name(name)?)
         .event()
         .max_notifiers(MAX_PUBLISHERS)
         .max_listeners(MAX_SUBSCRIBERS)
         .open_or_create()
-        .map_err(|e| open_err(name, e))?;
-    Ok((pubsub, event))
+        .map_err(|e| open_err(name, e))
 }
 
 /// The sending side of a channel: a publisher and the notifier of the paired event.
@@ -360,14 +363,7 @@ impl Debug for Control {
 impl Control {
     /// Open the control event service.
     pub fn open(node: &Node<ipc::Service>, name: &str) -> Result<Self, IpcError> {
-        let sn = service_name(name)?;
-        let event = node
-            .service_builder(&sn)
-            .event()
-            .max_notifiers(MAX_PUBLISHERS)
-            .max_listeners(MAX_SUBSCRIBERS)
-            .open_or_create()
-            .map_err(|e| open_err(name, e))?;
+        let event = open_event(node, name)?;
         Ok(Self {
             name: name.to_string(),
             notifier: event
