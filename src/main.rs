@@ -8,6 +8,7 @@ mod figures;
 mod output;
 mod problem;
 mod runtime;
+mod supervisor;
 
 use std::process::ExitCode;
 

@@ -6,6 +6,7 @@
 
 use crate::cli::{load_config, user, CliError, RunOptions};
 use crate::output::{summary_json, write_file};
+use crate::supervisor::{Restart, Supervisor};
 use anyhow::{anyhow, Context, Result};
 use clap::{Args, Subcommand};
 use fimrh_core::config::Config;
@@ -15,11 +16,8 @@ use fimrh_core::model::{NodeParams, Sensor};
 use fimrh_core::nalgebra::Vector3;
 use fimrh_core::plan::SearchStats;
 use fimrh_core::sim::{self, SimResult, TrajectoryPoint};
-use fimrh_ipc::{node, open_node, RunContext, WaitMode};
-use nix::sys::signal::{kill, Signal};
-use nix::unistd::Pid;
+use fimrh_ipc::{cleanup_dead_nodes, node, open_node, NoWorkers, RunContext, WaitMode};
 use std::path::Path;
-use std::process::{Child, Command, ExitStatus};
 use std::time::{Duration, Instant};
 
 /// Options of every process of a run.
@@ -36,6 +34,10 @@ pub struct ProcessOptions {
     /// Seconds of silence from a peer after which a process gives up.
     #[arg(long, default_value_t = 60.0)]
     pub timeout_s: f64,
+    /// What the planner coordinator does when no worker is alive in the middle of a search:
+    /// `search` the rest itself (same result) or `stop` the run.
+    #[arg(long, default_value = "search")]
+    pub on_no_workers: NoWorkers,
 }
 
 /// `fimrh run` options.
@@ -52,6 +54,15 @@ pub struct RunArgs {
     /// Run id (service names start with `fimrh/<run id>/`); a fresh one by default.
     #[arg(long)]
     pub run_id: Option<String>,
+    /// Restart a planner worker that dies (its unanswered jobs are dealt to the others
+    /// meanwhile).
+    #[arg(long, default_value_t = true, num_args = 0..=1, default_missing_value = "true",
+          action = clap::ArgAction::Set, value_name = "BOOL")]
+    pub restart_workers: bool,
+    /// Restart the estimator if it dies (it recovers from the run's measurement log).
+    #[arg(long, default_value_t = true, num_args = 0..=1, default_missing_value = "true",
+          action = clap::ArgAction::Set, value_name = "BOOL")]
+    pub restart_estimator: bool,
 }
 
 /// `fimrh service` roles.
@@ -126,6 +137,7 @@ fn context(p: &ProcessOptions, run_id: &str) -> Result<RunContext, CliError> {
         out: p.run.out.clone(),
         wait: p.wait,
         timeout: Duration::from_secs_f64(p.timeout_s),
+        on_no_workers: p.on_no_workers,
     })
 }
 
@@ -146,12 +158,29 @@ pub fn service(role: Role) -> Result<(), CliError> {
             if r.rejected > 0 {
                 eprintln!("estimator: rejected {} measurement(s)", r.rejected);
             }
+            if r.replayed_steps > 0 {
+                eprintln!(
+                    "estimator: recovered {} step(s) from the measurement log in {:.3} s",
+                    r.replayed_steps, r.replay_seconds
+                );
+            }
         }
         Role::Coordinator { args, workers } => {
             let ctx = context(&args.process, &args.run_id)?;
             let r = fimrh_planner::run_coordinator(&ctx, workers).map_err(fail)?;
             if r.rejected > 0 {
                 eprintln!("coordinator: rejected {} message(s)", r.rejected);
+            }
+            if r.worker_losses > 0 || r.searched_in_place > 0 {
+                eprintln!(
+                    "coordinator: lost a worker {} time(s), dealt {} job(s) again, searched {} \
+                     subtree(s) itself",
+                    r.worker_losses, r.reassigned, r.searched_in_place
+                );
+            }
+            let (wait, step) = r.longest_estimate_wait;
+            if wait > 1.0 {
+                eprintln!("coordinator: waited {wait:.2} s for the estimate of step {step}");
             }
         }
         Role::Echo(a) => crate::bench::echo(a)?,
@@ -168,13 +197,6 @@ pub fn service(role: Role) -> Result<(), CliError> {
         }
     }
     Ok(())
-}
-
-/// One child process of the launcher.
-struct Proc {
-    role: String,
-    child: Child,
-    status: Option<ExitStatus>,
 }
 
 /// `fimrh run`: start every process, wait, stop them, write the run's files.
@@ -215,17 +237,26 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
             },
             "--timeout-s".into(),
             ctx.timeout.as_secs_f64().to_string(),
+            "--on-no-workers".into(),
+            match ctx.on_no_workers {
+                NoWorkers::Search => "search".into(),
+                NoWorkers::Stop => "stop".into(),
+            },
         ];
         v.shrink_to_fit();
         v
     };
-    let mut plan: Vec<(String, Vec<String>)> = vec![
-        ("world".into(), common("world")),
-        ("estimator".into(), common("estimator")),
+    let mut plan: Vec<(String, Vec<String>, Restart)> = vec![
+        ("world".into(), common("world"), Restart::Never),
+        (
+            "estimator".into(),
+            common("estimator"),
+            Restart::when(a.restart_estimator),
+        ),
     ];
     let mut coord = common("coordinator");
     coord.extend(["--workers".into(), a.workers.to_string()]);
-    plan.push(("coordinator".into(), coord));
+    plan.push(("coordinator".into(), coord, Restart::Never));
     for k in 0..a.workers {
         let mut w = common("worker");
         w.extend([
@@ -234,31 +265,41 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
             "--threads".into(),
             a.worker_threads.to_string(),
         ]);
-        plan.push((format!("worker-{k}"), w));
+        plan.push((format!("worker-{k}"), w, Restart::when(a.restart_workers)));
     }
+    // A measurement log left by an earlier run with this id must not be replayed.
+    match std::fs::remove_file(out.join(fimrh_ipc::measurement_log::LOG_FILE)) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(CliError::Failed(anyhow!(
+                "cannot remove the old measurement log in {}: {e}",
+                out.display()
+            )))
+        }
+        _ => {}
+    }
+    // Dead-node cleanup at start: what a killed earlier run left in shared memory goes now
+    // (iceoryx2 removes it when a node is created; the sweep after makes sure).
+    let dead = fimrh_ipc::dead_nodes();
     // The launcher's own node: it makes Ctrl-C (SIGINT/SIGTERM) observable here.
     let node = open_node(node::LAUNCHER).map_err(|e| CliError::Failed(e.into()))?;
-    let t0 = Instant::now();
-    let mut procs: Vec<Proc> = Vec::new();
-    for (role, args) in plan {
-        match Command::new(&exe).args(&args).spawn() {
-            Ok(child) => procs.push(Proc {
-                role,
-                child,
-                status: None,
-            }),
-            Err(e) => {
-                stop_all(&mut procs);
-                return Err(CliError::Failed(anyhow!(
-                    "cannot start the {role} process: {e}"
-                )));
-            }
+    cleanup_dead_nodes(&node);
+    if dead > 0 {
+        eprintln!("removed the resources of {dead} dead node(s) left by an earlier run");
+    }
+    let mut sup = Supervisor::new(out, exe)?;
+    for (role, args, restart) in plan {
+        if let Err(e) = sup.spawn(role.clone(), args, restart) {
+            sup.stop_all();
+            return Err(CliError::Failed(anyhow!(
+                "cannot start the {role} process: {e}"
+            )));
         }
     }
-    let failure = supervise(&node, &mut procs);
+    let failure = sup.supervise(&node);
     if let Some(msg) = failure {
-        stop_all(&mut procs);
-        let states: Vec<String> = procs
+        sup.stop_all();
+        let states: Vec<String> = sup
+            .procs
             .iter()
             .map(|p| {
                 format!(
@@ -268,12 +309,14 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
                 )
             })
             .collect();
+        sup.finish();
         return Err(CliError::Failed(anyhow!(
             "{msg}; processes: {}",
             states.join(", ")
         )));
     }
-    let wall = t0.elapsed().as_secs_f64();
+    sup.finish();
+    let wall = sup.started.elapsed().as_secs_f64();
     let result = collect(&ctx.config, out).context("cannot read the run's files")?;
     write_file(
         out,
@@ -294,53 +337,6 @@ fn nanos_now() -> u128 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos())
-}
-
-/// Wait until every process has exited; `Some(reason)` as soon as one fails or a termination
-/// signal arrives.
-fn supervise(node: &fimrh_ipc::Node, procs: &mut [Proc]) -> Option<String> {
-    loop {
-        for p in procs.iter_mut().filter(|p| p.status.is_none()) {
-            match p.child.try_wait() {
-                Ok(Some(s)) => {
-                    p.status = Some(s);
-                    if !s.success() {
-                        return Some(format!("the {} process failed ({s})", p.role));
-                    }
-                }
-                Ok(None) => {}
-                Err(e) => return Some(format!("cannot watch the {} process: {e}", p.role)),
-            }
-        }
-        if procs.iter().all(|p| p.status.is_some()) {
-            return None;
-        }
-        if node.wait(Duration::from_millis(10)).is_err() {
-            return Some("stopped by a termination signal".into());
-        }
-    }
-}
-
-/// SIGTERM every running process, give them a moment, then SIGKILL what is left.
-fn stop_all(procs: &mut [Proc]) {
-    for p in procs.iter().filter(|p| p.status.is_none()) {
-        if let Ok(pid) = i32::try_from(p.child.id()) {
-            let _ = kill(Pid::from_raw(pid), Signal::SIGTERM);
-        }
-    }
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while Instant::now() < deadline && procs.iter().any(|p| p.status.is_none()) {
-        for p in procs.iter_mut().filter(|p| p.status.is_none()) {
-            if let Ok(Some(s)) = p.child.try_wait() {
-                p.status = Some(s);
-            }
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    for p in procs.iter_mut().filter(|p| p.status.is_none()) {
-        let _ = p.child.kill();
-        p.status = p.child.wait().ok();
-    }
 }
 
 fn read(dir: &Path, name: &str) -> Result<Vec<Vec<String>>> {

@@ -42,3 +42,10 @@ pub fn quick_config(dir: &Path, edit: impl Fn(String) -> String) -> PathBuf {
     std::fs::write(&p, text).expect("write config");
     p
 }
+
+/// Tests that start iceoryx2 nodes hold this lock: creating a node removes the resources of
+/// every dead node on the host, which would hide what the fault tests look for.
+pub fn runtime_lock() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}

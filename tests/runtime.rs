@@ -2,7 +2,7 @@
 //! or 4 workers writes byte-identical trajectory.csv and estimates.csv to `fimrh sim`), and a
 //! clean stop.
 
-use crate::common::{fimrh, quick_config, read, scratch, stderr};
+use crate::common::{fimrh, quick_config, read, runtime_lock, scratch, stderr};
 
 fn run_ok(args: &[&str]) {
     let o = fimrh(args);
@@ -11,6 +11,7 @@ fn run_ok(args: &[&str]) {
 
 #[test]
 fn run_matches_sim_byte_for_byte_with_any_pool_size() {
+    let _lock = runtime_lock();
     let dir = scratch("determinism");
     // T = 5 makes the pool split the tree two moves deep (576 jobs per step).
     for (method, horizon, steps) in [
@@ -69,6 +70,7 @@ fn run_matches_sim_byte_for_byte_with_any_pool_size() {
 
 #[test]
 fn several_agents_run_matches_sim() {
+    let _lock = runtime_lock();
     let dir = scratch("determinism-agents");
     for coordination in ["independent", "sequential", "rounds", "joint"] {
         let horizon = if coordination == "joint" {
@@ -136,6 +138,7 @@ fn run_rejects_bad_options_with_code_2() {
 /// not the current one and a duplicate, counts them, and estimates from the rest.
 #[test]
 fn estimator_rejects_bad_measurements() {
+    let _lock = runtime_lock();
     use fimrh_ipc::{
         open_node, Control, Estimate, Measurement, Receiver, Sender, ServiceNames, WaitMode,
         MAX_SENSORS,
@@ -211,6 +214,7 @@ fn estimator_rejects_bad_measurements() {
 /// behind.
 #[test]
 fn interrupt_stops_everything_and_cleans_up() {
+    let _lock = runtime_lock();
     let dir = scratch("interrupt");
     let cfg = quick_config(&dir, |t| {
         t.replace("steps = 30", "steps = 100000")

@@ -3,6 +3,7 @@
 mod common;
 mod config_rejection;
 mod experiment;
+mod faults;
 mod plan_cli;
 mod runtime;
 mod sim_cli;

@@ -1,11 +1,17 @@
 //! The estimator: keeps every measurement, re-estimates θ̂ after each step, and publishes the
 //! estimate with the information accumulated at it. It writes estimates.csv and estimator.csv.
+//!
+//! A restarted estimator first replays the run's measurement log (written by the world), so it
+//! continues with exactly the state an unfaulted one would have, and re-sends its last estimate
+//! in case the planner is waiting for it.
 
+use fimrh_core::config::Config;
 use fimrh_core::estimate::Estimator;
 use fimrh_core::fisher;
 use fimrh_core::model::NodeParams;
 use fimrh_core::nalgebra::Vector3;
 use fimrh_core::sim;
+use fimrh_ipc::measurement_log::read_steps;
 use fimrh_ipc::{
     node, open_node, wait_until, write_out, Control, Estimate, Measurement, Receiver, RunContext,
     Sender, ServiceError, MAX_AGENTS, MAX_SENSORS,
@@ -21,6 +27,10 @@ pub struct EstimatorReport {
     /// Measurements rejected: non-finite values, wrong sensor count, a step other than the
     /// current one, an unknown agent, or a duplicate.
     pub rejected: usize,
+    /// Steps rebuilt from the run's measurement log at start (a restart).
+    pub replayed_steps: usize,
+    /// Seconds the replay took.
+    pub replay_seconds: f64,
 }
 
 /// Run the estimator of `ctx` to the end of its steps.
@@ -31,6 +41,15 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
     let inbox = Receiver::<Measurement>::open(&node, &names.measurements())?;
     let estimates = Sender::<Estimate>::open(&node, &names.estimates())?;
     let control = Control::open(&node, &names.control())?;
+    // Recovery: the subscriber exists already, so whatever the world sends from now on arrives
+    // here, and everything it sent before is in its log (it logs before it sends). Read it at
+    // once, so that a fresh start finds the log empty.
+    let logged = read_steps(
+        &ctx.out,
+        &ctx.run_id,
+        config.agents.len(),
+        config.world.sensors,
+    )?;
     wait_until(
         &node,
         "the planner to subscribe to estimates",
@@ -41,14 +60,39 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
     let agents = config.agents.len();
     let sensors = config.world.sensors;
     let mut report = EstimatorReport::default();
-    let mut estimator: Option<Estimator> = None;
-    let mut history: Vec<Vec<NodeParams>> = Vec::with_capacity(config.steps);
-    let mut log = String::from("step,cost,seconds\n");
-    for step in 0..config.steps {
+    let mut state = State {
+        estimator: None,
+        history: Vec::with_capacity(config.steps),
+        log: String::from("step,cost,seconds\n"),
+    };
+    let replayed = logged.len().min(config.steps);
+    if replayed > 0 {
+        let t0 = Instant::now();
+        let mut last = None;
+        for (step, ms) in logged.iter().take(replayed).enumerate() {
+            let refs: Vec<&Measurement> = ms.iter().collect();
+            last = Some(state.step(config, step, &refs)?);
+            report.accepted += ms.len();
+        }
+        report.replayed_steps = replayed;
+        report.replay_seconds = t0.elapsed().as_secs_f64();
+        // The planner may be waiting for the last one.
+        if let Some(msg) = last {
+            if replayed == config.steps {
+                state.write(ctx)?;
+            }
+            estimates.send(&msg)?;
+        }
+    }
+    for step in replayed..config.steps {
         let mut got: Vec<Option<Measurement>> = vec![None; agents];
         while got.iter().any(Option::is_none) {
             let m = inbox.recv(&node, ctx.wait, ctx.timeout)?;
             let a = m.agent as usize;
+            if m.is_valid() && m.step < step as u64 && replayed > 0 {
+                // Sent before the restart and replayed from the log already.
+                continue;
+            }
             let ok = m.is_valid()
                 && m.sensors as usize == sensors
                 && m.step == step as u64
@@ -66,11 +110,51 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
             }
             got[a] = Some(m);
         }
+        let ms: Vec<&Measurement> = got.iter().flatten().collect();
+        let msg = state.step(config, step, &ms)?;
+        report.accepted += ms.len();
+        if step + 1 == config.steps {
+            // Written before the last estimate goes out: once the planner has it, the run may
+            // end at any moment.
+            state.write(ctx)?;
+        }
+        estimates.send(&msg)?;
+    }
+    control.wait_shutdown(&node, ctx.timeout.max(Duration::from_secs(1)))?;
+    Ok(report)
+}
+
+/// The estimator's state across steps.
+struct State {
+    estimator: Option<Estimator>,
+    history: Vec<Vec<NodeParams>>,
+    log: String,
+}
+
+impl State {
+    /// Write estimates.csv and estimator.csv.
+    fn write(&self, ctx: &RunContext) -> Result<(), ServiceError> {
+        write_out(
+            &ctx.out,
+            "estimates.csv",
+            &sim::estimates_csv(&self.history),
+        )?;
+        write_out(&ctx.out, "estimator.csv", &self.log)
+    }
+
+    /// Add one step's measurements (in agent order, as the in-process loop does), re-estimate,
+    /// and build the step's message.
+    fn step(
+        &mut self,
+        config: &Config,
+        step: usize,
+        ms: &[&Measurement],
+    ) -> Result<Estimate, ServiceError> {
+        let sensors = config.world.sensors;
         let t0 = Instant::now();
-        // Measurements enter in agent order, as in the in-process loop.
         let mut positions = [[0.0; 3]; MAX_AGENTS];
-        for (a, m) in got.iter().flatten().enumerate() {
-            let est = estimator.get_or_insert_with(|| {
+        for (a, m) in ms.iter().enumerate() {
+            let est = self.estimator.get_or_insert_with(|| {
                 Estimator::new(
                     sim::estimator_settings(config),
                     m.noise_var[..sensors].to_vec(),
@@ -79,9 +163,9 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
             });
             est.add(Vector3::from(m.position), &m.rss[..sensors]);
             positions[a] = m.position;
-            report.accepted += 1;
         }
-        let est = estimator
+        let est = self
+            .estimator
             .as_mut()
             .ok_or_else(|| ServiceError::Protocol("no measurement arrived".into()))?;
         est.update();
@@ -91,7 +175,7 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
         let mut msg = Estimate {
             step: step as u64,
             sensors: sensors as u32,
-            agents: agents as u32,
+            agents: ms.len() as u32,
             positions,
             params: [[0.0; 5]; MAX_SENSORS],
             noise_var: [0.0; MAX_SENSORS],
@@ -108,12 +192,8 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
                 }
             }
         }
-        estimates.send(&msg)?;
-        history.push(est.estimate().to_vec());
-        let _ = writeln!(log, "{step},{trace},{seconds}");
+        self.history.push(est.estimate().to_vec());
+        let _ = writeln!(self.log, "{step},{trace},{seconds}");
+        Ok(msg)
     }
-    write_out(&ctx.out, "estimates.csv", &sim::estimates_csv(&history))?;
-    write_out(&ctx.out, "estimator.csv", &log)?;
-    control.wait_shutdown(&node, ctx.timeout.max(Duration::from_secs(1)))?;
-    Ok(report)
 }

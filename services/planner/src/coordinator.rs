@@ -7,11 +7,13 @@ use fimrh_core::scenario::{self, Stream};
 use fimrh_core::sim;
 use fimrh_core::team;
 use fimrh_ipc::{
-    node, open_node, wait_until, write_out, Control, Estimate, Job, JobResult, Move, Problem,
-    Receiver, RunContext, Sender, ServiceError, WirePlan, MAX_HORIZON,
+    cleanup_dead_nodes, node, open_node, wait_until, write_out, Control, Estimate, IpcError, Job,
+    JobResult, LiveNodes, Move, NoWorkers, Problem, Receiver, RunContext, Sender, ServiceError,
+    UniqueNodeId, WirePlan, MAX_HORIZON,
 };
+use std::collections::VecDeque;
 use std::fmt::Write as _;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// What the coordinator did.
 #[derive(Debug, Clone, Default)]
@@ -22,6 +24,17 @@ pub struct CoordinatorReport {
     pub jobs: usize,
     /// Messages rejected (estimates or results that break the protocol).
     pub rejected: usize,
+    /// Answers ignored as stale: a job answered twice (dealt again after a worker was lost), or
+    /// an estimate re-sent by a restarted estimator.
+    pub stale: usize,
+    /// Times a worker was found dead (or replaced by a restarted process).
+    pub worker_losses: usize,
+    /// Jobs dealt again because their worker was lost.
+    pub reassigned: usize,
+    /// Subtrees the coordinator searched itself, with no worker alive.
+    pub searched_in_place: usize,
+    /// The longest wait for an estimate after the moves went out (seconds), and its step.
+    pub longest_estimate_wait: (f64, usize),
     /// Search counts over the run.
     pub search: SearchStats,
 }
@@ -65,8 +78,19 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
     let mut log = String::from("step,agent,seconds,cost,leaves,leaves_skipped,subtrees_pruned\n");
     let agents = config.agents.len();
     let mut step = 0usize;
+    let mut slots: Vec<Slot> = (0..workers).map(|_| Slot::default()).collect();
+    let mut waiting_since = Instant::now();
     while step < config.steps {
         let e = estimates.recv(&node, ctx.wait, ctx.timeout)?;
+        if e.step < step as u64 {
+            // Re-sent by a restarted estimator.
+            report.stale += 1;
+            continue;
+        }
+        let waited = waiting_since.elapsed().as_secs_f64();
+        if step > 0 && waited > report.longest_estimate_wait.0 {
+            report.longest_estimate_wait = (waited, step);
+        }
         if e.step != step as u64
             || e.agents as usize != agents
             || e.sensors as usize != config.world.sensors
@@ -108,7 +132,16 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
                 agent_of += 1;
                 if pooled {
                     seq += 1;
-                    distributed(ctx, &node, &pool, problem, seq, agent, &mut report)
+                    distributed(
+                        ctx,
+                        &node,
+                        &pool,
+                        &mut slots,
+                        problem,
+                        seq,
+                        agent,
+                        &mut report,
+                    )
                 } else {
                     plan::plan(problem, &mut rng).map_err(ServiceError::from)
                 }
@@ -137,17 +170,37 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
             );
         }
         step += 1;
+        waiting_since = Instant::now();
     }
     write_out(&ctx.out, "planner.csv", &log)?;
     control.shutdown()?;
     Ok(report)
 }
 
-/// The exact search of `problem` over the pool: the same result as [`plan::plan`].
+/// How often the coordinator looks for dead workers while it waits for results.
+const SCAN_EVERY: Duration = Duration::from_millis(20);
+
+/// One worker's place in the pool.
+#[derive(Debug, Default)]
+struct Slot {
+    /// The live node serving this worker's job channel at the last scan.
+    node: Option<UniqueNodeId>,
+    /// The node that has been sent the current problem.
+    has_problem: Option<UniqueNodeId>,
+    /// Jobs sent to it and not answered.
+    in_flight: Vec<usize>,
+}
+
+/// The exact search of `problem` over the pool: the same result as [`plan::plan`], whichever
+/// workers answer, die or come back during the search. A worker that dies has its unanswered
+/// jobs dealt again; with no worker left, the coordinator searches the rest itself or stops
+/// (`on_no_workers`).
+#[allow(clippy::too_many_arguments)]
 fn distributed(
     ctx: &RunContext,
     node: &fimrh_ipc::Node,
     pool: &Pool,
+    slots: &mut [Slot],
     problem: &PlanProblem,
     seq: u64,
     agent: usize,
@@ -158,10 +211,7 @@ fn distributed(
     let mut stats = incumbent.map(|i| i.1).unwrap_or_default();
     let mut best: Option<Best> = incumbent.map(|i| i.0);
     let prefixes = plan::split_prefixes(tree.horizon());
-    pool.problems.send(&problem_message(seq, agent, problem))?;
-    let mut next = 0usize;
-    let mut done = vec![false; prefixes.len()];
-    let mut outstanding = 0usize;
+    let message = problem_message(seq, agent, problem);
     let job = |id: usize, best: &Option<Best>| {
         let mut prefix = [0u8; MAX_HORIZON];
         prefix[..prefixes[id].len()].copy_from_slice(&prefixes[id]);
@@ -173,37 +223,105 @@ fn distributed(
             incumbent: WirePlan::from_best(*best),
         }
     };
-    for _ in 0..JOBS_IN_FLIGHT {
-        for sender in &pool.jobs {
-            if next < prefixes.len() {
-                sender.send(&job(next, &best))?;
-                next += 1;
-                outstanding += 1;
+    for slot in slots.iter_mut() {
+        slot.has_problem = None;
+        slot.in_flight.clear();
+    }
+    let mut pending: VecDeque<usize> = (0..prefixes.len()).collect();
+    let mut done = vec![false; prefixes.len()];
+    let mut last_scan: Option<Instant> = None;
+    let mut last_progress = Instant::now();
+    loop {
+        if last_scan.is_none_or(|t| t.elapsed() >= SCAN_EVERY) {
+            scan(node, pool, slots, &mut pending, report);
+            last_scan = Some(Instant::now());
+        }
+        // Deal: every live worker holds up to JOBS_IN_FLIGHT jobs.
+        for k in 0..slots.len() {
+            while slots[k].node.is_some()
+                && slots[k].in_flight.len() < JOBS_IN_FLIGHT
+                && !pending.is_empty()
+            {
+                if slots[k].has_problem != slots[k].node {
+                    // New (or restarted) workers get the problem first; the others ignore a
+                    // copy of one they have.
+                    pool.problems.send(&message)?;
+                    for s in slots.iter_mut() {
+                        s.has_problem = s.node;
+                    }
+                }
+                let Some(id) = pending.pop_front() else { break };
+                pool.jobs[k].send(&job(id, &best))?;
+                slots[k].in_flight.push(id);
             }
         }
-    }
-    while outstanding > 0 {
-        let r = pool.results.recv(node, ctx.wait, ctx.timeout)?;
+        if pending.is_empty() && slots.iter().all(|s| s.in_flight.is_empty()) {
+            break;
+        }
+        if !pending.is_empty() && slots.iter().all(|s| s.node.is_none()) {
+            match ctx.on_no_workers {
+                NoWorkers::Stop => {
+                    return Err(ServiceError::Protocol(format!(
+                        "no planner worker is alive (of {}) with {} of {} subtrees of step {} \
+                         unsearched, and --on-no-workers is stop",
+                        slots.len(),
+                        pending.len(),
+                        prefixes.len(),
+                        problem.step
+                    )))
+                }
+                NoWorkers::Search => {
+                    tracing::warn!(step = problem.step, "no worker alive: searching in place");
+                    while let Some(id) = pending.pop_front() {
+                        let (b, s) = tree.best_in_subtree(&prefixes[id], best)?;
+                        done[id] = true;
+                        best = better(best, b);
+                        stats.merge(&s);
+                        report.searched_in_place += 1;
+                    }
+                    continue;
+                }
+            }
+        }
+        let r = match pool.results.recv(node, ctx.wait, SCAN_EVERY) {
+            Ok(r) => r,
+            Err(IpcError::Timeout { .. }) => {
+                if last_progress.elapsed() > ctx.timeout {
+                    return Err(IpcError::Timeout {
+                        service: pool.results.name().to_string(),
+                        timeout: ctx.timeout,
+                    }
+                    .into());
+                }
+                continue;
+            }
+            Err(e) => return Err(e.into()),
+        };
         let id = r.id as usize;
-        if r.seq != seq || id >= prefixes.len() || done[id] || r.worker as usize >= pool.jobs.len()
-        {
+        if r.seq != seq {
+            // An answer to an earlier problem, from a job dealt twice.
+            report.stale += 1;
+            continue;
+        }
+        if id >= prefixes.len() || r.worker as usize >= slots.len() {
             report.rejected += 1;
-            tracing::warn!(seq, got_seq = r.seq, id, "rejected a job result");
+            tracing::warn!(seq, id, worker = r.worker, "rejected a job result");
+            continue;
+        }
+        slots[r.worker as usize].in_flight.retain(|&j| j != id);
+        if done[id] {
+            report.stale += 1;
             continue;
         }
         done[id] = true;
-        outstanding -= 1;
+        pending.retain(|&j| j != id);
+        last_progress = Instant::now();
         best = better(best, r.best.to_best());
         stats.merge(&SearchStats {
             leaves: r.leaves,
             leaves_skipped: r.leaves_skipped,
             subtrees_pruned: r.subtrees_pruned,
         });
-        if next < prefixes.len() {
-            pool.jobs[r.worker as usize].send(&job(next, &best))?;
-            next += 1;
-            outstanding += 1;
-        }
     }
     report.jobs += prefixes.len();
     let b = best.ok_or_else(|| ServiceError::Protocol("the pool found no plan".into()))?;
@@ -213,4 +331,45 @@ fn distributed(
         stats,
         gap: None,
     })
+}
+
+/// Look at which workers are alive. A worker whose node died (or was replaced by a restarted
+/// process) loses its unanswered jobs: they go back to the front of `pending`.
+fn scan(
+    node: &fimrh_ipc::Node,
+    pool: &Pool,
+    slots: &mut [Slot],
+    pending: &mut VecDeque<usize>,
+    report: &mut CoordinatorReport,
+) {
+    let live = LiveNodes::scan();
+    let mut died = false;
+    for (k, slot) in slots.iter_mut().enumerate() {
+        let now = pool.jobs[k].live_subscribers(&live).first().copied();
+        if now == slot.node {
+            continue;
+        }
+        if slot.node.is_some() {
+            died = true;
+            report.worker_losses += 1;
+            report.reassigned += slot.in_flight.len();
+            if now.is_none() {
+                eprintln!(
+                    "coordinator: planner worker {k} died; dealing its {} job(s) again",
+                    slot.in_flight.len()
+                );
+            }
+        }
+        if now.is_some() && slot.node.is_some() {
+            eprintln!("coordinator: planner worker {k} is back");
+        }
+        for id in slot.in_flight.drain(..).rev() {
+            pending.push_front(id);
+        }
+        slot.node = now;
+    }
+    if died {
+        // Its subscribers would otherwise keep receiving (and fill up) until someone cleans.
+        cleanup_dead_nodes(node);
+    }
 }

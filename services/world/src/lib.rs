@@ -1,12 +1,13 @@
 //! The world: holds the truth (sensors, agents), applies moves, and draws noisy measurements
 //! from its seeded stream. It is the only process that knows the truth; it writes
-//! trajectory.csv and truth.csv.
+//! trajectory.csv and truth.csv, and the run's measurement log (measurements.csv: every
+//! measurement, flushed before it is sent, from which a restarted estimator recovers).
 
 use fimrh_core::scenario::World;
 use fimrh_core::sim::{self, TrajectoryPoint};
 use fimrh_ipc::{
-    node, open_node, wait_until, write_out, Control, Measurement, Move, Receiver, RunContext,
-    Sender, ServiceError, MAX_SENSORS,
+    node, open_node, wait_until, write_out, Control, Measurement, MeasurementLog, Move, Receiver,
+    RunContext, Sender, ServiceError, MAX_SENSORS,
 };
 use std::fmt::Write as _;
 use std::time::Duration;
@@ -37,6 +38,8 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
 
     let mut world = World::new(config, ctx.realization);
     let agents = config.agents.len();
+    let mut measurement_log = MeasurementLog::create(&ctx.out, &ctx.run_id, config.world.sensors)?;
+    let mut sent: Vec<Measurement> = Vec::with_capacity(agents);
     let mut report = WorldReport::default();
     let mut trajectory = Vec::with_capacity(config.steps * agents);
     let mut rss = vec![0.0; config.world.sensors];
@@ -49,6 +52,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
     let mut log = String::from("step,seconds\n");
     for step in 0..config.steps {
         let t0 = std::time::Instant::now();
+        sent.clear();
         for agent in 0..agents {
             world.measure_into(agent, &mut rss);
             let x = world.agents()[agent];
@@ -61,13 +65,18 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
                 noise_var,
             };
             m.rss[..rss.len()].copy_from_slice(&rss);
-            measurements.send(&m)?;
-            report.measurements += 1;
+            sent.push(m);
             trajectory.push(TrajectoryPoint {
                 step,
                 agent,
                 position: x,
             });
+        }
+        // Logged before sent: the log always covers what the estimator may have seen.
+        measurement_log.append_step(&sent)?;
+        for m in &sent {
+            measurements.send(m)?;
+            report.measurements += 1;
         }
         if step + 1 == config.steps {
             break;

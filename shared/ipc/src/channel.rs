@@ -1,12 +1,14 @@
 //! Pub-sub services paired with event services, opened with the QoS the runtime needs.
 
-use iceoryx2::node::NodeWaitFailure;
+use iceoryx2::identifiers::UniqueNodeId;
+use iceoryx2::node::{NodeState, NodeView, NodeWaitFailure};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::*;
+use std::collections::HashSet;
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
 
@@ -112,10 +114,7 @@ fn service_name(name: &str) -> Result<ServiceName, IpcError> {
 /// Create the node of a role (stale resources of dead nodes are removed by iceoryx2 on
 /// creation).
 pub fn open_node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
-    // iceoryx2 warns that it runs on its default config, which is intended here (its own
-    // tools see the runtime with the same defaults); keep its log to errors unless
-    // IOX2_LOG_LEVEL says otherwise.
-    set_log_level_from_env_or(LogLevel::Error);
+    quiet_defaults();
     let node_name = NodeName::new(name).map_err(|e| IpcError::Node {
         name: name.to_string(),
         reason: format!("{e:?}"),
@@ -127,6 +126,13 @@ pub fn open_node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
             name: name.to_string(),
             reason: format!("{e:?}"),
         })
+}
+
+/// iceoryx2 warns that it runs on its default config, which is intended here (its own tools see
+/// the runtime with the same defaults); keep its log to errors unless IOX2_LOG_LEVEL says
+/// otherwise.
+fn quiet_defaults() {
+    set_log_level_from_env_or(LogLevel::Error);
 }
 
 /// Err(Terminated) if a termination signal arrived.
@@ -232,6 +238,19 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
     /// Subscribers currently connected.
     pub fn subscribers(&self) -> usize {
         self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// The nodes of the connected subscribers whose processes are alive (a killed process's
+    /// subscriber stays connected until its stale resources are cleaned up).
+    pub fn live_subscribers(&self, live: &LiveNodes) -> Vec<UniqueNodeId> {
+        let mut ids = Vec::new();
+        self.service.dynamic_config().list_subscribers(|d| {
+            if live.0.contains(&d.node_id) {
+                ids.push(d.node_id);
+            }
+            CallbackProgression::Continue
+        });
+        ids
     }
 
     /// The service name.
@@ -424,6 +443,45 @@ impl Control {
             .try_wait(|a| seen |= a.id == crate::SHUTDOWN_EVENT);
         seen
     }
+}
+
+/// The nodes on this host whose processes are alive, at one moment.
+#[derive(Debug, Clone, Default)]
+pub struct LiveNodes(HashSet<UniqueNodeId>);
+
+impl LiveNodes {
+    /// Look at every node on this host (cost: one directory listing and one liveness check per
+    /// node).
+    pub fn scan() -> Self {
+        quiet_defaults();
+        let mut ids = HashSet::new();
+        let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+            if let NodeState::Alive(view) = state {
+                ids.insert(*view.id());
+            }
+            CallbackProgression::Continue
+        });
+        Self(ids)
+    }
+}
+
+/// How many nodes on this host are dead (their processes ended without cleaning up).
+pub fn dead_nodes() -> usize {
+    quiet_defaults();
+    let mut n = 0;
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        if matches!(state, NodeState::Dead(_)) {
+            n += 1;
+        }
+        CallbackProgression::Continue
+    });
+    n
+}
+
+/// Remove the resources of every dead node on this host (what iceoryx2 also does when a node
+/// is created); returns how many were removed.
+pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> u64 {
+    node.try_cleanup_dead_nodes().cleanups
 }
 
 /// Wait until `ready()` holds, checking every millisecond, for at most `timeout`.

@@ -20,6 +20,29 @@ pub struct RunContext {
     pub wait: WaitMode,
     /// Longest silence from a peer before a service gives up.
     pub timeout: Duration,
+    /// What the planner coordinator does when no worker is alive in the middle of a search.
+    pub on_no_workers: NoWorkers,
+}
+
+/// What the planner coordinator does when no worker is alive in the middle of a search.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum NoWorkers {
+    /// Search the remaining subtrees itself (the result is the same).
+    #[default]
+    Search,
+    /// Stop the run with a message naming the step.
+    Stop,
+}
+
+impl std::str::FromStr for NoWorkers {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "search" => Ok(NoWorkers::Search),
+            "stop" => Ok(NoWorkers::Stop),
+            _ => Err(format!("unknown policy `{s}`, expected `search` or `stop`")),
+        }
+    }
 }
 
 impl RunContext {

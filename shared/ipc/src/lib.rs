@@ -12,12 +12,18 @@
 
 mod channel;
 mod context;
+pub mod measurement_log;
 mod messages;
 mod names;
 
-pub use channel::{open_node, wait_until, Control, IpcError, Receiver, Sender, WaitMode};
-pub use context::{write_out, RunContext, ServiceError};
+pub use channel::{
+    cleanup_dead_nodes, dead_nodes, open_node, wait_until, Control, IpcError, LiveNodes, Receiver,
+    Sender, WaitMode,
+};
+pub use context::{write_out, NoWorkers, RunContext, ServiceError};
+pub use iceoryx2::identifiers::UniqueNodeId;
 pub use iceoryx2::prelude::ZeroCopySend;
+pub use measurement_log::MeasurementLog;
 pub use messages::*;
 pub use names::{node, services_of_run, ServiceNames, SHUTDOWN_EVENT};
 

@@ -1,0 +1,272 @@
+//! Faults: processes of a run killed while it goes on. Each test compares the run's
+//! trajectory.csv and estimates.csv with the unfaulted in-process `fimrh sim` of the same
+//! config, which is the reference (design.md §2: they must be byte-identical).
+
+use crate::common::{fimrh, quick_config, read, root, runtime_lock, scratch, stderr};
+use nix::sys::signal::{kill, killpg, Signal};
+use nix::unistd::Pid;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const PATIENCE: Duration = Duration::from_secs(60);
+
+/// A config from quick.toml with `steps` and `horizon`, and its `fimrh sim` output.
+fn reference(dir: &Path, steps: usize, horizon: usize) -> (PathBuf, PathBuf) {
+    let cfg = quick_config(dir, |t| {
+        t.replace("steps = 30", &format!("steps = {steps}"))
+            .replace("horizon = 3", &format!("horizon = {horizon}"))
+    });
+    let sim = dir.join("sim");
+    let o = fimrh(&[
+        "sim",
+        cfg.to_str().expect("utf-8"),
+        "--out",
+        sim.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    (cfg, sim)
+}
+
+fn start_run(cfg: &Path, out: &Path, extra: &[&str], own_group: bool) -> Child {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_fimrh"));
+    cmd.arg("run")
+        .arg(cfg)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    if own_group {
+        use std::os::unix::process::CommandExt;
+        cmd.process_group(0);
+    }
+    cmd.spawn().expect("fimrh run starts")
+}
+
+/// Steps the world has logged so far (complete lines of the measurement log, one agent).
+fn logged_steps(out: &Path) -> usize {
+    std::fs::read_to_string(out.join("measurements.csv"))
+        .map(|t| t.lines().skip(2).count())
+        .unwrap_or(0)
+}
+
+fn wait_for_steps(out: &Path, n: usize) {
+    let start = Instant::now();
+    while logged_steps(out) < n {
+        assert!(start.elapsed() < PATIENCE, "the run never reached step {n}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// The pid of the running `role` process, from the launcher's events.csv.
+fn pid_of(out: &Path, role: &str) -> Pid {
+    let events = read(&out.join("events.csv"));
+    let pid = events
+        .lines()
+        .rev()
+        .filter(|l| l.split(',').nth(1) == Some(role))
+        .filter(|l| l.contains("started") || l.contains("restarted"))
+        .find_map(|l| l.split(',').nth(2)?.parse::<i32>().ok())
+        .unwrap_or_else(|| panic!("no {role} in events.csv:\n{events}"));
+    Pid::from_raw(pid)
+}
+
+fn assert_same_as_sim(sim: &Path, out: &Path, what: &str) {
+    for f in ["trajectory.csv", "estimates.csv"] {
+        assert_eq!(
+            read(&sim.join(f)),
+            read(&out.join(f)),
+            "{what}: {f} differs from the unfaulted `fimrh sim`"
+        );
+    }
+}
+
+fn finish(child: Child) -> (Output, String) {
+    let o = child.wait_with_output().expect("fimrh run exits");
+    let err = stderr(&o);
+    (o, err)
+}
+
+/// A worker killed with SIGKILL while the pool searches T = 5 trees: its jobs are dealt to the
+/// other worker, the launcher restarts it, and the run's output is that of an unfaulted run.
+#[test]
+fn killed_worker_is_replaced_and_the_output_is_unchanged() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-worker");
+    let (cfg, sim) = reference(&dir, 8, 5);
+    let out = dir.join("run");
+    let child = start_run(&cfg, &out, &["--workers", "2"], false);
+    wait_for_steps(&out, 2);
+    kill(pid_of(&out, "worker-1"), Signal::SIGKILL).expect("kill worker-1");
+    let (o, err) = finish(child);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("planner worker 1 died"),
+        "the coordinator saw it: {err}"
+    );
+    assert!(
+        read(&out.join("events.csv")).contains("worker-1"),
+        "events.csv"
+    );
+    assert!(
+        read(&out.join("events.csv")).contains("restarted (1 of"),
+        "the launcher restarted it: {}",
+        read(&out.join("events.csv"))
+    );
+    assert_same_as_sim(&sim, &out, "worker killed");
+}
+
+/// With no worker left (and no restarts), the coordinator searches the rest itself; with
+/// `--on-no-workers stop` it stops the run and says why.
+#[test]
+fn without_workers_the_coordinator_searches_itself_or_stops() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-no-workers");
+    let (cfg, sim) = reference(&dir, 6, 5);
+    let out = dir.join("search");
+    let child = start_run(
+        &cfg,
+        &out,
+        &["--workers", "1", "--restart-workers", "false"],
+        false,
+    );
+    wait_for_steps(&out, 2);
+    kill(pid_of(&out, "worker-0"), Signal::SIGKILL).expect("kill worker-0");
+    let (o, err) = finish(child);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("going on without it"), "{err}");
+    let searched = err
+        .split("searched ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|n| n.parse::<usize>().ok())
+        .unwrap_or(0);
+    assert!(searched > 0, "the coordinator searched subtrees: {err}");
+    assert_same_as_sim(&sim, &out, "no worker left");
+
+    let out = dir.join("stop");
+    let child = start_run(
+        &cfg,
+        &out,
+        &[
+            "--workers",
+            "1",
+            "--restart-workers=false",
+            "--on-no-workers",
+            "stop",
+        ],
+        false,
+    );
+    wait_for_steps(&out, 2);
+    kill(pid_of(&out, "worker-0"), Signal::SIGKILL).expect("kill worker-0");
+    let (o, err) = finish(child);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("no planner worker is alive"), "{err}");
+    assert!(
+        err.contains("coordinator"),
+        "names the failed process: {err}"
+    );
+}
+
+/// The estimator killed mid-run is restarted, rebuilds its state from the measurement log,
+/// and the run ends with the estimates of an unfaulted run.
+#[test]
+fn killed_estimator_recovers_from_the_measurement_log() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-estimator");
+    let (cfg, sim) = reference(&dir, 40, 4);
+    let out = dir.join("run");
+    let child = start_run(&cfg, &out, &["--workers", "2"], false);
+    wait_for_steps(&out, 6);
+    kill(pid_of(&out, "estimator"), Signal::SIGKILL).expect("kill the estimator");
+    let (o, err) = finish(child);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("the estimator process died"),
+        "the launcher saw it: {err}"
+    );
+    assert!(err.contains("from the measurement log"), "{err}");
+    assert_same_as_sim(&sim, &out, "estimator killed");
+}
+
+/// A process whose death cannot be recovered from (here the world) ends the run: the launcher
+/// stops the rest, names the dead process and exits non-zero, and nothing of the run is left in
+/// shared memory.
+#[test]
+fn killed_world_stops_the_run_and_cleans_up() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-world");
+    let (cfg, _) = reference(&dir, 400, 4);
+    let out = dir.join("run");
+    let run_id = format!("test-world-{}", std::process::id());
+    let child = start_run(&cfg, &out, &["--workers", "2", "--run-id", &run_id], false);
+    wait_for_steps(&out, 3);
+    kill(pid_of(&out, "world"), Signal::SIGKILL).expect("kill the world");
+    let (o, err) = finish(child);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("the world process failed"), "{err}");
+    assert!(err.contains("SIGKILL"), "says why: {err}");
+    assert_eq!(
+        fimrh_ipc::services_of_run(&run_id),
+        Vec::<String>::new(),
+        "services left behind"
+    );
+}
+
+/// SIGKILL to the whole process group (launcher included) leaves the run's shared memory
+/// behind; the next run with the same id removes it, runs cleanly and leaves nothing.
+#[test]
+fn a_run_starts_cleanly_after_the_whole_group_was_killed() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-group");
+    let (cfg, sim) = reference(&dir, 6, 3);
+    let long_cfg = dir.join("long.toml");
+    let text = read(&root().join("config/quick.toml"))
+        .replace("steps = 30", "steps = 100000")
+        .replace("horizon = 3", "horizon = 4");
+    std::fs::write(&long_cfg, text).expect("write config");
+    let run_id = format!("test-group-{}", std::process::id());
+    let first = dir.join("first");
+    let mut child = start_run(
+        &long_cfg,
+        &first,
+        &["--workers", "2", "--run-id", &run_id],
+        true,
+    );
+    wait_for_steps(&first, 2);
+    let group = Pid::from_raw(i32::try_from(child.id()).expect("pid"));
+    killpg(group, Signal::SIGKILL).expect("kill the group");
+    let _ = child.wait();
+    // Give the orphaned children a moment to be gone.
+    let start = Instant::now();
+    while fimrh_ipc::dead_nodes() < 6 && start.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        !fimrh_ipc::services_of_run(&run_id).is_empty(),
+        "a killed group leaves its services behind"
+    );
+
+    let second = dir.join("second");
+    let o = fimrh(&[
+        "run",
+        cfg.to_str().expect("utf-8"),
+        "--out",
+        second.to_str().expect("utf-8"),
+        "--run-id",
+        &run_id,
+        "--workers",
+        "2",
+    ]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("dead node(s) left by an earlier run"), "{err}");
+    assert_same_as_sim(&sim, &second, "after a killed group");
+    assert_eq!(
+        fimrh_ipc::services_of_run(&run_id),
+        Vec::<String>::new(),
+        "services left behind"
+    );
+}
