@@ -158,7 +158,7 @@ pub fn service(role: Role) -> Result<(), CliError> {
             if r.rejected > 0 {
                 eprintln!("estimator: rejected {} measurement(s)", r.rejected);
             }
-            if r.replayed_steps > 0 {
+            if r.restarted {
                 eprintln!(
                     "estimator: recovered {} step(s) from the measurement log in {:.3} s",
                     r.replayed_steps, r.replay_seconds

@@ -27,7 +27,9 @@ pub struct EstimatorReport {
     /// Measurements rejected: non-finite values, wrong sensor count, a step other than the
     /// current one, an unknown agent, or a duplicate.
     pub rejected: usize,
-    /// Steps rebuilt from the run's measurement log at start (a restart).
+    /// True if the measurement log had steps before this process subscribed (a restart).
+    pub restarted: bool,
+    /// Steps rebuilt from the run's measurement log at start.
     pub replayed_steps: usize,
     /// Seconds the replay took.
     pub replay_seconds: f64,
@@ -38,18 +40,15 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
     let config = &ctx.config;
     let names = ctx.names();
     let node = open_node(node::ESTIMATOR)?;
+    let (agents, sensors) = (config.agents.len(), config.world.sensors);
+    // Steps logged before this process subscribed: it is a restart (or a late start).
+    let before = read_steps(&ctx.out, &ctx.run_id, agents, sensors)?.len();
     let inbox = Receiver::<Measurement>::open(&node, &names.measurements())?;
     let estimates = Sender::<Estimate>::open(&node, &names.estimates())?;
     let control = Control::open(&node, &names.control())?;
-    // Recovery: the subscriber exists already, so whatever the world sends from now on arrives
-    // here, and everything it sent before is in its log (it logs before it sends). Read it at
-    // once, so that a fresh start finds the log empty.
-    let logged = read_steps(
-        &ctx.out,
-        &ctx.run_id,
-        config.agents.len(),
-        config.world.sensors,
-    )?;
+    // Recovery: the subscriber exists now, so whatever the world sends from now on arrives
+    // here, and everything it sent before is in its log (it logs before it sends).
+    let logged = read_steps(&ctx.out, &ctx.run_id, agents, sensors)?;
     wait_until(
         &node,
         "the planner to subscribe to estimates",
@@ -57,9 +56,10 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
         || estimates.subscribers() >= 1,
     )?;
 
-    let agents = config.agents.len();
-    let sensors = config.world.sensors;
-    let mut report = EstimatorReport::default();
+    let mut report = EstimatorReport {
+        restarted: before > 0,
+        ..EstimatorReport::default()
+    };
     let mut state = State {
         estimator: None,
         history: Vec::with_capacity(config.steps),

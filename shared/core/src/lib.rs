@@ -8,6 +8,7 @@ pub mod fisher;
 pub mod model;
 pub mod packed;
 pub mod plan;
+pub mod problem_file;
 pub mod scenario;
 pub mod sim;
 pub mod team;

@@ -1,0 +1,224 @@
+//! The JSON problem file of `fimrh plan`: one planning step (state, estimates, information and
+//! planner settings), parsed strictly and validated, every error naming the field.
+
+use crate::fisher::{self, Block, Criterion};
+use crate::model::NodeParams;
+use crate::plan::{Method, MoveSet, PlanNode, PlanProblem, PlannerSettings, MAX_HORIZON};
+use nalgebra::Vector3;
+use serde::Deserialize;
+
+/// Why a problem file was refused; the message names the field.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct ProblemFileError(pub String);
+
+macro_rules! err {
+    ($($t:tt)*) => { ProblemFileError(format!($($t)*)) };
+}
+
+/// Parse and validate a problem file; returns the problem and the seed of `random`.
+pub fn parse(text: &str) -> Result<(PlanProblem, u64), ProblemFileError> {
+    let file: ProblemFile =
+        serde_json::from_str(text).map_err(|e| ProblemFileError(e.to_string()))?;
+    to_problem(file)
+}
+
+/// The problem file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProblemFile {
+    /// k: measurement steps taken so far.
+    pub step: usize,
+    /// Current position.
+    pub position: [f64; 3],
+    /// Current estimate and information of every sensor.
+    pub sensors: Vec<SensorEntry>,
+    /// Planner settings.
+    pub planner: PlannerEntry,
+}
+
+/// One sensor of the problem file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorEntry {
+    gamma: f64,
+    k: f64,
+    position: [f64; 3],
+    noise_var: f64,
+    /// 5×5, order γ, K, s_x, s_y, s_z, prior included.
+    information: Vec<Vec<f64>>,
+}
+
+/// The planner settings of the problem file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerEntry {
+    method: Method,
+    horizon: usize,
+    #[serde(default = "one")]
+    discount: f64,
+    step_length: f64,
+    climb: f64,
+    #[serde(default = "default_beam")]
+    beam: usize,
+    #[serde(default = "default_beta")]
+    beta: f64,
+    #[serde(default)]
+    criterion: Criterion,
+    #[serde(default = "yes")]
+    branch_and_bound: bool,
+    /// Seed of the `random` method.
+    #[serde(default)]
+    seed: u64,
+    /// Anytime mode of `dp`/`dp_s` (milliseconds).
+    #[serde(default)]
+    deadline_ms: Option<u64>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn default_beam() -> usize {
+    24
+}
+fn default_beta() -> f64 {
+    1.02
+}
+fn yes() -> bool {
+    true
+}
+
+fn finite3(v: &[f64; 3], what: &str) -> Result<Vector3<f64>, ProblemFileError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(Vector3::from(*v))
+    } else {
+        Err(err!("{what} must be three finite numbers, got {v:?}"))
+    }
+}
+
+/// Validate a parsed problem file and turn it into a planning problem.
+pub fn to_problem(f: ProblemFile) -> Result<(PlanProblem, u64), ProblemFileError> {
+    let position = finite3(&f.position, "position")?;
+    if f.sensors.is_empty() {
+        return Err(err!("sensors must list at least one sensor"));
+    }
+    let mut nodes = Vec::with_capacity(f.sensors.len());
+    for (j, s) in f.sensors.iter().enumerate() {
+        let name = format!("sensors[{j}]");
+        if !s.gamma.is_finite() || !s.k.is_finite() {
+            return Err(err!(
+                "{name}: gamma and k must be finite, got {} and {}",
+                s.gamma,
+                s.k
+            ));
+        }
+        let pos = finite3(&s.position, &format!("{name}.position"))?;
+        if !(s.noise_var.is_finite() && s.noise_var > 0.0) {
+            return Err(err!(
+                "{name}.noise_var must be a positive finite number, got {}",
+                s.noise_var
+            ));
+        }
+        nodes.push(PlanNode {
+            params: NodeParams {
+                gamma: s.gamma,
+                k: s.k,
+                position: pos,
+            },
+            noise_var: s.noise_var,
+            information: information_block(&s.information)
+                .map_err(|e| ProblemFileError(format!("{name}.information {}", e.0)))?,
+        });
+    }
+    let p = &f.planner;
+    if p.horizon == 0 || p.horizon > MAX_HORIZON {
+        return Err(err!(
+            "planner.horizon must be in 1..={MAX_HORIZON}, got {}",
+            p.horizon
+        ));
+    }
+    if !(p.discount > 0.0 && p.discount <= 1.0) {
+        return Err(err!(
+            "planner.discount must be in (0, 1], got {}",
+            p.discount
+        ));
+    }
+    if !(p.step_length.is_finite() && p.step_length > 0.0) {
+        return Err(err!(
+            "planner.step_length must be a positive finite number, got {}",
+            p.step_length
+        ));
+    }
+    if !(p.climb.is_finite() && p.climb >= 0.0) {
+        return Err(err!(
+            "planner.climb must be a finite number ≥ 0, got {}",
+            p.climb
+        ));
+    }
+    if p.beam == 0 {
+        return Err(err!("planner.beam must be at least 1, got 0"));
+    }
+    if p.deadline_ms == Some(0) {
+        return Err(err!(
+            "planner.deadline_ms must be at least 1 (or absent), got 0"
+        ));
+    }
+    if p.method == Method::DpS && !(p.beta.is_finite() && p.beta > 1.0) {
+        return Err(err!(
+            "planner.beta must be a finite number > 1 for dp_s, got {}",
+            p.beta
+        ));
+    }
+    let problem = PlanProblem {
+        step: f.step,
+        position,
+        nodes,
+        moves: MoveSet {
+            step_length: p.step_length,
+            climb: p.climb,
+        },
+        settings: PlannerSettings {
+            method: p.method,
+            horizon: p.horizon,
+            discount: p.discount,
+            beam: p.beam,
+            beta: p.beta,
+            criterion: p.criterion,
+            branch_and_bound: p.branch_and_bound,
+            deadline: p.deadline_ms.map(std::time::Duration::from_millis),
+        },
+    };
+    Ok((problem, p.seed))
+}
+
+/// A 5×5 symmetric positive definite block from nested arrays.
+fn information_block(rows: &[Vec<f64>]) -> Result<Block, ProblemFileError> {
+    if rows.len() != 5 || rows.iter().any(|r| r.len() != 5) {
+        let shape: Vec<usize> = rows.iter().map(Vec::len).collect();
+        return Err(err!(
+            "must be a 5×5 matrix (rows γ, K, s_x, s_y, s_z), got rows of lengths {shape:?}"
+        ));
+    }
+    let b = Block::from_fn(|i, j| rows[i][j]);
+    if b.iter().any(|v| !v.is_finite()) {
+        return Err(err!("every entry must be a finite number"));
+    }
+    let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for i in 0..5 {
+        for j in i + 1..5 {
+            if (b[(i, j)] - b[(j, i)]).abs() > 1e-9 * scale {
+                return Err(err!(
+                    "must be symmetric, but entry ({i},{j}) = {} and ({j},{i}) = {}",
+                    b[(i, j)],
+                    b[(j, i)]
+                ));
+            }
+        }
+    }
+    if fisher::trace_inverse(&b).is_none() {
+        return Err(err!(
+            "must be positive definite (include the prior), but it is singular or indefinite"
+        ));
+    }
+    Ok(b)
+}
