@@ -270,3 +270,34 @@ fn a_run_starts_cleanly_after_the_whole_group_was_killed() {
         "services left behind"
     );
 }
+
+/// A process that cannot open its services says which and why; the launcher stops the others
+/// and exits 1 naming it.
+#[test]
+fn a_service_that_cannot_be_opened_fails_the_run_with_its_name() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-open");
+    let (cfg, _) = reference(&dir, 5, 3);
+    let run_id = format!("test-open-{}", std::process::id());
+    let names = fimrh_ipc::ServiceNames::new(&run_id);
+    // Squat the measurement service with another payload type.
+    let node = fimrh_ipc::open_node("fimrh-test-squatter").expect("node");
+    let _squat = fimrh_ipc::Sender::<fimrh_ipc::Move>::open(&node, &names.measurements())
+        .expect("squat the service");
+    let child = start_run(
+        &cfg,
+        &dir.join("run"),
+        &["--workers", "1", "--run-id", &run_id, "--timeout-s", "20"],
+        false,
+    );
+    let (o, err) = finish(child);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!("cannot open service `{}`", names.measurements())),
+        "the process names the service: {err}"
+    );
+    assert!(
+        err.contains("process failed"),
+        "the launcher names the process: {err}"
+    );
+}
