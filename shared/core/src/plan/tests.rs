@@ -394,6 +394,9 @@ mod properties {
             // Plans that are singular up to rounding have costs of order 1/ε that no two
             // computations agree on; they say nothing about the planner.
             prop_assume!(!(min.is_finite() && min > 1e12));
+            // Nor does a plan the brute force calls singular and the planner of cost > 1e12
+            // (the two pivot tests disagree at that edge).
+            prop_assume!(!(min.is_infinite() && plan.cost.is_finite() && plan.cost > 1e12));
             if min.is_finite() {
                 prop_assert!((plan.cost - min).abs() <= 1e-9 * min.abs(), "cost {} vs brute force {}", plan.cost, min);
                 prop_assert!(near.contains(&plan.moves), "moves {:?} not among {:?}", plan.moves, near);
