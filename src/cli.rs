@@ -21,7 +21,8 @@ enum Command {
     /// One realization in process; writes trajectory.csv, estimates.csv, truth.csv, summary.json.
     Sim(SimArgs),
     /// Every method over every realization; writes runs.csv, costs.csv, timing.csv, figures
-    /// and report.md.
+    /// and report.md. A config with [team_experiment] sweeps team sizes, coordination schemes
+    /// and budgets instead.
     Experiment(ExperimentArgs),
     /// One planning step from a JSON problem file; prints {"cost": …, "moves": […]}.
     Plan(PlanArgs),

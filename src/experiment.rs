@@ -1,4 +1,5 @@
-//! `fimrh experiment`: every method over every realization, the paper's §V figures and a report.
+//! `fimrh experiment`: every method over every realization, the paper's §V figures and a report
+//! (or, with a `[team_experiment]` section, the sweep of [`crate::team_experiment`]).
 
 use crate::cli::CliError;
 use crate::figures::{self, CostSeries, TrajectoryPanel};
@@ -29,24 +30,39 @@ struct Run {
     result: SimResult,
 }
 
-/// Run the experiment and write everything into `out`.
-pub fn run(config: &Config, out: &Path, jobs: Option<usize>) -> Result<(), CliError> {
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let methods = config.planner.methods.clone();
-    let pairs: Vec<(usize, Method)> = (0..config.realizations)
-        .flat_map(|r| methods.iter().map(move |&m| (r, m)))
-        .collect();
-    let bar = ProgressBar::new(pairs.len() as u64);
+/// A progress bar over `len` runs (hidden when stderr is no terminal).
+pub(crate) fn progress_bar(len: usize) -> Result<ProgressBar> {
+    let bar = ProgressBar::new(len as u64);
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} runs, eta {eta}")
             .map_err(|e| anyhow!("progress bar template: {e}"))?
             .progress_chars("=> "),
     );
+    Ok(bar)
+}
+
+/// The pool the runs share: `jobs` threads, or one per core.
+pub(crate) fn thread_pool(jobs: Option<usize>) -> Result<rayon::ThreadPool> {
     let mut builder = rayon::ThreadPoolBuilder::new();
     if let Some(n) = jobs {
         builder = builder.num_threads(n);
     }
-    let pool = builder.build().context("cannot start the thread pool")?;
+    builder.build().context("cannot start the thread pool")
+}
+
+/// Run the experiment and write everything into `out`. With a `[team_experiment]` section it
+/// runs that sweep instead (see [`crate::team_experiment`]).
+pub fn run(config: &Config, out: &Path, jobs: Option<usize>) -> Result<(), CliError> {
+    if let Some(t) = &config.team_experiment {
+        return crate::team_experiment::run(config, t, out, jobs);
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let methods = config.planner.methods.clone();
+    let pairs: Vec<(usize, Method)> = (0..config.realizations)
+        .flat_map(|r| methods.iter().map(move |&m| (r, m)))
+        .collect();
+    let bar = progress_bar(pairs.len())?;
+    let pool = thread_pool(jobs)?;
     let t0 = Instant::now();
     let results: Vec<Result<Run>> = pool.install(|| {
         pairs
@@ -209,7 +225,8 @@ fn write_figures(out: &Path, config: &Config, methods: &[Method], runs: &[Run]) 
     Ok(())
 }
 
-fn stats3(v: &[f64]) -> String {
+/// `median [first quartile, third quartile]` with three decimals.
+pub(crate) fn stats3(v: &[f64]) -> String {
     format!(
         "{:.3} [{:.3}, {:.3}]",
         median(v.to_vec()),

@@ -8,6 +8,7 @@ mod figures;
 mod output;
 mod problem;
 mod runtime;
+mod team_experiment;
 
 use std::process::ExitCode;
 

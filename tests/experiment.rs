@@ -1,7 +1,10 @@
 //! `fimrh experiment` on config/quick.toml: every file, and the paper's headline claim that the
-//! receding-horizon methods localise better than random motion.
+//! receding-horizon methods localise better than random motion; and the `[team_experiment]`
+//! sweep, checked against facts that do not come from its code (the rounding rule of equal
+//! measurements, the optimality of the joint search, the ½ guarantee of sequential planning
+//! under −log det).
 
-use crate::common::{fimrh, read, scratch, stderr};
+use crate::common::{fimrh, quick_config, read, scratch, stderr};
 use std::collections::HashMap;
 
 #[test]
@@ -62,4 +65,231 @@ fn quick_experiment_writes_everything_and_rh_beats_random() {
     }
     let report = read(&out.join("report.md"));
     assert!(report.contains("| dp |") && report.contains("relative to dp"));
+}
+
+/// A config/quick.toml with three agents, T = 2, `steps` steps, 2 realizations and a
+/// `[team_experiment]` section over every team size, scheme, budget and two criteria.
+fn team_config(dir: &std::path::Path, steps: usize) -> std::path::PathBuf {
+    quick_config(dir, |t| {
+        t.replace("steps = 30", &format!("steps = {steps}"))
+            .replace("realizations = 6", "realizations = 2")
+            .replace("horizon = 3", "horizon = 2")
+            .replace(
+                "[[agents]]\nstart = [100.0, -100.0, 50.0]\n",
+                "[[agents]]\nstart = [100.0, -100.0, 50.0]\n\n[[agents]]\nstart = [-100.0, 100.0, 50.0]\n\n[[agents]]\nstart = [-100.0, -100.0, 50.0]\n",
+            )
+            + "\n[team_experiment]\nagents = [3, 1, 2]\ncoordination = [\"independent\", \"sequential\", \"rounds\", \"joint\"]\nbudget = [\"steps\", \"measurements\"]\ncriterion = [\"a_optimal\", \"d_optimal\"]\n"
+    })
+}
+
+/// Parse a csv into rows of (header → value).
+fn csv_rows(text: &str) -> Vec<HashMap<String, String>> {
+    let mut lines = text.lines();
+    let head: Vec<String> = lines
+        .next()
+        .expect("header")
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    lines
+        .map(|l| {
+            head.iter()
+                .cloned()
+                .zip(l.split(',').map(str::to_string))
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn team_experiment_sweeps_teams_schemes_and_budgets() {
+    let dir = scratch("team-experiment");
+    let steps = 6;
+    let cfg = team_config(&dir, steps);
+    let out = dir.join("out");
+    let o = fimrh(&[
+        "experiment",
+        cfg.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let mut files = vec![
+        "runs.csv".to_string(),
+        "costs.csv".to_string(),
+        "cost_per_step.csv".to_string(),
+        "report.md".to_string(),
+    ];
+    for what in ["location_error", "gamma_error", "costs"] {
+        for budget in ["steps", "measurements"] {
+            for criterion in ["a_optimal", "d_optimal"] {
+                for ext in ["svg", "png"] {
+                    files.push(format!("{what}_{budget}_{criterion}.{ext}"));
+                }
+            }
+        }
+    }
+    for f in &files {
+        let len = std::fs::metadata(out.join(f)).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 0, "{f} missing or empty");
+    }
+
+    // The runs: one agent once (both budgets give it 6 steps); 2 agents every scheme at 6
+    // steps and at round(6 / 2) = 3; 3 agents at 6 and round(6 / 3) = 2 steps, without `joint`
+    // (3 agents × T = 2 is above the joint search's limit of 4).
+    let mut expected: Vec<(String, String, String)> =
+        vec![("1".into(), "single".into(), "6".into())];
+    for (n, short) in [("2", "3"), ("3", "2")] {
+        for scheme in ["independent", "sequential", "rounds", "joint"] {
+            if n == "3" && scheme == "joint" {
+                continue;
+            }
+            for s in ["6", short] {
+                expected.push((n.into(), scheme.into(), s.into()));
+            }
+        }
+    }
+    expected.sort();
+    let runs = csv_rows(&read(&out.join("runs.csv")));
+    for criterion in ["a_optimal", "d_optimal"] {
+        let mut got: Vec<(String, String, String)> = runs
+            .iter()
+            .filter(|r| r["criterion"] == criterion)
+            .map(|r| {
+                (
+                    r["agents"].clone(),
+                    r["coordination"].clone(),
+                    r["steps"].clone(),
+                )
+            })
+            .collect();
+        // 2 realizations × 5 sensors per run.
+        assert_eq!(got.len(), expected.len() * 10, "{criterion}");
+        got.sort();
+        got.dedup();
+        assert_eq!(got, expected, "{criterion}");
+    }
+    for r in &runs {
+        let n: usize = r["agents"].parse().expect("agents");
+        let s: usize = r["steps"].parse().expect("steps");
+        assert_eq!(r["measurements"], (n * s).to_string());
+    }
+
+    // Costs: one row per step; the joint optimum, measured for the 2-agent schemes other than
+    // `joint` at every planning step (all but the last step), is never beaten; under −log det,
+    // planning in turn keeps at least half of the joint information gain.
+    let costs = csv_rows(&read(&out.join("costs.csv")));
+    let num = |r: &HashMap<String, String>, k: &str| -> f64 { r[k].parse().expect(k) };
+    let mut measured = 0;
+    let mut first_step_joint: HashMap<(String, String, String), f64> = HashMap::new();
+    let mut first_step_planned: HashMap<(String, String, String, String), f64> = HashMap::new();
+    for r in &costs {
+        let n: usize = r["agents"].parse().expect("agents");
+        let s: usize = r["steps"].parse().expect("steps");
+        let step: usize = r["step"].parse().expect("step");
+        assert!(step < s);
+        assert_eq!(r["measurements"], (n * (step + 1)).to_string());
+        let last = step + 1 == s;
+        assert_eq!(r["planned_cost"].is_empty(), last, "{r:?}");
+        let scheme = r["coordination"].as_str();
+        let gap_expected = n == 2 && scheme != "joint" && !last;
+        assert_eq!(!r["joint_cost"].is_empty(), gap_expected, "{r:?}");
+        let key = (
+            r["realization"].clone(),
+            r["criterion"].clone(),
+            r["steps"].clone(),
+        );
+        if n == 2 && step == 0 {
+            first_step_planned.insert(
+                (
+                    key.0.clone(),
+                    key.1.clone(),
+                    key.2.clone(),
+                    scheme.to_string(),
+                ),
+                num(r, "planned_cost"),
+            );
+        }
+        if !gap_expected {
+            continue;
+        }
+        measured += 1;
+        let (base, planned, joint) = (
+            num(r, "base_cost"),
+            num(r, "planned_cost"),
+            num(r, "joint_cost"),
+        );
+        assert!(
+            planned >= joint - 1e-9 * joint.abs(),
+            "{scheme} beat the joint optimum: {planned} < {joint}"
+        );
+        assert!(joint < base, "the joint plan adds information");
+        if r["criterion"] == "d_optimal" && scheme != "independent" {
+            assert!(
+                base - planned >= 0.5 * (base - joint) - 1e-9,
+                "{scheme}: gain {} below half of {}",
+                base - planned,
+                base - joint
+            );
+        }
+        if step == 0 {
+            first_step_joint.insert(key, joint);
+        }
+    }
+    // 2 realizations × 2 criteria × 3 schemes × (5 + 2) planning steps.
+    assert_eq!(measured, 2 * 2 * 3 * 7);
+    // At the first planning step every 2-agent run is in the same state (same starts, same
+    // first measurements), so the `joint` runs' own plan costs what the joint search found in
+    // the others' runs, and no scheme's plan costs less.
+    for ((real, criterion, s, scheme), planned) in &first_step_planned {
+        let joint = first_step_joint[&(real.clone(), criterion.clone(), s.clone())];
+        if scheme == "joint" {
+            assert!(
+                (planned - joint).abs() <= 1e-9 * joint.abs(),
+                "{planned} vs {joint}"
+            );
+        } else {
+            assert!(*planned >= joint - 1e-9 * joint.abs());
+        }
+    }
+
+    // The report: the skipped joint search is named, and every gap in its tables is ≥ 0 within
+    // 1e-9 (the min gap column is printed in full).
+    let report = read(&out.join("report.md"));
+    assert!(
+        report.contains("`joint` was skipped for 3 agents"),
+        "{report}"
+    );
+    let mut gap_rows = 0;
+    let mut in_gap_table = false;
+    for line in report.lines() {
+        if line.starts_with('#') {
+            in_gap_table = line.starts_with("### Gap to the joint optimum");
+        }
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        // | budget | agents | scheme | planning steps | at optimum | mean | median | max | min gap | … |
+        if in_gap_table && cells.len() == 13 && cells[4].parse::<usize>().is_ok() {
+            assert_eq!(cells[2], "2", "{line}");
+            let min_gap: f64 = cells[9].parse().expect("min gap");
+            assert!(min_gap >= -1e-9, "{line}");
+            gap_rows += 1;
+        }
+    }
+    assert_eq!(gap_rows, 2 * 2 * 3, "gap rows:\n{report}");
+    assert!(report.contains("The ½ guarantee holds"), "{report}");
+
+    // Deterministic per seed: one thread gives the same results as the default pool.
+    let again = dir.join("again");
+    let o = fimrh(&[
+        "experiment",
+        cfg.to_str().expect("utf-8"),
+        "--out",
+        again.to_str().expect("utf-8"),
+        "--jobs",
+        "1",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    for f in ["runs.csv", "cost_per_step.csv"] {
+        assert_eq!(read(&out.join(f)), read(&again.join(f)), "{f}");
+    }
 }

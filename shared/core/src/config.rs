@@ -39,6 +39,99 @@ pub struct Config {
     pub planner: PlannerConfig,
     /// The estimator.
     pub estimator: EstimatorConfig,
+    /// `fimrh experiment` over team sizes and coordination schemes instead of over methods.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub team_experiment: Option<TeamExperimentConfig>,
+}
+
+/// `[team_experiment]`: compare team sizes and coordination schemes at equal steps and/or equal
+/// measurements. With n agents the first n `[[agents]]` starts are used; every run plans with
+/// `planner.method` at `planner.horizon`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeamExperimentConfig {
+    /// Team sizes compared.
+    pub agents: Vec<usize>,
+    /// Coordination schemes compared (for teams of two or more; one agent has no scheme).
+    pub coordination: Vec<crate::team::Coordination>,
+    /// Budgets: the same steps per agent, the same total measurements, or both. Written as
+    /// `"steps"`, `"measurements"`, `"both"`, or a list of the first two.
+    #[serde(deserialize_with = "budgets")]
+    pub budget: Vec<Budget>,
+    /// Planner criteria compared; `[planner.criterion]` when absent.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub criterion: Vec<Criterion>,
+}
+
+/// What teams of different sizes are given the same of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Budget {
+    /// The same steps: every team takes `steps` steps, n agents take n × `steps` measurements.
+    Steps,
+    /// The same measurements: n agents take round(`steps` / n) steps (at least 1).
+    Measurements,
+}
+
+impl Budget {
+    /// Name as written in configs and files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Budget::Steps => "steps",
+            Budget::Measurements => "measurements",
+        }
+    }
+
+    /// Steps per agent for a team of `agents` when one agent takes `steps`: `steps` for equal
+    /// steps; for equal measurements ⌊steps / agents + ½⌋ (half rounds up), at least 1, so
+    /// that agents × steps is the one-agent count whenever `agents` divides it.
+    pub fn steps(self, steps: usize, agents: usize) -> usize {
+        match self {
+            Budget::Steps => steps,
+            Budget::Measurements => ((2 * steps + agents) / (2 * agents.max(1))).max(1),
+        }
+    }
+}
+
+/// `budget = "steps" | "measurements" | "both"`, or a list of budgets.
+fn budgets<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<Budget>, D::Error> {
+    struct Budgets;
+    impl<'de> serde::de::Visitor<'de> for Budgets {
+        type Value = Vec<Budget>;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str(
+                r#""steps", "measurements", "both", or a list of "steps" and "measurements""#,
+            )
+        }
+
+        fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Self::Value, E> {
+            match v {
+                "steps" => Ok(vec![Budget::Steps]),
+                "measurements" => Ok(vec![Budget::Measurements]),
+                "both" => Ok(vec![Budget::Steps, Budget::Measurements]),
+                _ => Err(E::invalid_value(serde::de::Unexpected::Str(v), &self)),
+            }
+        }
+
+        fn visit_seq<A: serde::de::SeqAccess<'de>>(
+            self,
+            mut seq: A,
+        ) -> Result<Self::Value, A::Error> {
+            let mut out = Vec::new();
+            while let Some(b) = seq.next_element::<Budget>()? {
+                out.push(b);
+            }
+            Ok(out)
+        }
+    }
+    d.deserialize_any(Budgets)
+}
+
+impl std::fmt::Display for Budget {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// Ranges the scenario draws sensors from, uniformly.
@@ -323,7 +416,82 @@ impl Config {
                 format!("must be in 1..=64, got {}", e.starts),
             ));
         }
+        if let Some(t) = &self.team_experiment {
+            self.validate_team_experiment(t)?;
+        }
         Ok(())
+    }
+
+    fn validate_team_experiment(&self, t: &TeamExperimentConfig) -> Result<(), ConfigError> {
+        if t.agents.is_empty() {
+            return Err(invalid(
+                "team_experiment.agents",
+                "must list at least one team size",
+            ));
+        }
+        for (i, &n) in t.agents.iter().enumerate() {
+            if n == 0 || n > self.agents.len() {
+                return Err(invalid(
+                    "team_experiment.agents",
+                    format!(
+                        "team sizes must be in 1..={} (the number of [[agents]] starts), got {n}",
+                        self.agents.len()
+                    ),
+                ));
+            }
+            if t.agents[..i].contains(&n) {
+                return Err(invalid(
+                    "team_experiment.agents",
+                    format!("lists {n} twice"),
+                ));
+            }
+        }
+        if t.coordination.is_empty() {
+            return Err(invalid(
+                "team_experiment.coordination",
+                "must list at least one scheme",
+            ));
+        }
+        if let Some(c) = first_repeat(&t.coordination) {
+            return Err(invalid(
+                "team_experiment.coordination",
+                format!("lists `{c}` twice"),
+            ));
+        }
+        if t.budget.is_empty() {
+            return Err(invalid(
+                "team_experiment.budget",
+                "must list `steps`, `measurements` or both",
+            ));
+        }
+        if let Some(b) = first_repeat(&t.budget) {
+            return Err(invalid(
+                "team_experiment.budget",
+                format!("lists `{b}` twice"),
+            ));
+        }
+        if let Some(c) = first_repeat(&t.criterion) {
+            return Err(invalid(
+                "team_experiment.criterion",
+                format!("lists `{}` twice", c.name()),
+            ));
+        }
+        let m = self.planner.method;
+        if !t.criterion.is_empty() && matches!(m, Method::Random | Method::DpS) {
+            return Err(invalid(
+                "team_experiment.criterion",
+                format!("planner.method = `{m}` ignores the criterion; leave the key out or plan with greedy, prune or dp"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The criteria a team experiment compares: `team_experiment.criterion`, else the planner's.
+    pub fn team_criteria(&self) -> Vec<Criterion> {
+        match &self.team_experiment {
+            Some(t) if !t.criterion.is_empty() => t.criterion.clone(),
+            _ => vec![self.planner.criterion],
+        }
     }
 
     /// The parameter box [γ, K, s_x, s_y, s_z] as (low, high).
@@ -337,6 +505,13 @@ impl Config {
             (w.z[0], w.z[1]),
         ]
     }
+}
+
+fn first_repeat<T: PartialEq + Copy>(v: &[T]) -> Option<T> {
+    v.iter()
+        .enumerate()
+        .find(|(i, x)| v[..*i].contains(x))
+        .map(|(_, &x)| x)
 }
 
 #[cfg(test)]
@@ -364,5 +539,51 @@ mod tests {
         let bad = PAPER_TOML.replace("seed = 7", "seed = 7\nsede = 3");
         let e = Config::from_toml(&bad).expect_err("unknown key");
         assert!(e.to_string().contains("sede"), "{e}");
+    }
+
+    #[test]
+    fn equal_measurements_round_the_one_agent_steps_over_the_team() {
+        assert_eq!(Budget::Steps.steps(30, 3), 30);
+        assert_eq!(Budget::Measurements.steps(30, 1), 30);
+        assert_eq!(Budget::Measurements.steps(30, 2), 15);
+        assert_eq!(Budget::Measurements.steps(30, 3), 10);
+        // 30 / 4 = 7.5 rounds up, 30 / 7 = 4.29 down, and a team never gets zero steps.
+        assert_eq!(Budget::Measurements.steps(30, 4), 8);
+        assert_eq!(Budget::Measurements.steps(30, 7), 4);
+        assert_eq!(Budget::Measurements.steps(1, 3), 1);
+    }
+
+    #[test]
+    fn a_team_experiment_section_is_checked() {
+        let with = |section: &str| {
+            let three = "[[agents]]\nstart = [0.0, 0.0, 30.0]\n\n[[agents]]\nstart = [0.0, 0.0, 40.0]\n\n[moves]";
+            let text = format!(
+                "{}\n[team_experiment]\n{section}\n",
+                PAPER_TOML.replace("[moves]", three)
+            );
+            Config::from_toml(&text)
+        };
+        let ok = with(
+            "agents = [1, 3]\ncoordination = [\"sequential\"]\nbudget = [\"measurements\", \"steps\"]\ncriterion = [\"d_optimal\"]",
+        )
+        .expect("valid section");
+        assert_eq!(ok.team_criteria(), vec![Criterion::DOptimal]);
+        for (text, budgets) in [
+            ("\"both\"", vec![Budget::Steps, Budget::Measurements]),
+            ("\"measurements\"", vec![Budget::Measurements]),
+            ("[\"steps\"]", vec![Budget::Steps]),
+        ] {
+            let c = with(&format!(
+                "agents = [2]\ncoordination = [\"joint\"]\nbudget = {text}"
+            ))
+            .expect("valid budget");
+            assert_eq!(c.team_experiment.expect("section").budget, budgets);
+        }
+        let e = with("agents = [4]\ncoordination = [\"joint\"]\nbudget = [\"steps\"]")
+            .expect_err("4 of 3 agents");
+        assert!(e.to_string().starts_with("team_experiment.agents:"), "{e}");
+        let e =
+            with("agents = [1]\ncoordination = [\"joint\"]\nbudget = []").expect_err("no budget");
+        assert!(e.to_string().starts_with("team_experiment.budget:"), "{e}");
     }
 }

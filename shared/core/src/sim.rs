@@ -177,12 +177,38 @@ pub fn plan_problem(
     }
 }
 
+/// What the team planned after one step: handed to the observer of [`simulate_observed`].
+#[derive(Debug, Clone, Copy)]
+pub struct PlannedStep<'a> {
+    /// Steps taken so far (the plan moves the agents for step `taken`, 0-based).
+    pub taken: usize,
+    /// Every agent's planning problem on the shared information.
+    pub problems: &'a [PlanProblem],
+    /// The coordinated plans, one per agent.
+    pub plans: &'a [plan::Plan],
+}
+
 /// Run realization `realization` of `config` with `method`, in process.
 pub fn simulate(
     config: &Config,
     method: Method,
     realization: usize,
 ) -> Result<SimResult, PlanError> {
+    simulate_observed(config, method, realization, |_| Ok::<(), PlanError>(()))
+}
+
+/// [`simulate`], calling `observe` after every planning step (outside the timed planning, so
+/// what it does shows in no timing). An error from `observe` ends the run.
+pub fn simulate_observed<F, E>(
+    config: &Config,
+    method: Method,
+    realization: usize,
+    mut observe: F,
+) -> Result<SimResult, E>
+where
+    F: FnMut(&PlannedStep<'_>) -> Result<(), E>,
+    E: From<PlanError>,
+{
     let mut world = World::new(config, realization);
     let truth = world.sensors().to_vec();
     let noise_var: Vec<f64> = truth.iter().map(|s| s.noise_var).collect();
@@ -254,6 +280,11 @@ pub fn simulate(
             chosen.push(p.moves[0]);
         }
         out.plan_seconds.push(t0.elapsed().as_secs_f64());
+        observe(&PlannedStep {
+            taken: step + 1,
+            problems: &problems,
+            plans: &plans,
+        })?;
         for (agent, m) in chosen.into_iter().enumerate() {
             world.apply(agent, m);
         }

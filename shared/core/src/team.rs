@@ -11,12 +11,14 @@
 //!   cost, so `rounds` never ends worse than `sequential`.
 //! - `joint`: the exact minimum of the joint cost over every combination of the agents' move
 //!   sequences, for agents × T ≤ [`MAX_JOINT_MOVES`]; ties go to the lexicographically smallest
-//!   concatenation (agent 0's moves first).
+//!   concatenation (agent 0's moves first). [`joint_search`] enumerates the first n − 1 agents'
+//!   sequences and solves the last agent's problem with the exact single-agent planner for each.
 //!
 //! With one agent every scheme is the single-agent planner.
 
 use crate::fisher::{self, Block};
-use crate::plan::{Plan, PlanProblem, N_MOVES};
+use crate::plan::{self, Method, Plan, PlanError, PlanProblem, SearchStats, N_MOVES};
+use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 /// How the agents' plans are coordinated.
@@ -38,6 +40,38 @@ pub enum Coordination {
 /// Largest agents × horizon the joint search accepts (24⁴ = 331,776 joint plans).
 pub const MAX_JOINT_MOVES: usize = 4;
 
+impl Coordination {
+    /// All schemes, in the order reports list them.
+    pub const ALL: [Coordination; 4] = [
+        Coordination::Independent,
+        Coordination::Sequential,
+        Coordination::Rounds,
+        Coordination::Joint,
+    ];
+
+    /// Name as written in configs and files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Coordination::Independent => "independent",
+            Coordination::Sequential => "sequential",
+            Coordination::Rounds => "rounds",
+            Coordination::Joint => "joint",
+        }
+    }
+}
+
+impl std::fmt::Display for Coordination {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Whether the exact joint search is offered for `agents` agents at horizon `horizon`
+/// (agents × horizon ≤ [`MAX_JOINT_MOVES`]; one agent always, where it is the single planner).
+pub fn joint_feasible(agents: usize, horizon: usize) -> bool {
+    agents <= 1 || agents * horizon <= MAX_JOINT_MOVES
+}
+
 /// Information (at the estimate `params`) that a plan from `start` adds:
 /// Σ_l λ^l g(x̂_l) g(x̂_l)ᵀ / σ², x̂_l the plan's predicted positions.
 pub fn plan_information(problem: &PlanProblem, moves: &[usize]) -> Vec<Block> {
@@ -54,8 +88,9 @@ pub fn plan_information(problem: &PlanProblem, moves: &[usize]) -> Vec<Block> {
     out
 }
 
-/// The joint cost of a team plan: the criterion of the shared information plus everything the
-/// plans add (the plans' own problems give the start positions and settings).
+/// The joint cost of a team plan: the team planner's cost (the criterion, or the penalised cost
+/// of `dp_s`) of the shared information plus everything the plans add (the plans' own problems
+/// give the start positions and settings).
 pub fn joint_cost(problems: &[PlanProblem], plans: &[Plan]) -> f64 {
     let Some(first) = problems.first() else {
         return 0.0;
@@ -66,7 +101,16 @@ pub fn joint_cost(problems: &[PlanProblem], plans: &[Plan]) -> f64 {
             *t += a;
         }
     }
-    fisher::cost(&total, first.settings.criterion)
+    team_cost(first, &total, first.settings.horizon)
+}
+
+/// The team planner's cost of the shared information alone, before any plan adds to it.
+pub fn base_cost(problems: &[PlanProblem]) -> f64 {
+    let Some(first) = problems.first() else {
+        return 0.0;
+    };
+    let total: Vec<Block> = first.nodes.iter().map(|n| n.information).collect();
+    team_cost(first, &total, first.settings.horizon)
 }
 
 fn with_added(problem: &PlanProblem, added: &[Block]) -> PlanProblem {
@@ -79,6 +123,7 @@ fn with_added(problem: &PlanProblem, added: &[Block]) -> PlanProblem {
 
 /// Plan every agent's moves. `problems[a]` is agent a's problem on the shared information;
 /// `planner` solves one problem (in process, or over a worker pool).
+/// `joint` does not call `planner`: it runs [`joint_search`] in process.
 pub fn plan_team<F, E>(
     problems: &[PlanProblem],
     coordination: Coordination,
@@ -87,10 +132,11 @@ pub fn plan_team<F, E>(
 ) -> Result<Vec<Plan>, E>
 where
     F: FnMut(&PlanProblem) -> Result<Plan, E>,
+    E: From<PlanError>,
 {
     let n = problems.len();
     if coordination == Coordination::Joint && n > 1 {
-        return Ok(joint_search(problems));
+        return Ok(joint_search(problems)?);
     }
     let mut plans: Vec<Plan> = Vec::with_capacity(n);
     let added_by = |plans: &[Plan], skip: Option<usize>, upto: usize| -> Vec<Block> {
@@ -147,15 +193,201 @@ fn team_cost(problem: &PlanProblem, blocks: &[Block], horizon: usize) -> f64 {
     }
 }
 
-/// Exhaustive joint search: every combination of every agent's T-move sequence, scored by the
-/// cost of the shared information plus all of them. Callers keep agents × T small
-/// ([`MAX_JOINT_MOVES`], checked by the config).
-fn joint_search(problems: &[PlanProblem]) -> Vec<Plan> {
-    let n = problems.len();
-    let horizon = problems[0].settings.horizon;
-    let digits = n * horizon;
+/// Scores every T-move sequence (T ≤ 2) of the last agent on a fixed shared information S by
+/// rank-T updates of S⁻¹ per node, for the A- and D-optimal costs: with U = [h_1 … h_T]
+/// (h = g/σ at the sequence's positions) and W = diag(λ, λ²),
+/// tr((S + U W Uᵀ)⁻¹) = tr S⁻¹ − tr((W⁻¹ + UᵀS⁻¹U)⁻¹ UᵀS⁻²U) and
+/// log det(S + U W Uᵀ) = log det S + log det(I + W UᵀS⁻¹U).
+#[derive(Debug)]
+struct LastAgentKernel {
+    horizon: usize,
+    weights: [f64; 2],
+    d_optimal: bool,
+    nodes: usize,
+    /// h of every node at every distinct position the agent reaches, `[position * nodes + j]`.
+    h: Vec<nalgebra::Vector5<f64>>,
+    /// The positions of each sequence's steps, sequences in lexicographic order.
+    steps: Vec<[usize; 2]>,
+    /// Scratch: S⁻¹h, hᵀS⁻¹h and ‖S⁻¹h‖² per position and node.
+    v: Vec<nalgebra::Vector5<f64>>,
+    a: Vec<f64>,
+    n: Vec<f64>,
+}
+
+impl LastAgentKernel {
+    /// `None` where the kernel does not apply: T > 2, `e_optimal`, or `dp_s`.
+    fn new(problem: &PlanProblem) -> Option<Self> {
+        let s = &problem.settings;
+        let d_optimal = match (s.method, s.criterion) {
+            (Method::DpS, _) | (_, fisher::Criterion::EOptimal) => return None,
+            (_, c) => c == fisher::Criterion::DOptimal,
+        };
+        if !(1..=2).contains(&s.horizon) {
+            return None;
+        }
+        let mut keys: std::collections::BTreeMap<[i8; 5], usize> = Default::default();
+        let mut positions: Vec<nalgebra::Vector3<f64>> = Vec::new();
+        let mut place = |key: [i8; 5], x: nalgebra::Vector3<f64>| -> usize {
+            *keys.entry(key).or_insert_with(|| {
+                positions.push(x);
+                positions.len() - 1
+            })
+        };
+        let mut steps = Vec::with_capacity(N_MOVES.pow(s.horizon as u32));
+        for m1 in 0..N_MOVES {
+            let k1 = plan::MoveSet::lattice(m1);
+            let x1 = problem.position + problem.moves.delta(m1);
+            let p1 = place(k1, x1);
+            if s.horizon == 1 {
+                steps.push([p1, p1]);
+                continue;
+            }
+            for m2 in 0..N_MOVES {
+                let k2 = plan::MoveSet::lattice(m2);
+                let key = std::array::from_fn(|i| k1[i] + k2[i]);
+                steps.push([p1, place(key, x1 + problem.moves.delta(m2))]);
+            }
+        }
+        let nodes = problem.nodes.len();
+        let h: Vec<nalgebra::Vector5<f64>> = positions
+            .iter()
+            .flat_map(|x| {
+                problem
+                    .nodes
+                    .iter()
+                    .map(move |n| n.params.gradient(x) / n.noise_var.sqrt())
+            })
+            .collect();
+        let len = h.len();
+        Some(Self {
+            horizon: s.horizon,
+            weights: [s.discount, s.discount * s.discount],
+            d_optimal,
+            nodes,
+            h,
+            steps,
+            v: vec![nalgebra::Vector5::zeros(); len],
+            a: vec![0.0; len],
+            n: vec![0.0; len],
+        })
+    }
+
+    /// The least cost over the sequences on information `s` (one block per node) and the
+    /// index of the first sequence reaching it; `None` if a block is not positive definite.
+    fn best(&mut self, s: &[Block]) -> Option<(f64, usize)> {
+        let m = self.nodes;
+        let mut base = 0.0;
+        let mut inverses = Vec::with_capacity(m);
+        for b in s {
+            // The same positive-definiteness test as the costs, then the inverse.
+            let t = fisher::trace_inverse(b)?;
+            base += if self.d_optimal {
+                -fisher::log_det(b)?
+            } else {
+                t
+            };
+            inverses.push(b.cholesky()?.inverse());
+        }
+        for (i, h) in self.h.iter().enumerate() {
+            let v = inverses[i % m] * h;
+            self.a[i] = h.dot(&v);
+            self.n[i] = v.norm_squared();
+            self.v[i] = v;
+        }
+        let [w1, w2] = self.weights;
+        let mut best: Option<(f64, usize)> = None;
+        for (q, &[p1, p2]) in self.steps.iter().enumerate() {
+            let (r1, r2) = (p1 * m, p2 * m);
+            let cost = match (self.d_optimal, self.horizon) {
+                (false, 1) => {
+                    let mut c = base;
+                    for j in 0..m {
+                        c -= self.n[r1 + j] / (1.0 / w1 + self.a[r1 + j]);
+                    }
+                    c
+                }
+                (false, _) => {
+                    let mut c = base;
+                    for j in 0..m {
+                        let (i1, i2) = (r1 + j, r2 + j);
+                        let a12 = self.h[i1].dot(&self.v[i2]);
+                        let n12 = self.v[i1].dot(&self.v[i2]);
+                        let m11 = 1.0 / w1 + self.a[i1];
+                        let m22 = 1.0 / w2 + self.a[i2];
+                        c -= (m22 * self.n[i1] - 2.0 * a12 * n12 + m11 * self.n[i2])
+                            / (m11 * m22 - a12 * a12);
+                    }
+                    c
+                }
+                (true, 1) => {
+                    let mut det = 1.0;
+                    for j in 0..m {
+                        det *= 1.0 + w1 * self.a[r1 + j];
+                    }
+                    base - det.ln()
+                }
+                (true, _) => {
+                    let mut det = 1.0;
+                    for j in 0..m {
+                        let (i1, i2) = (r1 + j, r2 + j);
+                        let a12 = self.h[i1].dot(&self.v[i2]);
+                        det *=
+                            (1.0 + w1 * self.a[i1]) * (1.0 + w2 * self.a[i2]) - w1 * w2 * a12 * a12;
+                    }
+                    base - det.ln()
+                }
+            };
+            let cost = if cost.is_nan() { f64::INFINITY } else { cost };
+            if best.is_none_or(|(b, _)| cost < b) {
+                best = Some((cost, q));
+            }
+        }
+        best
+    }
+
+    /// The moves of sequence `q`.
+    fn moves(&self, q: usize) -> Vec<usize> {
+        if self.horizon == 1 {
+            vec![q]
+        } else {
+            vec![q / N_MOVES, q % N_MOVES]
+        }
+    }
+}
+
+/// The exact joint optimum: the team plan of least [`joint_cost`] over every combination of
+/// every agent's T-move sequence (24^(agents·T) of them).
+///
+/// It enumerates the first n − 1 agents' sequences in lexicographic order and, for each, finds
+/// the last agent's best sequence on the shared information plus what those sequences add: by
+/// rank-T updates of the inverse for the A- and D-optimal costs at T ≤ 2 (every case the config
+/// allows for teams), otherwise with the exact single-agent planner (`dp`, or `dp_s` for a
+/// `dp_s` team, at the team's horizon and criterion, without deadline). The first combination
+/// with the least cost wins, so ties go to the lexicographically smallest concatenation (agent
+/// 0's moves first), up to the rounding of that arithmetic. The plans' `cost` is the
+/// [`joint_cost`] of the whole team plan.
+///
+/// The work grows as 24^(agents·T): callers keep agents × T within [`MAX_JOINT_MOVES`]
+/// ([`joint_feasible`]; the config checks it for `coordination = "joint"`).
+pub fn joint_search(problems: &[PlanProblem]) -> Result<Vec<Plan>, PlanError> {
+    let Some((last, others)) = problems.split_last() else {
+        return Ok(Vec::new());
+    };
+    let horizon = last.settings.horizon;
+    let mut inner = last.clone();
+    inner.settings.method = match last.settings.method {
+        Method::DpS => Method::DpS,
+        _ => Method::Dp,
+    };
+    inner.settings.deadline = None;
+    let mut kernel = LastAgentKernel::new(&inner);
+    let base: Vec<Block> = inner.nodes.iter().map(|x| x.information).collect();
+    let mut shared = base.clone();
+    let digits = others.len() * horizon;
     let total = N_MOVES.pow(digits as u32);
-    let base: Vec<Block> = problems[0].nodes.iter().map(|x| x.information).collect();
+    // The exact planners draw nothing; the generator only satisfies the signature.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let mut stats = SearchStats::default();
     let mut best: Option<(f64, Vec<usize>)> = None;
     let mut code_moves = vec![0usize; digits];
     for code in 0..total {
@@ -164,33 +396,56 @@ fn joint_search(problems: &[PlanProblem]) -> Vec<Plan> {
             code_moves[d] = c % N_MOVES;
             c /= N_MOVES;
         }
-        let mut blocks = base.clone();
-        for (a, p) in problems.iter().enumerate() {
-            for (b, add) in blocks.iter_mut().zip(plan_information(
-                p,
-                &code_moves[a * horizon..(a + 1) * horizon],
-            )) {
-                *b += add;
+        shared.copy_from_slice(&base);
+        for (a, p) in others.iter().enumerate() {
+            let added = plan_information(p, &code_moves[a * horizon..(a + 1) * horizon]);
+            for (s, add) in shared.iter_mut().zip(added) {
+                *s += add;
             }
         }
-        let cost = team_cost(&problems[0], &blocks, horizon);
-        // Counting up visits the concatenations in lexicographic order: strict < keeps the first.
+        let fast = kernel.as_mut().and_then(|k| {
+            let (cost, q) = k.best(&shared)?;
+            Some((cost, k.moves(q)))
+        });
+        let (cost, last_moves) = match fast {
+            Some(found) => {
+                stats.leaves += N_MOVES.pow(horizon as u32) as u64;
+                found
+            }
+            None => {
+                for (node, s) in inner.nodes.iter_mut().zip(&shared) {
+                    node.information = *s;
+                }
+                let plan = plan::plan(&inner, &mut rng)?;
+                stats.merge(&plan.stats);
+                (plan.cost, plan.moves)
+            }
+        };
+        // Codes count up in lexicographic order: strict < keeps the first of equal costs.
         if best.as_ref().is_none_or(|(bc, _)| cost < *bc) {
-            best = Some((cost, code_moves.clone()));
+            let mut moves = code_moves.clone();
+            moves.extend_from_slice(&last_moves);
+            best = Some((cost, moves));
         }
     }
-    let (cost, moves) = best.unwrap_or((f64::INFINITY, vec![0; digits]));
-    (0..n)
+    let moves = best.map_or_else(|| vec![0; problems.len() * horizon], |(_, m)| m);
+    let mut plans: Vec<Plan> = (0..problems.len())
         .map(|a| Plan {
             moves: moves[a * horizon..(a + 1) * horizon].to_vec(),
-            cost,
-            stats: crate::plan::SearchStats {
-                leaves: if a == 0 { total as u64 } else { 0 },
-                ..Default::default()
+            cost: f64::NAN,
+            stats: if a == 0 {
+                stats
+            } else {
+                SearchStats::default()
             },
             gap: None,
         })
-        .collect()
+        .collect();
+    let cost = joint_cost(problems, &plans);
+    for p in &mut plans {
+        p.cost = cost;
+    }
+    Ok(plans)
 }
 
 #[cfg(test)]
@@ -357,6 +612,115 @@ mod tests {
                 jr <= js * (1.0 + 1e-12),
                 "seed {seed}: rounds {jr} > sequential {js}"
             );
+        }
+    }
+
+    fn fixed(moves: &[usize]) -> Plan {
+        Plan {
+            moves: moves.to_vec(),
+            cost: 0.0,
+            stats: Default::default(),
+            gap: None,
+        }
+    }
+
+    #[test]
+    fn joint_search_over_two_moves_each_is_the_brute_force_optimum() {
+        // 2 agents × T = 2: all 24⁴ team plans scored through the public joint cost (Cholesky
+        // per block), against the decomposed search: rank-2 updates for the A- and D-optimal
+        // costs, the exact tree search for the E-optimal one.
+        for (seed, criterion) in [
+            (11, fisher::Criterion::AOptimal),
+            (12, fisher::Criterion::DOptimal),
+            (13, fisher::Criterion::EOptimal),
+        ] {
+            let mut problems = team(seed, &[[0.0, 0.0, 25.0], [30.0, -10.0, 40.0]], 2);
+            for p in &mut problems {
+                p.settings.criterion = criterion;
+                p.settings.discount = 0.9;
+            }
+            let joint = joint_search(&problems).expect("joint");
+            let mut best = (f64::INFINITY, [0usize; 4]);
+            for code in 0..24usize.pow(4) {
+                let m = [code / 13824, code / 576 % 24, code / 24 % 24, code % 24];
+                let c = joint_cost(&problems, &[fixed(&m[..2]), fixed(&m[2..])]);
+                if c < best.0 {
+                    best = (c, m);
+                }
+            }
+            let got = [
+                joint[0].moves[0],
+                joint[0].moves[1],
+                joint[1].moves[0],
+                joint[1].moves[1],
+            ];
+            let jc = joint_cost(&problems, &joint);
+            assert!(
+                (jc - best.0).abs() <= 1e-12 * best.0.abs(),
+                "{criterion:?}: joint {jc} vs brute force {}",
+                best.0
+            );
+            assert_eq!(got, best.1, "{criterion:?}");
+            assert_eq!(joint[0].cost, jc);
+        }
+    }
+
+    #[test]
+    fn joint_search_of_three_agents_one_move_each_is_the_brute_force_optimum() {
+        for criterion in [fisher::Criterion::AOptimal, fisher::Criterion::DOptimal] {
+            let mut problems = team(
+                21,
+                &[[0.0, 0.0, 25.0], [30.0, -10.0, 40.0], [-20.0, 20.0, 30.0]],
+                1,
+            );
+            for p in &mut problems {
+                p.settings.criterion = criterion;
+            }
+            let joint = joint_search(&problems).expect("joint");
+            let mut best = (f64::INFINITY, [0usize; 3]);
+            for code in 0..24usize.pow(3) {
+                let m = [code / 576, code / 24 % 24, code % 24];
+                let c = joint_cost(
+                    &problems,
+                    &[fixed(&m[..1]), fixed(&m[1..2]), fixed(&m[2..])],
+                );
+                if c < best.0 {
+                    best = (c, m);
+                }
+            }
+            let got = [joint[0].moves[0], joint[1].moves[0], joint[2].moves[0]];
+            assert_eq!(got, best.1, "{criterion:?}");
+        }
+    }
+
+    #[test]
+    fn sequential_d_optimal_keeps_half_of_the_joint_information_gain() {
+        // log det(F + Σ_S A_i) − log det F is monotone submodular in the set S of PSD terms, and
+        // planning in turn with an exact planner is the locally greedy rule over a partition
+        // matroid (one sequence per agent): it keeps at least half of the optimal gain
+        // (Fisher, Nemhauser & Wolsey 1978). The cost here is −log det, so the gain is
+        // base − cost.
+        for seed in 0..6 {
+            let mut problems = team(seed, &[[0.0, 0.0, 25.0], [30.0, -10.0, 40.0]], 2);
+            for p in &mut problems {
+                p.settings.criterion = fisher::Criterion::DOptimal;
+            }
+            let base = base_cost(&problems);
+            let joint = joint_cost(&problems, &joint_search(&problems).expect("joint"));
+            for c in [Coordination::Sequential, Coordination::Rounds] {
+                let plans = plan_team(&problems, c, 10, exact).expect("team");
+                let got = joint_cost(&problems, &plans);
+                assert!(
+                    got >= joint - 1e-9 * joint.abs(),
+                    "{c:?} beat the joint optimum"
+                );
+                assert!(
+                    base - got >= 0.5 * (base - joint) - 1e-9,
+                    "seed {seed} {c:?}: gain {} < half of {}",
+                    base - got,
+                    base - joint
+                );
+            }
         }
     }
 }
