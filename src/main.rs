@@ -9,6 +9,7 @@ mod output;
 mod problem;
 mod runtime;
 mod supervisor;
+mod team_experiment;
 
 use std::process::ExitCode;
 
