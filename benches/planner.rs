@@ -1,6 +1,8 @@
-//! One planning step of `dp` (T = 3, 4, 5; with and without branch and bound), `dp_s` and
-//! `prune`, M = 5 sensors, on a mid-run problem of the paper's scenario (12 measurements taken).
-//! Leaves per second = 24^T / the reported time (evaluated or skipped by the exact bound).
+//! One planning step of `dp` (T = 3, 4, 5 with and without branch and bound, T = 6 with it),
+//! `dp_s` and `prune`, M = 5 sensors, on a mid-run problem of the paper's scenario (12
+//! measurements taken). Criterion's throughput is leaves per second: 24^T / the step time
+//! (leaves evaluated or skipped by the exact bound). Before each benchmark the leaves evaluated
+//! and skipped are printed to stderr.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use fimrh_core::config::Config;
@@ -44,9 +46,20 @@ fn bench_dp(c: &mut Criterion) {
         .num_threads(1)
         .build()
         .expect("pool");
-    for t in [3usize, 4, 5] {
+    for t in [3usize, 4, 5, 6] {
         for bb in [true, false] {
+            if t == 6 && !bb {
+                // 24^6 leaves without the bound take seconds per step.
+                continue;
+            }
             let p = problem(Method::Dp, t, bb);
+            let once = pool.install(|| {
+                plan::plan(&p, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).expect("plan")
+            });
+            eprintln!(
+                "dp T {t} branch_and_bound {bb}: {} leaves evaluated, {} skipped",
+                once.stats.leaves, once.stats.leaves_skipped
+            );
             g.throughput(Throughput::Elements(24u64.pow(t as u32)));
             let id = BenchmarkId::new(if bb { "bb" } else { "no_bb" }, format!("T{t}"));
             g.bench_with_input(id, &p, |b, p| {

@@ -404,6 +404,54 @@ mod properties {
             }
         }
 
+        /// The tangent-plane bounds (at any plan's leaf, and the per-first-move ones that
+        /// `lower_bound` includes) are never above the brute-force minimum of their subtree, for
+        /// `dp` and `dp_s`, with and without the prior, for any discount.
+        #[test]
+        fn tangent_bounds_are_below_the_brute_force_subtree_minimum(
+            seed in 0u64..1_000_000,
+            nodes in 1usize..4,
+            measurements in 0usize..10,
+            prior in any::<bool>(),
+            discount in prop_oneof![Just(1.0), 0.5f64..1.0],
+            penalised in any::<bool>(),
+            point in proptest::array::uniform3(0u8..24),
+            path in proptest::array::uniform3(0u8..24),
+        ) {
+            let mut p = random_problem(seed, nodes, measurements, prior);
+            let method = if penalised { Method::DpS } else { Method::Dp };
+            p.settings = settings(method, 3, discount);
+            let tree = SearchTree::new(&p, 3).expect("tree").with_branch_and_bound(false);
+            for len in 0..=3 {
+                let prefix = &path[..len];
+                // Brute force over every completion of the prefix, independently of the planner.
+                let mut min = f64::INFINITY;
+                for code in 0..N_MOVES.pow((3 - len) as u32) {
+                    let mut seq: Vec<usize> = prefix.iter().map(|&m| m as usize).collect();
+                    let mut c = code;
+                    let mut tail = vec![0; 3 - len];
+                    for t in tail.iter_mut().rev() {
+                        *t = c % N_MOVES;
+                        c /= N_MOVES;
+                    }
+                    seq.extend(tail);
+                    min = min.min(brute_cost(&p, &seq, penalised));
+                }
+                prop_assume!(!(min.is_finite() && min > 1e12));
+                let at_point = tree.tangent_bound_at(&point, prefix);
+                let used = tree.lower_bound(prefix).expect("bound");
+                for lb in [at_point.unwrap_or(f64::NEG_INFINITY), used] {
+                    prop_assert!(lb <= min + 1e-12 * min.abs(), "prefix {:?}: bound {} > brute-force min {}", prefix, lb, min);
+                }
+            }
+            // At its own leaf the bound is that leaf's cost, up to rounding (so it is not vacuous).
+            let own: Vec<usize> = point.iter().map(|&m| m as usize).collect();
+            let cost = brute_cost(&p, &own, penalised);
+            if let (Some(lb), true) = (tree.tangent_bound_at(&point, &point), cost < 1e6) {
+                prop_assert!(lb <= cost + 1e-12 * cost && lb >= cost - 1e-3 * cost, "at its point: {} vs {}", lb, cost);
+            }
+        }
+
         /// The bound is never above the true minimum of its subtree.
         #[test]
         fn bound_is_below_the_subtree_minimum(

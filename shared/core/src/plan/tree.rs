@@ -21,7 +21,7 @@ use super::{Best, Method, MoveSet, PlanError, PlanProblem, SearchStats, MAX_HORI
 use crate::fisher::Criterion;
 use crate::model::PARAMS;
 use crate::packed::{self, Packed, DIAG, UNPACK};
-use std::collections::HashMap;
+use std::sync::OnceLock;
 use std::time::Instant;
 
 /// Relative margin by which a lower bound must exceed the best cost before a subtree is skipped;
@@ -35,6 +35,35 @@ const SHERMAN_MORRISON_LIMIT: f64 = 1e6;
 
 /// Most memory the precomputed leaf layout may take (bytes).
 const LEAF_LAYOUT_LIMIT: usize = 256 << 20;
+
+/// Relative allowance by which a tangent bound's linear part is rounded up (on the diagonal of G)
+/// and its constant rounded down; it covers the rounding of G = B² and of the sums, which is at
+/// most about 1e-13 of the same diagonal functional (Cauchy–Schwarz on the entries of B²).
+const TANGENT_SAFETY: f64 = 1e-12;
+
+/// A tangent-plane lower bound (the convexity bound) with its tables.
+///
+/// For every symmetric B and positive definite X, tr(X⁻¹) ≥ 2 tr B − ⟨B², X⟩, because
+/// tr((X^(−1/2) − B X^(1/2))(X^(−1/2) − X^(1/2) B)) ≥ 0; with B = X₀⁻¹ it is the tangent plane of the
+/// convex tr(X⁻¹) at X₀, so it holds whatever rounding went into B. The right side is linear in
+/// X, and a leaf's information is S_0 + Σ_i w_i h_i h_iᵀ (per node), so the bound of a leaf is
+/// K − ⟨G, S_0⟩ − Σ_i w_i q(p_i) with q(p) = Σ_j h_j(p)ᵀ G_j h_j(p). Over a subtree its minimum is
+/// the path's part plus the largest Σ w_i q(p_i) of a continuation, which a backward pass over
+/// the lattice tabulates per position and remaining depth. Looking it up costs O(1) per node,
+/// before any matrix work. For `dp_s`, Var(diag F) is a convex quadratic and its tangent plane
+/// (exact up to Var(d − d₀) ≥ 0) adds a diagonal term to G.
+#[derive(Debug, Clone)]
+struct Tangent {
+    /// K: 2 Σ_j tr B_j (minus the variance part's constant).
+    constant: f64,
+    /// ⟨G, S_0⟩.
+    base: f64,
+    /// q per position (0 where not reached).
+    q: Vec<f64>,
+    /// `rest[(k − 1) · positions + p]`: the largest Σ w_i q(p_i) over the k moves that follow
+    /// position p at depth T − k (+∞ where not tabulated, which disables the bound there).
+    rest: Vec<f64>,
+}
 
 /// The h of one node at the 24 children of a parent, parameter-major: `[a][c]` for the four
 /// components a = γ, s_x, s_y, s_z (the K component is the constant 1/σ).
@@ -66,8 +95,6 @@ pub struct SearchTree {
     fast: Option<(Vec<Packed>, Vec<f64>)>,
     /// h per (position, node).
     grad: Vec<[f64; PARAMS]>,
-    /// h hᵀ per (position, node), packed.
-    outer: Vec<Packed>,
     /// Children per position (24 each); `u32::MAX` for positions at the last level only.
     children: Vec<u32>,
     /// The 24 children's h of every last-level parent, laid out for the leaf kernel:
@@ -80,11 +107,19 @@ pub struct SearchTree {
     /// Per node, C_j ⪰ h hᵀ for every cached h of the node (see [`dominating_matrix`]).
     bound_matrix: Vec<Packed>,
     branch_and_bound: bool,
+    /// Tangent-plane bound whose tangent point is the first incumbent a search was given.
+    global: OnceLock<Option<Tangent>>,
+    /// Per first move, the tangent-plane bound at the leaf of that move's greedy continuation.
+    local: Vec<OnceLock<Option<Tangent>>>,
 }
 
 /// One search's working memory, allocated once per search: per depth and node the information
 /// sum, its inverse and log det; the current path; the gathered children of a leaf parent.
-struct Scratch {
+struct Scratch<'a> {
+    /// The tangent bounds in use (global, and local to the current first move) and, per bound
+    /// and depth, the linear term ⟨G, S_d⟩ of the current path.
+    tables: [Option<&'a Tangent>; 2],
+    lin: [[f64; MAX_HORIZON + 1]; 2],
     sums: Vec<Packed>,
     invs: Vec<Packed>,
     logdets: Vec<f64>,
@@ -127,17 +162,13 @@ impl SearchTree {
 
         let m = problem.nodes.len();
         let mut grad = Vec::with_capacity(keys.len() * m);
-        let mut outer = Vec::with_capacity(keys.len() * m);
-        let mut node_h: Vec<Vec<[f64; PARAMS]>> = vec![Vec::with_capacity(keys.len()); m];
         for key in &keys {
             let x = problem.position + problem.moves.displacement(key);
-            for (j, node) in problem.nodes.iter().enumerate() {
+            for node in &problem.nodes {
                 let g = node.params.gradient(&x);
                 let sd = node.noise_var.sqrt();
                 let h = [g[0] / sd, g[1] / sd, g[2] / sd, g[3] / sd, g[4] / sd];
-                node_h[j].push(h);
                 grad.push(h);
-                outer.push(packed::outer(&h));
             }
         }
         let base: Vec<Packed> = problem
@@ -160,7 +191,11 @@ impl SearchTree {
             .collect();
         let mut leaf_slot = vec![u32::MAX; keys.len()];
         let mut leaf_kids = Vec::new();
-        if parents.len() * m * std::mem::size_of::<Kids>() <= LEAF_LAYOUT_LIMIT {
+        // With branch and bound few leaf parents are visited, each a few times: gathering their
+        // children when visited is cheaper than laying out every one.
+        if !s.branch_and_bound
+            && parents.len() * m * std::mem::size_of::<Kids>() <= LEAF_LAYOUT_LIMIT
+        {
             leaf_kids.reserve(parents.len() * m);
             for (slot, &p) in parents.iter().enumerate() {
                 leaf_slot[p as usize] = slot as u32;
@@ -177,10 +212,10 @@ impl SearchTree {
                 .collect::<Option<Vec<_>>>()
                 .map(|v| v.into_iter().unzip())
         };
-        let bound_matrix = node_h
+        let bound_matrix = base
             .iter()
-            .zip(&base)
-            .map(|(hs, b)| dominating_matrix(hs, b))
+            .enumerate()
+            .map(|(j, b)| dominating_matrix(|| grad.iter().skip(j).step_by(m), b))
             .collect();
         Ok(Self {
             horizon,
@@ -191,13 +226,14 @@ impl SearchTree {
             base,
             fast,
             grad,
-            outer,
             children,
             leaf_kids,
             leaf_slot,
             inv_sd,
             bound_matrix,
             branch_and_bound: s.branch_and_bound,
+            global: OnceLock::new(),
+            local: (0..N_MOVES).map(|_| OnceLock::new()).collect(),
         })
     }
 
@@ -227,10 +263,12 @@ impl SearchTree {
         (N_MOVES as u64).pow((self.horizon - len.min(self.horizon)) as u32)
     }
 
-    fn scratch(&self) -> Scratch {
+    fn scratch(&self) -> Scratch<'_> {
         let m = self.nodes;
         let per_depth = (self.horizon + 1) * m;
         let mut sc = Scratch {
+            tables: [None; 2],
+            lin: [[0.0; MAX_HORIZON + 1]; 2],
             sums: vec![[0.0; 16]; per_depth],
             invs: vec![[0.0; 16]; per_depth],
             logdets: vec![0.0; per_depth],
@@ -253,6 +291,224 @@ impl SearchTree {
         Ok(())
     }
 
+    /// True when this tree's searches use the tangent-plane bounds.
+    fn uses_tangents(&self) -> bool {
+        self.branch_and_bound && self.has_tangents()
+    }
+
+    /// True when the criterion has tangent-plane bounds (A-optimal and penalised costs).
+    fn has_tangents(&self) -> bool {
+        self.horizon >= 2 && matches!(self.leaf_cost, LeafCost::Trace | LeafCost::Penalised(_))
+    }
+
+    /// The greedy continuation of first move `first`: each later move minimises the cost of the
+    /// partial plan (ties to the smaller move).
+    fn greedy_from(&self, first: u8) -> [u8; MAX_HORIZON] {
+        let mut sc = self.scratch();
+        self.descend(&mut sc, 0, first);
+        for d in 1..self.horizon {
+            let mut choice = (f64::INFINITY, 0u8);
+            for m in 0..N_MOVES as u8 {
+                self.descend(&mut sc, d, m);
+                let c = self.cost_at(&sc, d + 1);
+                if c < choice.0 {
+                    choice = (c, m);
+                }
+            }
+            self.descend(&mut sc, d, choice.1);
+        }
+        sc.path
+    }
+
+    /// The tangent bound of first move `first`'s subtree (built on first use).
+    fn local_tangent(&self, first: u8) -> Option<&Tangent> {
+        self.local[first as usize]
+            .get_or_init(|| {
+                let path = self.greedy_from(first);
+                self.tangent(&path[..self.horizon], 1)
+            })
+            .as_ref()
+    }
+
+    /// The tangent bound at the first incumbent any search was given (built on first use).
+    fn global_tangent(&self, incumbent: &Best) -> Option<&Tangent> {
+        if incumbent.len != self.horizon {
+            return None;
+        }
+        self.global
+            .get_or_init(|| self.tangent(incumbent.moves(), 0))
+            .as_ref()
+    }
+
+    /// The tangent bound at the leaf of the full plan `point`, tabulated for the subtree of its
+    /// first `start` moves (0: the whole tree). `None` where the leaf's information is singular.
+    fn tangent(&self, point: &[u8], start: usize) -> Option<Tangent> {
+        let (t, m) = (self.horizon, self.nodes);
+        if point.len() != t || start > t {
+            return None;
+        }
+        let mut sc = self.scratch();
+        for (d, &mv) in point.iter().enumerate() {
+            self.descend(&mut sc, d, mv);
+        }
+        let x0 = &sc.sums[t * m..(t + 1) * m];
+        let mut g = Vec::with_capacity(m);
+        let mut allow = Vec::with_capacity(m);
+        let mut constant = 0.0;
+        for x in x0 {
+            let b = packed::inverse(x)?;
+            constant += 2.0 * DIAG.iter().map(|&k| b[k]).sum::<f64>();
+            let sq = packed::square(&b);
+            allow.push(DIAG.map(|k| sq[k].abs()));
+            g.push(sq);
+        }
+        if let LeafCost::Penalised(coef) = self.leaf_cost {
+            let n = (m * PARAMS) as f64;
+            let mean = x0
+                .iter()
+                .map(|x| DIAG.iter().map(|&k| x[k]).sum::<f64>())
+                .sum::<f64>()
+                / n;
+            constant -= coef * diag_variance(x0.iter().map(|x| DIAG.map(|k| x[k])));
+            for j in 0..m {
+                for (a, &k) in DIAG.iter().enumerate() {
+                    let e = coef * 2.0 / n * (x0[j][k] - mean);
+                    g[j][k] -= e;
+                    allow[j][a] += e.abs();
+                }
+            }
+        }
+        for (gj, al) in g.iter_mut().zip(&allow) {
+            for (a, &k) in DIAG.iter().enumerate() {
+                gj[k] += TANGENT_SAFETY * al[a];
+            }
+        }
+        constant -= TANGENT_SAFETY * constant.abs();
+        let gd: Vec<Packed> = g.iter().map(packed::doubled).collect();
+        let base = gd
+            .iter()
+            .zip(&self.base)
+            .map(|(g, s)| packed::dot(g, s))
+            .sum();
+        // Tiers of positions reachable from the start in exactly i moves.
+        let npos = self.positions();
+        let mut p0 = 0usize;
+        for &mv in &point[..start] {
+            p0 = self.children[p0 * N_MOVES + mv as usize] as usize;
+        }
+        let levels = t - start;
+        let mut tiers: Vec<Vec<u32>> = vec![vec![p0 as u32]];
+        let mut mark = vec![usize::MAX; npos];
+        for i in 1..=levels {
+            let mut next = Vec::new();
+            for &p in &tiers[i - 1] {
+                for &c in &self.children[p as usize * N_MOVES..(p as usize + 1) * N_MOVES] {
+                    if mark[c as usize] != i {
+                        mark[c as usize] = i;
+                        next.push(c);
+                    }
+                }
+            }
+            tiers.push(next);
+        }
+        let mut q = vec![0.0; npos];
+        let mut have = vec![false; npos];
+        for &p in tiers.iter().flatten() {
+            let p = p as usize;
+            if !have[p] {
+                have[p] = true;
+                let mut acc = [0.0; 16];
+                for (j, g) in gd.iter().enumerate() {
+                    let o = packed::outer(&self.grad[p * m + j]);
+                    for k in 0..16 {
+                        acc[k] = g[k].mul_add(o[k], acc[k]);
+                    }
+                }
+                q[p] = acc.iter().sum();
+            }
+        }
+        let mut rest = vec![f64::INFINITY; levels * npos];
+        for k in 1..=levels {
+            let w = self.weights[t - k + 1];
+            for &p in &tiers[levels - k] {
+                let p = p as usize;
+                let mut top = f64::NEG_INFINITY;
+                for &c in &self.children[p * N_MOVES..(p + 1) * N_MOVES] {
+                    let c = c as usize;
+                    let after = if k == 1 {
+                        0.0
+                    } else {
+                        rest[(k - 2) * npos + c]
+                    };
+                    top = top.max(w.mul_add(q[c], after));
+                }
+                rest[(k - 1) * npos + p] = top;
+            }
+        }
+        Some(Tangent {
+            constant,
+            base,
+            q,
+            rest,
+        })
+    }
+
+    /// Point the scratch's tangent bounds at the global one (if any) and the local one of
+    /// `first` (if any), both at depth 0.
+    fn set_tangents<'a>(
+        &'a self,
+        sc: &mut Scratch<'a>,
+        global: Option<&'a Tangent>,
+        first: Option<u8>,
+    ) {
+        sc.tables = [global, first.and_then(|f| self.local_tangent(f))];
+        for (lin, tab) in sc.lin.iter_mut().zip(&sc.tables) {
+            lin[0] = tab.map_or(0.0, |t| t.base);
+        }
+    }
+
+    /// Extend the tangent bounds' linear terms from depth `d` to the child `child` at d + 1, and
+    /// return the larger bound on the leaves below that child (−∞ without tangent bounds).
+    #[inline]
+    fn tangent_step(&self, sc: &mut Scratch, d: usize, child: usize) -> f64 {
+        let w = self.weights[d + 1];
+        let k = self.horizon - d - 1;
+        let npos = self.children.len() / N_MOVES;
+        let mut lb = f64::NEG_INFINITY;
+        for (lin, tab) in sc.lin.iter_mut().zip(&sc.tables) {
+            if let Some(tab) = tab {
+                let l = w.mul_add(tab.q[child], lin[d]);
+                lin[d + 1] = l;
+                let rest = if k == 0 {
+                    0.0
+                } else {
+                    tab.rest[(k - 1) * npos + child]
+                };
+                lb = lb.max(tab.constant - l - rest);
+            }
+        }
+        lb
+    }
+
+    /// The tangent bounds' value at depth `d` of the current path (−∞ without them).
+    fn tangent_bound(&self, sc: &Scratch, d: usize) -> f64 {
+        let k = self.horizon - d;
+        let npos = self.children.len() / N_MOVES;
+        let p = sc.pos[d] as usize;
+        let mut lb = f64::NEG_INFINITY;
+        for (lin, tab) in sc.lin.iter().zip(&sc.tables) {
+            if let Some(tab) = tab {
+                let rest = if k == 0 {
+                    0.0
+                } else {
+                    tab.rest[(k - 1) * npos + p]
+                };
+                lb = lb.max(tab.constant - lin[d] - rest);
+            }
+        }
+        lb
+    }
+
     /// Apply move `m` at depth `d` (the (d+1)-th move), filling depth d + 1.
     #[inline]
     fn descend(&self, sc: &mut Scratch, d: usize, m: u8) {
@@ -264,7 +520,7 @@ impl SearchTree {
         let (cur, next) = (d * nodes, (d + 1) * nodes);
         for j in 0..nodes {
             let mut s = sc.sums[cur + j];
-            packed::add_scaled(&mut s, &self.outer[child * nodes + j], w);
+            packed::add_scaled(&mut s, &packed::outer(&self.grad[child * nodes + j]), w);
             sc.sums[next + j] = s;
         }
         if self.fast.is_none() {
@@ -470,7 +726,7 @@ impl SearchTree {
                 let child = self.children[parent * N_MOVES + c] as usize;
                 *cost = max_eig_cost((0..nodes).map(|j| {
                     let mut s = sc.sums[base + j];
-                    packed::add_scaled(&mut s, &self.outer[child * nodes + j], w);
+                    packed::add_scaled(&mut s, &packed::outer(&self.grad[child * nodes + j]), w);
                     s
                 }));
             }
@@ -484,7 +740,7 @@ impl SearchTree {
                 let child = self.children[parent * N_MOVES + c] as usize;
                 let h = &self.grad[child * nodes + j];
                 let mut leaf = s;
-                packed::add_scaled(&mut leaf, &self.outer[child * nodes + j], w);
+                packed::add_scaled(&mut leaf, &packed::outer(&self.grad[child * nodes + j]), w);
                 *cost += match (self.leaf_cost, &inv, ld) {
                     (LeafCost::LogDet, Some(b), Some(ld)) => {
                         let y = sym_mul(b, h);
@@ -515,7 +771,7 @@ impl SearchTree {
                 let child = self.children[parent * N_MOVES + c] as usize;
                 let diag = (0..nodes).map(|j| {
                     let s = &sc.sums[base + j];
-                    let o = &self.outer[child * nodes + j];
+                    let o = &packed::outer(&self.grad[child * nodes + j]);
                     DIAG.map(|k| s[k] + w * o[k])
                 });
                 *cost += coef * diag_variance(diag);
@@ -525,21 +781,25 @@ impl SearchTree {
     }
 
     fn prune_here(&self, sc: &Scratch, d: usize, best: &Option<Best>) -> bool {
-        if !self.branch_and_bound || d + 1 >= self.horizon {
-            // At the last level the 24 leaves cost about what their bound would.
+        if !self.branch_and_bound {
             return false;
         }
         let Some(b) = best else { return false };
         if !b.cost.is_finite() {
             return false;
         }
-        self.bound_at(sc, d) > b.cost + PRUNE_MARGIN * b.cost.abs()
+        let threshold = b.cost + PRUNE_MARGIN * b.cost.abs();
+        if self.tangent_bound(sc, d) > threshold {
+            return true;
+        }
+        // At the last level the 24 leaves cost about what this bound would.
+        d + 1 < self.horizon && self.bound_at(sc, d) > threshold
     }
 
     /// Search below depth `d`; false if `deadline` passed first.
-    fn visit(
-        &self,
-        sc: &mut Scratch,
+    fn visit<'a>(
+        &'a self,
+        sc: &mut Scratch<'a>,
         d: usize,
         best: &mut Option<Best>,
         stats: &mut SearchStats,
@@ -554,11 +814,40 @@ impl SearchTree {
             if deadline.is_some_and(|t| Instant::now() >= t) {
                 return false;
             }
-            self.descend(sc, d, m);
-            if self.prune_here(sc, d + 1, best) {
-                stats.subtrees_pruned += 1;
-                stats.leaves_skipped += self.leaves_under(d + 1);
-                continue;
+            if d == 0 && self.uses_tangents() {
+                // The global bound alone may skip this first move; build its local bound only if
+                // it does not.
+                sc.tables[1] = None;
+                let child = self.children[m as usize] as usize;
+                if sc.tables[0].is_some() {
+                    let lb = self.tangent_step(sc, 0, child);
+                    if best.is_some_and(|b| lb > b.cost + PRUNE_MARGIN * b.cost.abs()) {
+                        stats.subtrees_pruned += 1;
+                        stats.leaves_skipped += self.leaves_under(1);
+                        continue;
+                    }
+                }
+                let local = self.local_tangent(m);
+                sc.tables[1] = local;
+                sc.lin[1][0] = local.map_or(0.0, |t| t.base);
+            }
+            if sc.tables.iter().any(Option::is_some) {
+                // The tangent bounds need only the child's position: test before any matrix work.
+                let child = self.children[sc.pos[d] as usize * N_MOVES + m as usize] as usize;
+                let lb = self.tangent_step(sc, d, child);
+                if best.is_some_and(|b| lb > b.cost + PRUNE_MARGIN * b.cost.abs()) {
+                    stats.subtrees_pruned += 1;
+                    stats.leaves_skipped += self.leaves_under(d + 1);
+                    continue;
+                }
+                self.descend(sc, d, m);
+            } else {
+                self.descend(sc, d, m);
+                if self.prune_here(sc, d + 1, best) {
+                    stats.subtrees_pruned += 1;
+                    stats.leaves_skipped += self.leaves_under(d + 1);
+                    continue;
+                }
             }
             if !self.visit(sc, d + 1, best, stats, deadline) {
                 return false;
@@ -592,8 +881,12 @@ impl SearchTree {
         let mut finished = true;
         let full = prefix.len() == self.horizon;
         let walk = if full { prefix.len() - 1 } else { prefix.len() };
+        if self.uses_tangents() {
+            let global = incumbent.as_ref().and_then(|i| self.global_tangent(i));
+            self.set_tangents(&mut sc, global, prefix.first().copied());
+        }
         for (d, &m) in prefix[..walk].iter().enumerate() {
-            self.descend(&mut sc, d, m);
+            self.walk(&mut sc, d, m);
         }
         if full {
             let m = prefix[walk] as usize;
@@ -622,11 +915,49 @@ impl SearchTree {
     pub fn lower_bound(&self, prefix: &[u8]) -> Result<f64, PlanError> {
         self.check_prefix(prefix)?;
         let mut sc = self.scratch();
+        if self.has_tangents() {
+            let global = self.global.get().and_then(Option::as_ref);
+            self.set_tangents(&mut sc, global, prefix.first().copied());
+        }
         let d = prefix.len().min(self.horizon - 1);
         for (i, &m) in prefix[..d].iter().enumerate() {
-            self.descend(&mut sc, i, m);
+            self.walk(&mut sc, i, m);
         }
-        Ok(self.bound_at(&sc, d))
+        let mut lb = self.bound_at(&sc, d);
+        if prefix.len() > d {
+            let child = self.children[sc.pos[d] as usize * N_MOVES + prefix[d] as usize] as usize;
+            lb = lb.max(self.tangent_step(&mut sc, d, child));
+        } else {
+            lb = lb.max(self.tangent_bound(&sc, d));
+        }
+        Ok(lb)
+    }
+
+    /// The tangent bound at the leaf of the full plan `point`, evaluated for the subtree under
+    /// `prefix` (`None` where that leaf's information is singular or the criterion has none).
+    #[cfg(test)]
+    pub(crate) fn tangent_bound_at(&self, point: &[u8], prefix: &[u8]) -> Option<f64> {
+        if !self.has_tangents() || prefix.len() > self.horizon {
+            return None;
+        }
+        let tangent = self.tangent(point, 0)?;
+        let mut sc = self.scratch();
+        sc.tables = [Some(&tangent), None];
+        sc.lin[0][0] = tangent.base;
+        let mut lb = self.tangent_bound(&sc, 0);
+        for (d, &m) in prefix.iter().enumerate() {
+            let child = self.children[sc.pos[d] as usize * N_MOVES + m as usize] as usize;
+            lb = self.tangent_step(&mut sc, d, child);
+            sc.pos[d + 1] = child as u32;
+        }
+        Some(lb)
+    }
+
+    /// Apply move `m` at depth `d` to the matrices and to the tangent bounds' terms.
+    fn walk(&self, sc: &mut Scratch, d: usize, m: u8) {
+        let child = self.children[sc.pos[d] as usize * N_MOVES + m as usize] as usize;
+        self.tangent_step(sc, d, child);
+        self.descend(sc, d, m);
     }
 
     /// Cost of a full plan, evaluated exactly as the search evaluates that leaf.
@@ -745,9 +1076,17 @@ impl Kept {
 /// position's 24 children (`u32::MAX` for positions reached only at the last level); and the
 /// positions at depth `horizon − 1`, the parents of leaves.
 fn lattice(horizon: usize) -> (Vec<[i8; 5]>, Vec<u32>, Vec<u32>) {
-    let mut index: HashMap<[i8; 5], u32> = HashMap::new();
+    // Every coordinate of a key reached within `horizon` moves lies in −horizon..=horizon, so
+    // a dense grid indexes the keys.
+    let side = 2 * horizon + 1;
+    let cell = |k: &[i8; 5]| {
+        k.iter().fold(0usize, |a, &c| {
+            a * side + (isize::from(c) + horizon as isize) as usize
+        })
+    };
+    let mut index: Vec<u32> = vec![u32::MAX; side.pow(5)];
     let mut keys: Vec<[i8; 5]> = vec![[0; 5]];
-    index.insert([0; 5], 0);
+    index[cell(&[0; 5])] = 0;
     let mut children: Vec<u32> = vec![u32::MAX; N_MOVES];
     let mut expanded: Vec<bool> = vec![false];
     let mut frontier: Vec<u32> = vec![0];
@@ -769,12 +1108,14 @@ fn lattice(horizon: usize) -> (Vec<[i8; 5]>, Vec<u32>, Vec<u32>) {
                     for (kc, dc) in k.iter_mut().zip(d) {
                         *kc += dc;
                     }
-                    let c = *index.entry(k).or_insert_with(|| {
+                    let slot = &mut index[cell(&k)];
+                    if *slot == u32::MAX {
                         keys.push(k);
                         children.extend_from_slice(&[u32::MAX; N_MOVES]);
                         expanded.push(false);
-                        (keys.len() - 1) as u32
-                    });
+                        *slot = (keys.len() - 1) as u32;
+                    }
+                    let c = *slot;
                     children[pi * N_MOVES + m] = c;
                 }
             }
@@ -928,11 +1269,13 @@ fn with_added(s: &Packed, c: &Packed, w: f64) -> Packed {
 /// α = max h̃ᵀ Ā⁻¹ h̃ dominates every h̃ h̃ᵀ (h̃ᵀ (αĀ)⁻¹ h̃ ≤ 1 is h̃ h̃ᵀ ⪯ αĀ); when Ā is
 /// singular the diagonal max ‖h̃‖₁ |h̃_a| (Cauchy–Schwarz) is used. C = L C̃ Lᵀ. The remaining
 /// measurements of a subtree then add at most W · C to the node's information.
-fn dominating_matrix(hs: &[[f64; PARAMS]], base: &Packed) -> Packed {
+fn dominating_matrix<'a, I: Iterator<Item = &'a [f64; PARAMS]>>(
+    hs: impl Fn() -> I,
+    base: &Packed,
+) -> Packed {
     let Some(l) = packed::cholesky(base, 0.0) else {
         // Without a whitening, dominate with ‖h‖² I.
-        let c = hs
-            .iter()
+        let c = hs()
             .map(|h| h.iter().map(|v| v * v).sum::<f64>())
             .fold(0.0, f64::max);
         let mut o = [0.0; 16];
@@ -950,15 +1293,15 @@ fn dominating_matrix(hs: &[[f64; PARAMS]], base: &Packed) -> Packed {
         o
     };
     let mut mean = [0.0; 16];
-    for h in hs {
-        packed::add_scaled(&mut mean, &packed::outer(&white(h)), 1.0 / hs.len() as f64);
+    let count = hs().count() as f64;
+    for h in hs() {
+        packed::add_scaled(&mut mean, &packed::outer(&white(h)), 1.0 / count);
     }
     let c_white = match packed::inverse(&mean) {
         Some(mi) => {
             let mi = packed::doubled(&mi);
             // 1 + 1e-9: the bound must dominate despite rounding in the leverages.
-            let alpha = hs
-                .iter()
+            let alpha = hs()
                 .map(|h| packed::dot(&mi, &packed::outer(&white(h))))
                 .fold(0.0, f64::max)
                 * (1.0 + 1e-9);
@@ -968,7 +1311,7 @@ fn dominating_matrix(hs: &[[f64; PARAMS]], base: &Packed) -> Packed {
         }
         None => {
             let mut c = [0.0; 16];
-            for h in hs {
+            for h in hs() {
                 let hw = white(h);
                 let l1: f64 = hw.iter().map(|v| v.abs()).sum();
                 for (a, &k) in DIAG.iter().enumerate() {
