@@ -452,6 +452,28 @@ mod properties {
             }
         }
 
+        /// With the tangent bounds pruning (T = 4), branch and bound returns exactly what the
+        /// full enumeration returns, for `dp` and `dp_s`, with and without the prior.
+        #[test]
+        fn tangent_pruning_is_exact(
+            seed in 0u64..1_000_000,
+            nodes in 1usize..4,
+            measurements in 0usize..12,
+            prior in any::<bool>(),
+            discount in prop_oneof![Just(1.0), 0.5f64..1.0],
+            penalised in any::<bool>(),
+        ) {
+            let mut p = random_problem(seed, nodes, measurements, prior);
+            let method = if penalised { Method::DpS } else { Method::Dp };
+            p.settings = settings(method, 4, discount);
+            let with = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+            p.settings.branch_and_bound = false;
+            let without = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+            prop_assume!(!(without.cost.is_finite() && without.cost > 1e12));
+            prop_assert_eq!(with.cost, without.cost);
+            prop_assert_eq!(with.moves, without.moves);
+        }
+
         /// The bound is never above the true minimum of its subtree.
         #[test]
         fn bound_is_below_the_subtree_minimum(
@@ -479,10 +501,11 @@ mod properties {
 fn deadline_returns_a_plan_with_a_certified_gap() {
     let mut p = random_problem(900, 5, 10, true);
     p.settings = settings(Method::Dp, 5, 1.0);
-    p.settings.deadline = Some(std::time::Duration::from_millis(5));
+    // With the tangent bound the whole search can take only a few ms, so stop it at once.
+    p.settings.deadline = Some(std::time::Duration::from_micros(200));
     let stopped = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
     assert_eq!(stopped.moves.len(), 5);
-    let gap = stopped.gap.expect("5 ms cannot cover 24^5 leaves");
+    let gap = stopped.gap.expect("200 µs cannot cover 24^5 leaves");
     p.settings.deadline = None;
     let exact = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
     assert_eq!(exact.gap, None);

@@ -13,7 +13,9 @@
 //! instead. Both paths fall back to a direct factorisation wherever an update would cancel.
 //!
 //! Branch and bound skips a subtree only when a valid lower bound on its best leaf is above the
-//! best leaf found so far (see [`dominating_matrix`]), so every search stays exact. Every leaf's
+//! best leaf found so far, so every search stays exact. From T = 4 the bound is the tangent plane
+//! of the convex cost (see [`Tangent`]), tested per node before any matrix work; below that, and
+//! for the D-optimal criterion, it is the dominating-matrix bound (see [`dominating_matrix`]). Every leaf's
 //! cost is computed by the same arithmetic whatever part of the tree a search covers, so
 //! splitting the search (threads, processes) cannot change the result.
 
@@ -293,7 +295,8 @@ impl SearchTree {
 
     /// True when this tree's searches use the tangent-plane bounds.
     fn uses_tangents(&self) -> bool {
-        self.branch_and_bound && self.has_tangents()
+        // Below T = 4 building the tables costs more than the leaves they would skip.
+        self.branch_and_bound && self.horizon >= 4 && self.has_tangents()
     }
 
     /// True when the criterion has tangent-plane bounds (A-optimal and penalised costs).
