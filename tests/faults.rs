@@ -95,7 +95,7 @@ fn finish(child: Child) -> (Output, String) {
 fn killed_worker_is_replaced_and_the_output_is_unchanged() {
     let _lock = runtime_lock();
     let dir = scratch("fault-worker");
-    let (cfg, sim) = reference(&dir, 8, 5);
+    let (cfg, sim) = reference(&dir, 40, 5);
     let out = dir.join("run");
     let child = start_run(&cfg, &out, &["--workers", "2"], false);
     wait_for_steps(&out, 2);
@@ -124,7 +124,7 @@ fn killed_worker_is_replaced_and_the_output_is_unchanged() {
 fn without_workers_the_coordinator_searches_itself_or_stops() {
     let _lock = runtime_lock();
     let dir = scratch("fault-no-workers");
-    let (cfg, sim) = reference(&dir, 6, 5);
+    let (cfg, sim) = reference(&dir, 30, 5);
     let out = dir.join("search");
     let child = start_run(
         &cfg,
@@ -176,7 +176,7 @@ fn without_workers_the_coordinator_searches_itself_or_stops() {
 fn killed_estimator_recovers_from_the_measurement_log() {
     let _lock = runtime_lock();
     let dir = scratch("fault-estimator");
-    let (cfg, sim) = reference(&dir, 40, 4);
+    let (cfg, sim) = reference(&dir, 120, 4);
     let out = dir.join("run");
     let child = start_run(&cfg, &out, &["--workers", "2"], false);
     wait_for_steps(&out, 6);

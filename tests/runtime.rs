@@ -13,11 +13,12 @@ fn run_ok(args: &[&str]) {
 fn run_matches_sim_byte_for_byte_with_any_pool_size() {
     let _lock = runtime_lock();
     let dir = scratch("determinism");
-    // T = 5 makes the pool split the tree two moves deep (576 jobs per step).
+    // T = 6 makes the pool split the tree two moves deep (576 jobs per step).
     for (method, horizon, steps) in [
         ("dp", 3, 12),
         ("dp_s", 3, 8),
         ("dp", 5, 3),
+        ("dp", 6, 2),
         ("prune", 3, 6),
         ("random", 3, 6),
     ] {

@@ -324,13 +324,16 @@ pub fn exact_incumbent(
 }
 
 /// The move prefixes that split an exhaustive search of horizon `horizon` into subtrees for a
-/// pool: depth 1 (24 subtrees) up to T = 4, depth 2 (576) beyond; empty below T = 2, where the
-/// whole search is too small to hand out.
+/// pool: depth 1 (24 subtrees) up to T = 5, depth 2 (576) beyond; empty below T = 2, where the
+/// whole search is too small to hand out. With branch and bound a T = 5 search takes tens of
+/// milliseconds, and 576 jobs of ~80 µs each cost about as much in messages as in search: on 2
+/// workers 24 jobs gave a 1.6–1.7× speedup over 1 worker and 576 jobs 1.23×
+/// (`fimrh bench runtime`).
 pub fn split_prefixes(horizon: usize) -> Vec<Vec<u8>> {
     let n = N_MOVES as u8;
     match horizon {
         0 | 1 => Vec::new(),
-        2..=4 => (0..n).map(|a| vec![a]).collect(),
+        2..=5 => (0..n).map(|a| vec![a]).collect(),
         _ => (0..n)
             .flat_map(|a| (0..n).map(move |b| vec![a, b]))
             .collect(),
