@@ -353,14 +353,16 @@ fn scan(
             died = true;
             report.worker_losses += 1;
             report.reassigned += slot.in_flight.len();
-            if now.is_none() {
-                eprintln!(
-                    "coordinator: planner worker {k} died; dealing its {} job(s) again",
-                    slot.in_flight.len()
-                );
-            }
-        }
-        if now.is_some() && slot.node.is_some() {
+            let how = if now.is_some() {
+                " and was replaced"
+            } else {
+                ""
+            };
+            eprintln!(
+                "coordinator: planner worker {k} died{how}; dealing its {} job(s) again",
+                slot.in_flight.len()
+            );
+        } else if report.worker_losses > 0 {
             eprintln!("coordinator: planner worker {k} is back");
         }
         for id in slot.in_flight.drain(..).rev() {
