@@ -231,17 +231,11 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
             "--realization".into(),
             ctx.realization.to_string(),
             "--wait".into(),
-            match ctx.wait {
-                WaitMode::Spin => "spin".into(),
-                WaitMode::Event => "event".into(),
-            },
+            ctx.wait.name().into(),
             "--timeout-s".into(),
             ctx.timeout.as_secs_f64().to_string(),
             "--on-no-workers".into(),
-            match ctx.on_no_workers {
-                NoWorkers::Search => "search".into(),
-                NoWorkers::Stop => "stop".into(),
-            },
+            ctx.on_no_workers.name().into(),
         ];
         v.shrink_to_fit();
         v

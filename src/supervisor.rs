@@ -91,11 +91,15 @@ impl Supervisor {
         self.events.line(&format!("{t:.3},{role},{pid},{what}"));
     }
 
+    /// A copy of the binary with `args`.
+    fn start(&self, args: &[String]) -> std::io::Result<Child> {
+        Command::new(&self.exe).args(args).spawn()
+    }
+
     /// Start `role` as `exe args…`. Workers are not essential: the run ends without them.
     pub fn spawn(&mut self, role: String, args: Vec<String>, restart: Restart) -> Result<()> {
-        let child = Command::new(&self.exe)
-            .args(&args)
-            .spawn()
+        let child = self
+            .start(&args)
             .with_context(|| format!("cannot start {}", self.exe.display()))?;
         self.event(&role, child.id(), "started");
         let essential = !role.starts_with("worker");
@@ -176,7 +180,7 @@ impl Supervisor {
             let p = &self.procs[i];
             if p.restart == Restart::Allowed && p.restarts < MAX_RESTARTS && run_goes_on {
                 eprintln!("fimrh run: the {role} process died ({status}); restarting it");
-                match Command::new(&self.exe).args(&p.args).spawn() {
+                match self.start(&p.args) {
                     Ok(child) => {
                         let n = p.restarts + 1;
                         self.event(

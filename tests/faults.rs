@@ -89,6 +89,21 @@ fn finish(child: Child) -> (Output, String) {
     (o, err)
 }
 
+/// `fimrh run cfg --out out extra…`, SIGKILL to its `role` process once the world has logged
+/// `at_step` steps, and the run's exit.
+fn run_killing(
+    cfg: &Path,
+    out: &Path,
+    extra: &[&str],
+    at_step: usize,
+    role: &str,
+) -> (Output, String) {
+    let child = start_run(cfg, out, extra, false);
+    wait_for_steps(out, at_step);
+    kill(pid_of(out, role), Signal::SIGKILL).unwrap_or_else(|e| panic!("kill {role}: {e}"));
+    finish(child)
+}
+
 /// A worker killed with SIGKILL while the pool searches T = 5 trees: its jobs are dealt to the
 /// other worker, the launcher restarts it, and the run's output is that of an unfaulted run.
 #[test]
@@ -97,23 +112,17 @@ fn killed_worker_is_replaced_and_the_output_is_unchanged() {
     let dir = scratch("fault-worker");
     let (cfg, sim) = reference(&dir, 40, 5);
     let out = dir.join("run");
-    let child = start_run(&cfg, &out, &["--workers", "2"], false);
-    wait_for_steps(&out, 2);
-    kill(pid_of(&out, "worker-1"), Signal::SIGKILL).expect("kill worker-1");
-    let (o, err) = finish(child);
+    let (o, err) = run_killing(&cfg, &out, &["--workers", "2"], 2, "worker-1");
     assert!(o.status.success(), "{err}");
     assert!(
         err.contains("planner worker 1 died"),
         "the coordinator saw it: {err}"
     );
+    let events = read(&out.join("events.csv"));
+    assert!(events.contains("worker-1"), "events.csv: {events}");
     assert!(
-        read(&out.join("events.csv")).contains("worker-1"),
-        "events.csv"
-    );
-    assert!(
-        read(&out.join("events.csv")).contains("restarted (1 of"),
-        "the launcher restarted it: {}",
-        read(&out.join("events.csv"))
+        events.contains("restarted (1 of"),
+        "the launcher restarted it: {events}"
     );
     assert_same_as_sim(&sim, &out, "worker killed");
 }
@@ -126,15 +135,13 @@ fn without_workers_the_coordinator_searches_itself_or_stops() {
     let dir = scratch("fault-no-workers");
     let (cfg, sim) = reference(&dir, 30, 5);
     let out = dir.join("search");
-    let child = start_run(
+    let (o, err) = run_killing(
         &cfg,
         &out,
         &["--workers", "1", "--restart-workers", "false"],
-        false,
+        2,
+        "worker-0",
     );
-    wait_for_steps(&out, 2);
-    kill(pid_of(&out, "worker-0"), Signal::SIGKILL).expect("kill worker-0");
-    let (o, err) = finish(child);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("going on without it"), "{err}");
     let searched = err
@@ -147,7 +154,7 @@ fn without_workers_the_coordinator_searches_itself_or_stops() {
     assert_same_as_sim(&sim, &out, "no worker left");
 
     let out = dir.join("stop");
-    let child = start_run(
+    let (o, err) = run_killing(
         &cfg,
         &out,
         &[
@@ -157,11 +164,9 @@ fn without_workers_the_coordinator_searches_itself_or_stops() {
             "--on-no-workers",
             "stop",
         ],
-        false,
+        2,
+        "worker-0",
     );
-    wait_for_steps(&out, 2);
-    kill(pid_of(&out, "worker-0"), Signal::SIGKILL).expect("kill worker-0");
-    let (o, err) = finish(child);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("no planner worker is alive"), "{err}");
     assert!(
@@ -178,10 +183,7 @@ fn killed_estimator_recovers_from_the_measurement_log() {
     let dir = scratch("fault-estimator");
     let (cfg, sim) = reference(&dir, 120, 4);
     let out = dir.join("run");
-    let child = start_run(&cfg, &out, &["--workers", "2"], false);
-    wait_for_steps(&out, 6);
-    kill(pid_of(&out, "estimator"), Signal::SIGKILL).expect("kill the estimator");
-    let (o, err) = finish(child);
+    let (o, err) = run_killing(&cfg, &out, &["--workers", "2"], 6, "estimator");
     assert!(o.status.success(), "{err}");
     assert!(
         err.contains("the estimator process died"),
@@ -201,10 +203,13 @@ fn killed_world_stops_the_run_and_cleans_up() {
     let (cfg, _) = reference(&dir, 400, 4);
     let out = dir.join("run");
     let run_id = format!("test-world-{}", std::process::id());
-    let child = start_run(&cfg, &out, &["--workers", "2", "--run-id", &run_id], false);
-    wait_for_steps(&out, 3);
-    kill(pid_of(&out, "world"), Signal::SIGKILL).expect("kill the world");
-    let (o, err) = finish(child);
+    let (o, err) = run_killing(
+        &cfg,
+        &out,
+        &["--workers", "2", "--run-id", &run_id],
+        3,
+        "world",
+    );
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("the world process failed"), "{err}");
     assert!(err.contains("SIGKILL"), "says why: {err}");

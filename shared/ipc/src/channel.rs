@@ -23,16 +23,23 @@ pub enum WaitMode {
     Event,
 }
 
+impl WaitMode {
+    /// The name on the command line (`spin`, `event`).
+    pub fn name(self) -> &'static str {
+        match self {
+            WaitMode::Spin => "spin",
+            WaitMode::Event => "event",
+        }
+    }
+}
+
 impl std::str::FromStr for WaitMode {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "spin" => Ok(WaitMode::Spin),
-            "event" => Ok(WaitMode::Event),
-            _ => Err(format!(
-                "unknown wait mode `{s}`, expected `spin` or `event`"
-            )),
-        }
+        [WaitMode::Spin, WaitMode::Event]
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| format!("unknown wait mode `{s}`, expected `spin` or `event`"))
     }
 }
 
@@ -450,16 +457,13 @@ impl Control {
 pub struct LiveNodes(HashSet<UniqueNodeId>);
 
 impl LiveNodes {
-    /// Look at every node on this host (cost: one directory listing and one liveness check per
-    /// node).
+    /// Look at every node on this host.
     pub fn scan() -> Self {
-        quiet_defaults();
         let mut ids = HashSet::new();
-        let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        for_each_node(|state| {
             if let NodeState::Alive(view) = state {
                 ids.insert(*view.id());
             }
-            CallbackProgression::Continue
         });
         Self(ids)
     }
@@ -467,15 +471,19 @@ impl LiveNodes {
 
 /// How many nodes on this host are dead (their processes ended without cleaning up).
 pub fn dead_nodes() -> usize {
-    quiet_defaults();
     let mut n = 0;
+    for_each_node(|state| n += usize::from(matches!(state, NodeState::Dead(_))));
+    n
+}
+
+/// Call `f` with the state of every node on this host (cost: one directory listing and one
+/// liveness check per node).
+fn for_each_node(mut f: impl FnMut(NodeState<ipc::Service>)) {
+    quiet_defaults();
     let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
-        if matches!(state, NodeState::Dead(_)) {
-            n += 1;
-        }
+        f(state);
         CallbackProgression::Continue
     });
-    n
 }
 
 /// Remove the resources of every dead node on this host (what iceoryx2 also does when a node

@@ -34,14 +34,23 @@ pub enum NoWorkers {
     Stop,
 }
 
+impl NoWorkers {
+    /// The name on the command line (`search`, `stop`).
+    pub fn name(self) -> &'static str {
+        match self {
+            NoWorkers::Search => "search",
+            NoWorkers::Stop => "stop",
+        }
+    }
+}
+
 impl std::str::FromStr for NoWorkers {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "search" => Ok(NoWorkers::Search),
-            "stop" => Ok(NoWorkers::Stop),
-            _ => Err(format!("unknown policy `{s}`, expected `search` or `stop`")),
-        }
+        [NoWorkers::Search, NoWorkers::Stop]
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| format!("unknown policy `{s}`, expected `search` or `stop`"))
     }
 }
 

@@ -27,6 +27,7 @@ fn header_line(run_id: &str) -> String {
 pub struct MeasurementLog {
     path: PathBuf,
     file: BufWriter<File>,
+    /// The current step's lines.
     line: String,
 }
 
@@ -60,8 +61,8 @@ impl MeasurementLog {
 
     /// Append one step's measurements and flush them to the operating system.
     pub fn append_step(&mut self, step: &[Measurement]) -> Result<(), ServiceError> {
+        self.line.clear();
         for m in step {
-            self.line.clear();
             let n = (m.sensors as usize).min(MAX_SENSORS);
             let _ = write!(
                 self.line,
@@ -72,17 +73,14 @@ impl MeasurementLog {
                 let _ = write!(self.line, ",{v}");
             }
             self.line.push('\n');
-            self.file
-                .write_all(self.line.as_bytes())
-                .map_err(|source| ServiceError::Io {
-                    path: self.path.clone(),
-                    source,
-                })?;
         }
-        self.file.flush().map_err(|source| ServiceError::Io {
-            path: self.path.clone(),
-            source,
-        })
+        self.file
+            .write_all(self.line.as_bytes())
+            .and_then(|()| self.file.flush())
+            .map_err(|source| ServiceError::Io {
+                path: self.path.clone(),
+                source,
+            })
     }
 }
 
