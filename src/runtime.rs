@@ -38,6 +38,11 @@ pub struct ProcessOptions {
     /// `search` the rest itself (same result) or `stop` the run.
     #[arg(long, default_value = "search")]
     pub on_no_workers: NoWorkers,
+    /// The CPU for the main threads of the world, the estimator and the coordinator, which take
+    /// turns: a number, `none`, or `auto` (the first CPU this process may use with
+    /// `--wait event`, none with `--wait spin`). Workers and planner threads are never pinned.
+    #[arg(long, default_value = "auto", value_name = "CPU|auto|none")]
+    pub pipeline_cpu: String,
 }
 
 /// `fimrh run` options.
@@ -130,6 +135,7 @@ fn context(p: &ProcessOptions, run_id: &str) -> Result<RunContext, CliError> {
             "--run-id must be letters, digits, '-' or '_', got `{run_id}`"
         )));
     }
+    let pipeline_cpu = pipeline_cpu(&p.pipeline_cpu, p.wait)?;
     Ok(RunContext {
         run_id: run_id.to_string(),
         config,
@@ -138,7 +144,29 @@ fn context(p: &ProcessOptions, run_id: &str) -> Result<RunContext, CliError> {
         wait: p.wait,
         timeout: Duration::from_secs_f64(p.timeout_s),
         on_no_workers: p.on_no_workers,
+        pipeline_cpu,
     })
+}
+
+/// Resolve `--pipeline-cpu`.
+fn pipeline_cpu(choice: &str, wait: WaitMode) -> Result<Option<usize>, CliError> {
+    let allowed = fimrh_ipc::allowed_cpus();
+    match choice {
+        "none" => Ok(None),
+        "auto" => Ok(match wait {
+            WaitMode::Event => allowed.first().copied(),
+            WaitMode::Spin => None,
+        }),
+        n => match n.parse::<usize>() {
+            Ok(cpu) if allowed.contains(&cpu) => Ok(Some(cpu)),
+            Ok(cpu) => Err(user(anyhow!(
+                "--pipeline-cpu {cpu}: this process may run on CPUs {allowed:?} only"
+            ))),
+            Err(_) => Err(user(anyhow!(
+                "--pipeline-cpu must be a CPU number, `auto` or `none`, got `{n}`"
+            ))),
+        },
+    }
 }
 
 /// `fimrh service <role>`: run one process of the runtime.
@@ -236,6 +264,8 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
             ctx.timeout.as_secs_f64().to_string(),
             "--on-no-workers".into(),
             ctx.on_no_workers.name().into(),
+            "--pipeline-cpu".into(),
+            ctx.pipeline_cpu.map_or("none".into(), |c| c.to_string()),
         ];
         v.shrink_to_fit();
         v

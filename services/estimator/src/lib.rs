@@ -13,8 +13,8 @@ use fimrh_core::nalgebra::Vector3;
 use fimrh_core::sim;
 use fimrh_ipc::measurement_log::read_steps;
 use fimrh_ipc::{
-    node, open_node, wait_until, write_out, Control, Estimate, Measurement, Receiver, RunContext,
-    Sender, ServiceError, MAX_AGENTS, MAX_SENSORS,
+    node, open_node, wait_until, write_out, Control, Estimate, IpcError, Measurement, Receiver,
+    RunContext, Sender, ServiceError, MAX_AGENTS, MAX_SENSORS,
 };
 use std::fmt::Write as _;
 use std::time::{Duration, Instant};
@@ -39,6 +39,7 @@ pub struct EstimatorReport {
 pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
     let config = &ctx.config;
     let names = ctx.names();
+    ctx.pin_pipeline()?;
     let node = open_node(node::ESTIMATOR)?;
     let (agents, sensors) = (config.agents.len(), config.world.sensors);
     // Steps logged before this process subscribed: it is a restart (or a late start).
@@ -46,9 +47,6 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
     let inbox = Receiver::<Measurement>::open(&node, &names.measurements())?;
     let estimates = Sender::<Estimate>::open(&node, &names.estimates())?;
     let control = Control::open(&node, &names.control())?;
-    // Recovery: the subscriber exists now, so whatever the world sends from now on arrives
-    // here, and everything it sent before is in its log (it logs before it sends).
-    let logged = read_steps(&ctx.out, &ctx.run_id, agents, sensors)?;
     wait_until(
         &node,
         "the planner to subscribe to estimates",
@@ -65,63 +63,115 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
         history: Vec::with_capacity(config.steps),
         log: String::from("step,cost,seconds\n"),
     };
-    let replayed = logged.len().min(config.steps);
-    if replayed > 0 {
-        let t0 = Instant::now();
-        let mut last = None;
-        for (step, ms) in logged.iter().take(replayed).enumerate() {
-            let refs: Vec<&Measurement> = ms.iter().collect();
-            last = Some(state.step(config, step, &refs)?);
+    // Recovery: the subscriber exists now, so whatever the world sends from now on arrives
+    // here, and what it sent before is in its log or about to be (it logs right after sending,
+    // before the next step).
+    let mut step = 0;
+    catch_up(ctx, &mut state, &mut step, &mut report, &estimates)?;
+    let mut got: Vec<Option<Measurement>> = vec![None; agents];
+    let mut heard = false;
+    let started = Instant::now();
+    while step < config.steps {
+        if got.iter().all(Option::is_some) {
+            let ms: Vec<&Measurement> = got.iter().flatten().collect();
+            let msg = state.step(config, step, &ms)?;
             report.accepted += ms.len();
-        }
-        report.replayed_steps = replayed;
-        report.replay_seconds = t0.elapsed().as_secs_f64();
-        // The planner may be waiting for the last one.
-        if let Some(msg) = last {
-            if replayed == config.steps {
+            step += 1;
+            if step == config.steps {
+                // Written before the last estimate goes out: once the planner has it, the run
+                // may end at any moment.
                 state.write(ctx)?;
             }
             estimates.send(&msg)?;
+            got.fill(None);
+            continue;
         }
+        // Until the world is heard from, a step it sent before this process subscribed may
+        // still be on its way into the log: look again whenever it is silent.
+        let slice = if heard { ctx.timeout } else { LOG_RECHECK };
+        let m = match inbox.recv(&node, ctx.wait, slice) {
+            Ok(m) => m,
+            Err(IpcError::Timeout { .. }) if !heard && started.elapsed() < ctx.timeout => {
+                catch_up(ctx, &mut state, &mut step, &mut report, &estimates)?;
+                continue;
+            }
+            Err(e) => return Err(e.into()),
+        };
+        let first = !heard;
+        heard = true;
+        if first && m.is_valid() && m.step > step as u64 {
+            // The steps before it were sent before this process subscribed, and are logged.
+            catch_up(ctx, &mut state, &mut step, &mut report, &estimates)?;
+            if (step as u64) < m.step {
+                return Err(ServiceError::Protocol(format!(
+                    "a measurement of step {} arrived, but the measurement log holds only {step} \
+                     steps",
+                    m.step
+                )));
+            }
+        }
+        if m.is_valid() && m.step < step as u64 && report.replayed_steps > 0 {
+            // Sent before the restart and replayed from the log already.
+            continue;
+        }
+        let a = m.agent as usize;
+        let ok = m.is_valid()
+            && m.sensors as usize == sensors
+            && m.step == step as u64
+            && a < agents
+            && got[a].is_none();
+        if !ok {
+            report.rejected += 1;
+            tracing::warn!(
+                step,
+                got_step = m.step,
+                agent = m.agent,
+                "rejected a measurement"
+            );
+            continue;
+        }
+        got[a] = Some(m);
     }
-    for step in replayed..config.steps {
-        let mut got: Vec<Option<Measurement>> = vec![None; agents];
-        while got.iter().any(Option::is_none) {
-            let m = inbox.recv(&node, ctx.wait, ctx.timeout)?;
-            let a = m.agent as usize;
-            if m.is_valid() && m.step < step as u64 && replayed > 0 {
-                // Sent before the restart and replayed from the log already.
-                continue;
-            }
-            let ok = m.is_valid()
-                && m.sensors as usize == sensors
-                && m.step == step as u64
-                && a < agents
-                && got[a].is_none();
-            if !ok {
-                report.rejected += 1;
-                tracing::warn!(
-                    step,
-                    got_step = m.step,
-                    agent = m.agent,
-                    "rejected a measurement"
-                );
-                continue;
-            }
-            got[a] = Some(m);
-        }
-        let ms: Vec<&Measurement> = got.iter().flatten().collect();
-        let msg = state.step(config, step, &ms)?;
+    control.wait_shutdown(&node, ctx.timeout.max(Duration::from_secs(1)))?;
+    Ok(report)
+}
+
+/// How often a starting estimator looks at the measurement log again while the world is silent.
+const LOG_RECHECK: Duration = Duration::from_millis(20);
+
+/// Replay the complete steps of the run's measurement log from `step` on, and send the last
+/// estimate (the planner may be waiting for it).
+fn catch_up(
+    ctx: &RunContext,
+    state: &mut State,
+    step: &mut usize,
+    report: &mut EstimatorReport,
+    estimates: &Sender<Estimate>,
+) -> Result<(), ServiceError> {
+    let config = &ctx.config;
+    let logged = read_steps(
+        &ctx.out,
+        &ctx.run_id,
+        config.agents.len(),
+        config.world.sensors,
+    )?;
+    let t0 = Instant::now();
+    let mut last = None;
+    for ms in logged.iter().take(config.steps).skip(*step) {
+        let refs: Vec<&Measurement> = ms.iter().collect();
+        last = Some(state.step(config, *step, &refs)?);
         report.accepted += ms.len();
-        if step + 1 == config.steps {
-            // Written before the last estimate goes out: once the planner has it, the run may
-            // end at any moment.
+        report.replayed_steps += 1;
+        *step += 1;
+    }
+    report.replay_seconds += t0.elapsed().as_secs_f64();
+    if let Some(msg) = last {
+        if *step == config.steps {
             state.write(ctx)?;
         }
         estimates.send(&msg)?;
     }
-    control.wait_shutdown(&node, ctx.timeout.max(Duration::from_secs(1)))?;
-    Ok(report)
+    Ok(())
 }
 
 /// The estimator's state across steps.

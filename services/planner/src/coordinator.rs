@@ -49,6 +49,9 @@ struct Pool {
 pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, ServiceError> {
     let config = &ctx.config;
     let names = ctx.names();
+    // The planner's threads start unpinned, before the main thread is pinned.
+    let _ = rayon::current_num_threads();
+    ctx.pin_pipeline()?;
     let node = open_node(node::COORDINATOR)?;
     let estimates = Receiver::<Estimate>::open(&node, &names.estimates())?;
     let moves = Sender::<Move>::open(&node, &names.moves())?;
@@ -78,7 +81,10 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
     let mut log = String::from("step,agent,seconds,cost,leaves,leaves_skipped,subtrees_pruned\n");
     let agents = config.agents.len();
     let mut step = 0usize;
-    let mut slots: Vec<Slot> = (0..workers).map(|_| Slot::default()).collect();
+    let mut pool_workers = Workers {
+        slots: (0..workers).map(|_| Slot::default()).collect(),
+        last_scan: None,
+    };
     let mut waiting_since = Instant::now();
     while step < config.steps {
         let e = estimates.recv(&node, ctx.wait, ctx.timeout)?;
@@ -136,7 +142,7 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
                         ctx,
                         &node,
                         &pool,
-                        &mut slots,
+                        &mut pool_workers,
                         problem,
                         seq,
                         agent,
@@ -177,8 +183,18 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
     Ok(report)
 }
 
-/// How often the coordinator looks for dead workers while it waits for results.
+/// Silence from every worker after which the coordinator looks for dead ones.
 const SCAN_EVERY: Duration = Duration::from_millis(20);
+/// Longest time between two looks for dead workers while answers keep coming.
+const FULL_SCAN_EVERY: Duration = Duration::from_millis(200);
+
+/// The pool's workers as the coordinator sees them.
+#[derive(Debug)]
+struct Workers {
+    slots: Vec<Slot>,
+    /// When liveness was last looked at.
+    last_scan: Option<Instant>,
+}
 
 /// One worker's place in the pool.
 #[derive(Debug, Default)]
@@ -195,23 +211,33 @@ struct Slot {
 /// workers answer, die or come back during the search. A worker that dies has its unanswered
 /// jobs dealt again; with no worker left, the coordinator searches the rest itself or stops
 /// (`on_no_workers`).
+///
+/// The problem goes out first and the jobs right after it. Each worker builds the tree and works
+/// out the beam incumbent itself (the same one everywhere), so nothing serial is left here: the
+/// coordinator building the tree and the incumbent before dealing was about 8 ms of a 54 ms
+/// step at T = 5 on 2 workers.
 #[allow(clippy::too_many_arguments)]
 fn distributed(
     ctx: &RunContext,
     node: &fimrh_ipc::Node,
     pool: &Pool,
-    slots: &mut [Slot],
+    workers: &mut Workers,
     problem: &PlanProblem,
     seq: u64,
     agent: usize,
     report: &mut CoordinatorReport,
 ) -> Result<Plan, ServiceError> {
-    let tree = SearchTree::new(problem, problem.settings.horizon)?;
-    let incumbent = plan::exact_incumbent(&tree, &problem.settings)?;
-    let mut stats = incumbent.map(|i| i.1).unwrap_or_default();
-    let mut best: Option<Best> = incumbent.map(|i| i.0);
-    let prefixes = plan::split_prefixes(tree.horizon());
+    let prefixes = plan::split_prefixes(problem.settings.horizon);
     let message = problem_message(seq, agent, problem);
+    for slot in workers.slots.iter_mut() {
+        slot.has_problem = None;
+        slot.in_flight.clear();
+    }
+    let mut pending: VecDeque<usize> = (0..prefixes.len()).collect();
+    let mut stats = SearchStats::default();
+    let mut best: Option<Best> = None;
+    // Built only if the coordinator has to search itself.
+    let mut tree: Option<SearchTree> = None;
     let job = |id: usize, best: &Option<Best>| {
         let mut prefix = [0u8; MAX_HORIZON];
         prefix[..prefixes[id].len()].copy_from_slice(&prefixes[id]);
@@ -223,19 +249,22 @@ fn distributed(
             incumbent: WirePlan::from_best(*best),
         }
     };
-    for slot in slots.iter_mut() {
-        slot.has_problem = None;
-        slot.in_flight.clear();
-    }
-    let mut pending: VecDeque<usize> = (0..prefixes.len()).collect();
     let mut done = vec![false; prefixes.len()];
-    let mut last_scan: Option<Instant> = None;
     let mut last_progress = Instant::now();
+    let mut silent = false;
     loop {
-        if last_scan.is_none_or(|t| t.elapsed() >= SCAN_EVERY) {
-            scan(node, pool, slots, &mut pending, report);
-            last_scan = Some(Instant::now());
+        // Liveness is looked at when no answer came for SCAN_EVERY, and at least every
+        // FULL_SCAN_EVERY (a scan lists every node on the host: about 1.4 ms here).
+        if silent
+            || workers
+                .last_scan
+                .is_none_or(|t| t.elapsed() >= FULL_SCAN_EVERY)
+        {
+            scan(node, pool, &mut workers.slots, &mut pending, report);
+            workers.last_scan = Some(Instant::now());
+            silent = false;
         }
+        let slots = &mut workers.slots;
         // Deal: every live worker holds up to JOBS_IN_FLIGHT jobs.
         for k in 0..slots.len() {
             while slots[k].node.is_some()
@@ -272,6 +301,17 @@ fn distributed(
                 }
                 NoWorkers::Search => {
                     tracing::warn!(step = problem.step, "no worker alive: searching in place");
+                    let tree = match &mut tree {
+                        Some(t) => t,
+                        None => {
+                            let t = SearchTree::new(problem, problem.settings.horizon)?;
+                            if let Some((b, s)) = plan::exact_incumbent(&t, &problem.settings)? {
+                                best = better(best, Some(b));
+                                stats.merge(&s);
+                            }
+                            tree.insert(t)
+                        }
+                    };
                     while let Some(id) = pending.pop_front() {
                         let (b, s) = tree.best_in_subtree(&prefixes[id], best)?;
                         done[id] = true;
@@ -286,6 +326,7 @@ fn distributed(
         let r = match pool.results.recv(node, ctx.wait, SCAN_EVERY) {
             Ok(r) => r,
             Err(IpcError::Timeout { .. }) => {
+                silent = true;
                 if last_progress.elapsed() > ctx.timeout {
                     return Err(IpcError::Timeout {
                         service: pool.results.name().to_string(),

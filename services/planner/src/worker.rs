@@ -1,7 +1,7 @@
 //! A planner worker: searches the subtrees the coordinator hands it.
 
 use crate::plan_problem_of;
-use fimrh_core::plan::{better, SearchStats, SearchTree, N_MOVES};
+use fimrh_core::plan::{better, exact_incumbent, Best, SearchStats, SearchTree, N_MOVES};
 use fimrh_ipc::Control;
 use fimrh_ipc::{
     node, open_node, IpcError, Job, JobResult, Problem, Receiver, RunContext, Sender, ServiceError,
@@ -9,6 +9,27 @@ use fimrh_ipc::{
 };
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
+
+/// A problem made ready to search: its tree and the incumbent every search of it starts from
+/// (the same beam search as [`fimrh_core::plan::plan`]'s).
+struct Prepared {
+    seq: u64,
+    tree: SearchTree,
+    incumbent: Option<(Best, SearchStats)>,
+}
+
+impl Prepared {
+    fn new(ctx: &RunContext, p: &Problem) -> Result<Self, ServiceError> {
+        let problem = plan_problem_of(&ctx.config, p);
+        let tree = SearchTree::new(&problem, problem.settings.horizon)?;
+        let incumbent = exact_incumbent(&tree, &problem.settings)?;
+        Ok(Self {
+            seq: p.seq,
+            tree,
+            incumbent,
+        })
+    }
+}
 
 /// What a worker did.
 #[derive(Debug, Clone, Default)]
@@ -31,15 +52,19 @@ pub fn run(ctx: &RunContext, index: usize, threads: usize) -> Result<WorkerRepor
         .build()
         .map_err(|e| ServiceError::Protocol(format!("cannot start the worker's threads: {e}")))?;
     let mut report = WorkerReport::default();
-    let mut current: Option<(u64, SearchTree)> = None;
+    let mut current: Option<Prepared> = None;
     let mut latest: Option<Problem> = None;
     let mut idle = Instant::now();
     loop {
         if control.shutdown_requested() {
             return Ok(report);
         }
-        let job = match jobs.recv(&node, ctx.wait, Duration::from_millis(100)) {
-            Ok(j) => j,
+        // A new problem is made ready as soon as it is seen (it comes just before its jobs).
+        let woken = jobs.wait(&node, ctx.wait, Duration::from_millis(100), || {
+            Ok(jobs.pending()? || problems.pending()?)
+        });
+        match woken {
+            Ok(()) => {}
             Err(IpcError::Timeout { .. }) => {
                 if idle.elapsed() > ctx.timeout {
                     return Err(IpcError::Timeout {
@@ -51,9 +76,23 @@ pub fn run(ctx: &RunContext, index: usize, threads: usize) -> Result<WorkerRepor
                 continue;
             }
             Err(e) => return Err(e.into()),
-        };
+        }
         idle = Instant::now();
-        if current.as_ref().is_none_or(|(s, _)| *s != job.seq) {
+        while let Some(p) = problems.try_recv()? {
+            latest = Some(p);
+        }
+        problems.drain_events();
+        if let Some(p) = latest.filter(|p| current.as_ref().is_none_or(|c| c.seq < p.seq)) {
+            current = Some(Prepared::new(ctx, &p)?);
+        }
+        let Some(job) = jobs.try_recv()? else {
+            continue;
+        };
+        if current.as_ref().is_some_and(|c| job.seq < c.seq) {
+            // Dealt for a search that has ended (its answer would be ignored as stale).
+            continue;
+        }
+        if current.as_ref().is_none_or(|c| c.seq != job.seq) {
             // The problem is published before its jobs; read up to it.
             let start = Instant::now();
             while latest.is_none_or(|p| p.seq < job.seq) {
@@ -75,16 +114,18 @@ pub fn run(ctx: &RunContext, index: usize, threads: usize) -> Result<WorkerRepor
                     job.seq
                 ))
             })?;
-            let problem = plan_problem_of(&ctx.config, &p);
-            current = Some((
-                job.seq,
-                SearchTree::new(&problem, problem.settings.horizon)?,
-            ));
+            current = Some(Prepared::new(ctx, &p)?);
         }
-        let Some((_, tree)) = &current else { continue };
+        let Some(Prepared {
+            tree, incumbent, ..
+        }) = &current
+        else {
+            continue;
+        };
         let prefix = &job.prefix[..(job.prefix_len as usize).min(job.prefix.len())];
-        let incumbent = job.incumbent.to_best();
-        let (best, stats) = if threads > 1 && prefix.len() + 1 < tree.horizon() {
+        let own = incumbent.map(|i| i.0);
+        let incumbent = better(own, job.incumbent.to_best());
+        let (found, mut stats) = if threads > 1 && prefix.len() + 1 < tree.horizon() {
             let parts: Vec<_> = pool.install(|| {
                 (0..N_MOVES as u8)
                     .into_par_iter()
@@ -106,6 +147,14 @@ pub fn run(ctx: &RunContext, index: usize, threads: usize) -> Result<WorkerRepor
         } else {
             tree.best_in_subtree(prefix, incumbent)?
         };
+        // The beam incumbent is a candidate too (the coordinator starts with none), and its
+        // search is counted once, with job 0.
+        let best = better(own, found);
+        if job.id == 0 {
+            if let Some((_, s)) = current.as_ref().and_then(|c| c.incumbent) {
+                stats.merge(&s);
+            }
+        }
         results.send(&JobResult {
             seq: job.seq,
             id: job.id,

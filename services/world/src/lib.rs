@@ -1,7 +1,8 @@
 //! The world: holds the truth (sensors, agents), applies moves, and draws noisy measurements
 //! from its seeded stream. It is the only process that knows the truth; it writes
 //! trajectory.csv and truth.csv, and the run's measurement log (measurements.csv: every
-//! measurement, flushed before it is sent, from which a restarted estimator recovers).
+//! measurement, flushed right after it is sent and before the next step, from which a restarted
+//! estimator recovers).
 
 use fimrh_core::scenario::World;
 use fimrh_core::sim::{self, TrajectoryPoint};
@@ -25,6 +26,7 @@ pub struct WorldReport {
 pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
     let config = &ctx.config;
     let names = ctx.names();
+    ctx.pin_pipeline()?;
     let node = open_node(node::WORLD)?;
     let measurements = Sender::<Measurement>::open(&node, &names.measurements())?;
     let moves = Receiver::<Move>::open(&node, &names.moves())?;
@@ -72,12 +74,13 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
                 position: x,
             });
         }
-        // Logged before sent: the log always covers what the estimator may have seen.
-        measurement_log.append_step(&sent)?;
         for m in &sent {
             measurements.send(m)?;
             report.measurements += 1;
         }
+        // Logged after the send, while the estimator computes, and before anything of the next
+        // step is sent (see fimrh_ipc::measurement_log for why that is enough for recovery).
+        measurement_log.append_step(&sent)?;
         if step + 1 == config.steps {
             break;
         }

@@ -15,9 +15,10 @@ use std::time::{Duration, Instant};
 /// How a receiver waits for its next message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum WaitMode {
-    /// Poll the subscriber (lowest latency); after [`SPIN_BUDGET`] of silence, yield the CPU
-    /// between polls, and after [`YIELD_BUDGET`] block on the event like [`WaitMode::Event`], so
-    /// that spinning processes never starve the ones that compute.
+    /// Poll the subscriber, yielding the CPU between polls (lowest latency: on a free core a
+    /// message is seen within microseconds, and a process that computes on the same core gets
+    /// the CPU back at once, so spinning never starves it); after [`SPIN_WINDOW`] of silence,
+    /// block on the event like [`WaitMode::Event`].
     Spin,
     /// Block on the paired event service: no CPU while idle.
     Event,
@@ -43,10 +44,14 @@ impl std::str::FromStr for WaitMode {
     }
 }
 
-/// Busy polling before a spinning receiver starts to yield.
-pub const SPIN_BUDGET: Duration = Duration::from_micros(50);
-/// Polling with `yield_now` before a spinning receiver blocks.
-pub const YIELD_BUDGET: Duration = Duration::from_millis(2);
+/// Silence after which a spinning receiver stops polling and blocks. Longer than a planning
+/// step of the usual configs (dp at T = 5 takes about 50 ms here), so a closed loop keeps
+/// polling from step to step, while an idle process stops using the CPU after this long.
+///
+/// A receiver never busy-waits without yielding: on a machine with more processes than cores
+/// (2 cores here), a pure spin right after a send kept the receiver of that send off the core
+/// for the whole spin (50 µs per hop, measured).
+pub const SPIN_WINDOW: Duration = Duration::from_millis(200);
 /// Longest a blocked receiver sleeps before it checks for a termination signal.
 const SIGNAL_CHECK: Duration = Duration::from_millis(50);
 /// Longest a send waits for a full receiver before it gives up on that receiver.
@@ -313,6 +318,16 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
             })
     }
 
+    /// True if a message is waiting.
+    pub fn pending(&self) -> Result<bool, IpcError> {
+        self.subscriber
+            .has_samples()
+            .map_err(|e| IpcError::Receive {
+                service: self.name.clone(),
+                reason: format!("{e:?}"),
+            })
+    }
+
     /// Wait for the next message for at most `timeout`.
     pub fn recv(
         &self,
@@ -320,10 +335,32 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
         mode: WaitMode,
         timeout: Duration,
     ) -> Result<T, IpcError> {
+        let mut got = None;
+        self.wait(node, mode, timeout, || {
+            got = self.try_recv()?;
+            Ok(got.is_some())
+        })?;
+        got.ok_or_else(|| IpcError::Receive {
+            service: self.name.clone(),
+            reason: "woken without a message".into(),
+        })
+    }
+
+    /// Wait until `ready()` holds, for at most `timeout`, checking it whenever this receiver's
+    /// event fires (a send on this channel) or, with
+    /// [`WaitMode::Spin`], between polls. `ready` may look at other channels too.
+    pub fn wait(
+        &self,
+        node: &Node<ipc::Service>,
+        mode: WaitMode,
+        timeout: Duration,
+        mut ready: impl FnMut() -> Result<bool, IpcError>,
+    ) -> Result<(), IpcError> {
         let start = Instant::now();
+        let mut signal_checked = start;
         loop {
-            if let Some(v) = self.try_recv()? {
-                return Ok(v);
+            if ready()? {
+                return Ok(());
             }
             let waited = start.elapsed();
             if waited >= timeout {
@@ -333,8 +370,13 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
                 });
             }
             match mode {
-                WaitMode::Spin if waited < SPIN_BUDGET => std::hint::spin_loop(),
-                WaitMode::Spin if waited < YIELD_BUDGET => std::thread::yield_now(),
+                WaitMode::Spin if waited < SPIN_WINDOW => {
+                    std::thread::yield_now();
+                    if signal_checked.elapsed() >= SIGNAL_CHECK {
+                        check_signal(node)?;
+                        signal_checked = Instant::now();
+                    }
+                }
                 _ => {
                     let slice = (timeout - waited).min(SIGNAL_CHECK);
                     let woken = self

@@ -22,6 +22,9 @@ pub struct RunContext {
     pub timeout: Duration,
     /// What the planner coordinator does when no worker is alive in the middle of a search.
     pub on_no_workers: NoWorkers,
+    /// The CPU the main threads of the world, the estimator and the coordinator run on (the
+    /// closed loop's critical path), if any; see [`pin_main_thread`].
+    pub pipeline_cpu: Option<usize>,
 }
 
 /// What the planner coordinator does when no worker is alive in the middle of a search.
@@ -59,6 +62,42 @@ impl RunContext {
     pub fn names(&self) -> ServiceNames {
         ServiceNames::new(&self.run_id)
     }
+
+    /// Pin the calling thread to [`RunContext::pipeline_cpu`], if one is set (call it from the
+    /// main thread of a pipeline service, after any thread pool it plans with is started).
+    pub fn pin_pipeline(&self) -> Result<(), ServiceError> {
+        match self.pipeline_cpu {
+            Some(cpu) => pin_main_thread(cpu),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The CPUs this process may run on.
+pub fn allowed_cpus() -> Vec<usize> {
+    use nix::sched::{sched_getaffinity, CpuSet};
+    use nix::unistd::Pid;
+    match sched_getaffinity(Pid::from_raw(0)) {
+        Ok(set) => (0..CpuSet::count())
+            .filter(|&c| set.is_set(c).unwrap_or(false))
+            .collect(),
+        Err(_) => Vec::new(),
+    }
+}
+
+/// Run the calling thread on CPU `cpu` only. Threads it starts afterwards inherit that; threads
+/// started before keep theirs.
+///
+/// The world, the estimator and the coordinator take turns: each waits while another computes.
+/// With all three on one CPU, each hand-off is a switch on that CPU instead of waking an idle
+/// one, which on a virtual machine costs tens of microseconds (`fimrh bench runtime`).
+pub fn pin_main_thread(cpu: usize) -> Result<(), ServiceError> {
+    use nix::sched::{sched_setaffinity, CpuSet};
+    use nix::unistd::Pid;
+    let mut set = CpuSet::new();
+    set.set(cpu)
+        .and_then(|()| sched_setaffinity(Pid::from_raw(0), &set))
+        .map_err(|e| ServiceError::Protocol(format!("cannot run on CPU {cpu}: {e}")))
 }
 
 /// Failures of a service.

@@ -1,8 +1,11 @@
 //! The run's measurement log: `measurements.csv` in the run directory.
 //!
-//! The world appends every measurement of a step and flushes before it sends them, so the log
-//! always holds at least what the estimator has been sent. A restarted estimator replays it and
-//! ends up in the state it would have had without the fault. Numbers are written with Rust's
+//! The world sends a step's measurements, then appends them to the log and flushes it, before
+//! it sends anything of the next step (writing after the send keeps the file write off the
+//! closed loop's critical path). So when a measurement of step k arrives, the log holds every
+//! step before k; a step sent before a restarted estimator subscribed is in the log or about to
+//! be. A restarted estimator replays the log and ends up in the state it would have had without
+//! the fault. Numbers are written with Rust's
 //! shortest round-trip formatting, so a replayed value is bit-for-bit the sent one.
 //!
 //! The first line names the run (`# fimrh measurement log, run <id>`); a log of another run is
