@@ -4,8 +4,9 @@
 //!   and an echo peer it starts), with spin and with event waiting: half the round trip.
 //! - `runtime`: the closed-loop step of `fimrh run` against `fimrh sim` for `prune` and `dp`
 //!   (T = 4), with spin and event waiting, where the multi-process overhead of a step is the
-//!   world's step time minus the estimator's and the planner's compute; and the planner step of
-//!   `dp` at T = 5 with 1 and 2 worker processes.
+//!   world's step time minus the estimator's and the planner's compute, next to the median
+//!   latency of each hop (from the send to the receiver having the message, on the host's
+//!   monotonic clock); and the planner step of `dp` at T = 5 with 1 and 2 worker processes.
 
 use crate::cli::{user, CliError};
 use crate::output::{median, quantile};
@@ -73,6 +74,7 @@ fn measurement() -> Measurement {
         position: [1.0, 2.0, 3.0],
         rss: [-40.0; MAX_SENSORS],
         noise_var: [3.0; MAX_SENSORS],
+        sent_ns: 0,
     }
 }
 
@@ -87,6 +89,7 @@ fn estimate() -> Estimate {
         information: [[0.5; 25]; MAX_SENSORS],
         trace: 1.0,
         seconds: 0.0,
+        sent_ns: 0,
     }
 }
 
@@ -208,6 +211,35 @@ pub fn run(b: Bench) -> Result<(), CliError> {
     Ok(())
 }
 
+/// The non-empty values of column `col` (an empty field is a value that was not measured).
+fn measured(path: &Path, col: usize) -> Result<Vec<f64>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    text.lines()
+        .skip(1)
+        .filter_map(|l| match l.split(',').nth(col) {
+            Some("") => None,
+            v => Some(
+                v.and_then(|v| v.parse().ok())
+                    .ok_or_else(|| anyhow!("bad row `{l}` in {}", path.display())),
+            ),
+        })
+        .collect()
+}
+
+/// Median one-way latency (µs) of the measurement, estimate and move hops of a run directory.
+fn hops(dir: &Path) -> Result<String> {
+    let m = measured(&dir.join("estimator.csv"), 3)?;
+    let e = measured(&dir.join("planner.csv"), 7)?;
+    let w = measured(&dir.join("world.csv"), 2)?;
+    Ok(format!(
+        "{} / {} / {}",
+        us(median(m)),
+        us(median(e)),
+        us(median(w))
+    ))
+}
+
 fn column(path: &Path, col: usize) -> Result<Vec<f64>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
@@ -264,7 +296,7 @@ fn steps_of(dir: &Path) -> Result<(Vec<f64>, Vec<f64>)> {
 }
 
 fn runtime(out: &Path, steps: usize) -> Result<String> {
-    let mut s = String::from("| method | wait | sim step (ms) | run step (ms) | overhead per step (µs, median) | p90 (µs) |\n|---|---|---|---|---|---|\n");
+    let mut s = String::from("| method | wait | sim step (ms) | run step (ms) | overhead per step (µs, median) | p90 (µs) | hops: measurement / estimate / move (µs, median) |\n|---|---|---|---|---|---|---|\n");
     for (method, horizon) in [(Method::Prune, 5), (Method::Dp, 4)] {
         let cfg = config_file(out, steps, horizon)?;
         let sim_dir = out.join(format!("sim-{method}"));
@@ -304,10 +336,11 @@ fn runtime(out: &Path, steps: usize) -> Result<String> {
             let overhead: Vec<f64> = wall.iter().zip(&compute).map(|(w, c)| w - c).collect();
             let _ = writeln!(
                 s,
-                "| {method} (T = {horizon}) | {wait} | {sim_step:.3} | {:.3} | {} | {} |",
+                "| {method} (T = {horizon}) | {wait} | {sim_step:.3} | {:.3} | {} | {} | {} |",
                 median(wall.clone()) * 1e3,
                 us(median(overhead.clone())),
-                us(quantile(overhead, 0.9))
+                us(quantile(overhead, 0.9)),
+                hops(&dir)?
             );
         }
     }

@@ -121,6 +121,8 @@ fn run_rejects_bad_options_with_code_2() {
         vec!["run", "--out", o, "--wait", "sometimes"],
         vec!["run", "--out", o, "--run-id", "a/b"],
         vec!["run", "--out", o, "--timeout-s", "-1"],
+        vec!["run", "--out", o, "--pipeline-cpu", "100000"],
+        vec!["run", "--out", o, "--pipeline-cpu", "first"],
         vec![
             "run",
             "config/quick.toml",
@@ -178,6 +180,7 @@ fn estimator_rejects_bad_measurements() {
         position: [x, -50.0, 40.0],
         rss: [-45.0; MAX_SENSORS],
         noise_var: [3.0; MAX_SENSORS],
+        sent_ns: 0,
     };
     let mut nan = good(0, 0.0);
     nan.rss[2] = f64::NAN;

@@ -13,8 +13,8 @@ use fimrh_core::nalgebra::Vector3;
 use fimrh_core::sim;
 use fimrh_ipc::measurement_log::read_steps;
 use fimrh_ipc::{
-    node, open_node, wait_until, write_out, Control, Estimate, IpcError, Measurement, Receiver,
-    RunContext, Sender, ServiceError, MAX_AGENTS, MAX_SENSORS,
+    clock_ns, csv_opt, latency_s, node, open_node, wait_until, write_out, Control, Estimate,
+    IpcError, Measurement, Receiver, RunContext, Sender, ServiceError, MAX_AGENTS, MAX_SENSORS,
 };
 use std::fmt::Write as _;
 use std::time::{Duration, Instant};
@@ -61,7 +61,7 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
     let mut state = State {
         estimator: None,
         history: Vec::with_capacity(config.steps),
-        log: String::from("step,cost,seconds\n"),
+        log: String::from("step,cost,seconds,measurement_latency\n"),
     };
     // Recovery: the subscriber exists now, so whatever the world sends from now on arrives
     // here, and what it sent before is in its log or about to be (it logs right after sending,
@@ -74,7 +74,7 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
     while step < config.steps {
         if got.iter().all(Option::is_some) {
             let ms: Vec<&Measurement> = got.iter().flatten().collect();
-            let msg = state.step(config, step, &ms)?;
+            let mut msg = state.step(config, step, &ms)?;
             report.accepted += ms.len();
             step += 1;
             if step == config.steps {
@@ -82,6 +82,7 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
                 // may end at any moment.
                 state.write(ctx)?;
             }
+            msg.sent_ns = clock_ns();
             estimates.send(&msg)?;
             got.fill(None);
             continue;
@@ -165,10 +166,11 @@ fn catch_up(
         *step += 1;
     }
     report.replay_seconds += t0.elapsed().as_secs_f64();
-    if let Some(msg) = last {
+    if let Some(mut msg) = last {
         if *step == config.steps {
             state.write(ctx)?;
         }
+        msg.sent_ns = clock_ns();
         estimates.send(&msg)?;
     }
     Ok(())
@@ -201,6 +203,11 @@ impl State {
         ms: &[&Measurement],
     ) -> Result<Estimate, ServiceError> {
         let sensors = config.world.sensors;
+        // The latency of the measurement that completed the step (none if replayed).
+        let latency = ms
+            .iter()
+            .filter_map(|m| latency_s(m.sent_ns))
+            .reduce(f64::min);
         let t0 = Instant::now();
         let mut positions = [[0.0; 3]; MAX_AGENTS];
         for (a, m) in ms.iter().enumerate() {
@@ -232,6 +239,7 @@ impl State {
             information: [[0.0; 25]; MAX_SENSORS],
             trace,
             seconds,
+            sent_ns: 0,
         };
         for (j, (p, f)) in est.estimate().iter().zip(&information).enumerate() {
             msg.params[j].copy_from_slice(p.to_vector().as_slice());
@@ -243,7 +251,7 @@ impl State {
             }
         }
         self.history.push(est.estimate().to_vec());
-        let _ = writeln!(self.log, "{step},{trace},{seconds}");
+        let _ = writeln!(self.log, "{step},{trace},{seconds},{}", csv_opt(latency));
         Ok(msg)
     }
 }

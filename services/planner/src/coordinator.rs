@@ -7,9 +7,9 @@ use fimrh_core::scenario::{self, Stream};
 use fimrh_core::sim;
 use fimrh_core::team;
 use fimrh_ipc::{
-    cleanup_dead_nodes, node, open_node, wait_until, write_out, Control, Estimate, IpcError, Job,
-    JobResult, LiveNodes, Move, NoWorkers, Problem, Receiver, RunContext, Sender, ServiceError,
-    UniqueNodeId, WirePlan, MAX_HORIZON,
+    cleanup_dead_nodes, clock_ns, csv_opt, latency_s, node, open_node, wait_until, write_out,
+    Control, Estimate, IpcError, Job, JobResult, LiveNodes, Move, NoWorkers, Problem, Receiver,
+    RunContext, Sender, ServiceError, UniqueNodeId, WirePlan, MAX_HORIZON,
 };
 use std::collections::VecDeque;
 use std::fmt::Write as _;
@@ -78,7 +78,9 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
     let mut report = CoordinatorReport::default();
     let mut rng = scenario::rng(config.seed, ctx.realization, Stream::Planner);
     let mut seq = 0u64;
-    let mut log = String::from("step,agent,seconds,cost,leaves,leaves_skipped,subtrees_pruned\n");
+    let mut log = String::from(
+        "step,agent,seconds,cost,leaves,leaves_skipped,subtrees_pruned,estimate_latency\n",
+    );
     let agents = config.agents.len();
     let mut step = 0usize;
     let mut pool_workers = Workers {
@@ -88,6 +90,7 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
     let mut waiting_since = Instant::now();
     while step < config.steps {
         let e = estimates.recv(&node, ctx.wait, ctx.timeout)?;
+        let latency = latency_s(e.sent_ns);
         if e.step < step as u64 {
             // Re-sent by a restarted estimator.
             report.stale += 1;
@@ -163,16 +166,26 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
                 index: index as u32,
                 u: [u.x, u.y, u.z],
                 cost: p.cost,
+                sent_ns: clock_ns(),
             })?;
             report.plans += 1;
             report.search.merge(&p.stats);
             let st = p.stats;
-            // The step's planning time is logged once, on agent 0's row.
-            let secs = if agent == 0 { seconds } else { 0.0 };
+            // The step's planning time and the estimate's latency are logged once, on agent
+            // 0's row.
+            let (secs, latency) = if agent == 0 {
+                (seconds, latency)
+            } else {
+                (0.0, None)
+            };
             let _ = writeln!(
                 log,
-                "{step},{agent},{secs},{},{},{},{}",
-                p.cost, st.leaves, st.leaves_skipped, st.subtrees_pruned
+                "{step},{agent},{secs},{},{},{},{},{}",
+                p.cost,
+                st.leaves,
+                st.leaves_skipped,
+                st.subtrees_pruned,
+                csv_opt(latency)
             );
         }
         step += 1;

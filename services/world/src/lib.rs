@@ -7,8 +7,8 @@
 use fimrh_core::scenario::World;
 use fimrh_core::sim::{self, TrajectoryPoint};
 use fimrh_ipc::{
-    node, open_node, wait_until, write_out, Control, Measurement, MeasurementLog, Move, Receiver,
-    RunContext, Sender, ServiceError, MAX_SENSORS,
+    clock_ns, csv_opt, latency_s, node, open_node, wait_until, write_out, Control, Measurement,
+    MeasurementLog, Move, Receiver, RunContext, Sender, ServiceError, MAX_SENSORS,
 };
 use std::fmt::Write as _;
 use std::time::Duration;
@@ -51,7 +51,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
     }
     // Per step: seconds from the first measurement sent to the last move received. Minus the
     // estimator's and the planner's compute time, this is what running as processes costs.
-    let mut log = String::from("step,seconds\n");
+    let mut log = String::from("step,seconds,move_latency\n");
     for step in 0..config.steps {
         let t0 = std::time::Instant::now();
         sent.clear();
@@ -65,6 +65,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
                 position: [x.x, x.y, x.z],
                 rss: [0.0; MAX_SENSORS],
                 noise_var,
+                sent_ns: 0,
             };
             m.rss[..rss.len()].copy_from_slice(&rss);
             sent.push(m);
@@ -74,7 +75,8 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
                 position: x,
             });
         }
-        for m in &sent {
+        for m in &mut sent {
+            m.sent_ns = clock_ns();
             measurements.send(m)?;
             report.measurements += 1;
         }
@@ -85,6 +87,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
             break;
         }
         let mut chosen: Vec<Option<usize>> = vec![None; agents];
+        let mut latency = None;
         while chosen.iter().any(Option::is_none) {
             let mv = moves.recv(&node, ctx.wait, ctx.timeout)?;
             let a = mv.agent as usize;
@@ -103,8 +106,14 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
                 continue;
             }
             chosen[a] = Some(mv.index as usize);
+            latency = latency_s(mv.sent_ns);
         }
-        let _ = writeln!(log, "{step},{}", t0.elapsed().as_secs_f64());
+        let _ = writeln!(
+            log,
+            "{step},{},{}",
+            t0.elapsed().as_secs_f64(),
+            csv_opt(latency)
+        );
         for (agent, m) in chosen.into_iter().enumerate() {
             if let Some(m) = m {
                 world.apply(agent, m);

@@ -123,6 +123,11 @@ pub enum ServiceError {
     Plan(#[from] fimrh_core::plan::PlanError),
 }
 
+/// An optional number as a CSV field (empty if none).
+pub fn csv_opt(v: Option<f64>) -> String {
+    v.map_or_else(String::new, |v| v.to_string())
+}
+
 /// Write `contents` to `dir/name`, creating `dir`.
 pub fn write_out(dir: &Path, name: &str, contents: &str) -> Result<(), ServiceError> {
     let path = dir.join(name);

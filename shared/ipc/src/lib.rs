@@ -20,7 +20,9 @@ pub use channel::{
     cleanup_dead_nodes, dead_nodes, open_node, wait_until, Control, IpcError, LiveNodes, Receiver,
     Sender, WaitMode,
 };
-pub use context::{allowed_cpus, pin_main_thread, write_out, NoWorkers, RunContext, ServiceError};
+pub use context::{
+    allowed_cpus, csv_opt, pin_main_thread, write_out, NoWorkers, RunContext, ServiceError,
+};
 pub use iceoryx2::identifiers::UniqueNodeId;
 pub use iceoryx2::prelude::ZeroCopySend;
 pub use measurement_log::MeasurementLog;

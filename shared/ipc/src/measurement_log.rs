@@ -129,6 +129,7 @@ pub fn read_steps(
             position: [num(2)?, num(3)?, num(4)?],
             rss: [0.0; MAX_SENSORS],
             noise_var: [0.0; MAX_SENSORS],
+            sent_ns: 0,
         };
         for j in 0..sensors {
             m.rss[j] = num(5 + j)?;
@@ -167,6 +168,7 @@ mod tests {
             position: [x, -1.0 / 3.0, 1e-300],
             rss: [0.0; MAX_SENSORS],
             noise_var: [0.0; MAX_SENSORS],
+            sent_ns: 0,
         };
         v.rss[0] = -45.123456789012345;
         v.rss[1] = std::f64::consts::PI * 1e7;

@@ -10,6 +10,23 @@ pub const MAX_AGENTS: usize = fimrh_core::config::MAX_AGENTS;
 /// Longest plan a message can carry (= `fimrh_core::plan::MAX_HORIZON`).
 pub const MAX_HORIZON: usize = fimrh_core::plan::MAX_HORIZON;
 
+/// Nanoseconds on the host's monotonic clock, which every process reads alike: a receiver's
+/// `clock_ns() - sent_ns` is a message's latency from the send to its use. 0 if the clock cannot
+/// be read.
+pub fn clock_ns() -> u64 {
+    use nix::time::{clock_gettime, ClockId};
+    clock_gettime(ClockId::CLOCK_MONOTONIC).map_or(0, |t| {
+        (t.tv_sec() as u64)
+            .saturating_mul(1_000_000_000)
+            .saturating_add(t.tv_nsec() as u64)
+    })
+}
+
+/// Seconds since `sent_ns` (a message's latency), if it was stamped.
+pub fn latency_s(sent_ns: u64) -> Option<f64> {
+    (sent_ns > 0).then(|| clock_ns().saturating_sub(sent_ns) as f64 * 1e-9)
+}
+
 /// One agent's measurement of every sensor at one step (world → estimator).
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
 #[repr(C)]
@@ -27,6 +44,8 @@ pub struct Measurement {
     pub rss: [f64; MAX_SENSORS],
     /// Each sensor's (known) noise variance.
     pub noise_var: [f64; MAX_SENSORS],
+    /// When it was sent ([`clock_ns`]; 0 if never, as for a measurement read from the log).
+    pub sent_ns: u64,
 }
 
 impl Measurement {
@@ -65,6 +84,8 @@ pub struct Estimate {
     pub trace: f64,
     /// Seconds the estimator spent on this step.
     pub seconds: f64,
+    /// When it was sent ([`clock_ns`]).
+    pub sent_ns: u64,
 }
 
 impl Estimate {
@@ -94,6 +115,8 @@ pub struct Move {
     pub u: [f64; 3],
     /// J of the chosen plan.
     pub cost: f64,
+    /// When it was sent ([`clock_ns`]).
+    pub sent_ns: u64,
 }
 
 /// The state every worker needs to search one planning problem (coordinator → workers).
