@@ -64,6 +64,13 @@ pub struct RunArgs {
     #[arg(long, default_value_t = true, num_args = 0..=1, default_missing_value = "true",
           action = clap::ArgAction::Set, value_name = "BOOL")]
     pub restart_workers: bool,
+    /// With `--wait spin`, run worker k on the k-th CPU this process may use (modulo their
+    /// number). Spinning receivers are always runnable, so the kernel counts them as load and
+    /// could otherwise put two workers on one core while the spinners hold the other (measured:
+    /// now and then a 2-worker step as slow as a 1-worker one). Never with `--wait event`.
+    #[arg(long, default_value_t = true, num_args = 0..=1, default_missing_value = "true",
+          action = clap::ArgAction::Set, value_name = "BOOL")]
+    pub pin_workers: bool,
     /// Restart the estimator if it dies (it recovers from the run's measurement log).
     #[arg(long, default_value_t = true, num_args = 0..=1, default_missing_value = "true",
           action = clap::ArgAction::Set, value_name = "BOOL")]
@@ -95,6 +102,9 @@ pub enum Role {
         /// Threads inside this worker.
         #[arg(long, default_value_t = 1)]
         threads: usize,
+        /// Run this worker's main thread on this CPU only.
+        #[arg(long)]
+        cpu: Option<usize>,
     },
     /// The echo peer of `fimrh bench ipc`.
     #[command(hide = true)]
@@ -216,12 +226,21 @@ pub fn service(role: Role) -> Result<(), CliError> {
             args,
             index,
             threads,
+            cpu,
         } => {
             if threads == 0 {
                 return Err(user(anyhow!("--threads must be at least 1")));
             }
+            if let Some(c) = cpu {
+                let allowed = fimrh_ipc::allowed_cpus();
+                if !allowed.contains(&c) {
+                    return Err(user(anyhow!(
+                        "--cpu {c}: this process may run on CPUs {allowed:?} only"
+                    )));
+                }
+            }
             let ctx = context(&args.process, &args.run_id)?;
-            fimrh_planner::run_worker(&ctx, index, threads).map_err(fail)?;
+            fimrh_planner::run_worker(&ctx, index, threads, cpu).map_err(fail)?;
         }
     }
     Ok(())
@@ -281,6 +300,7 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
     let mut coord = common("coordinator");
     coord.extend(["--workers".into(), a.workers.to_string()]);
     plan.push(("coordinator".into(), coord, Restart::Never));
+    let cpus = fimrh_ipc::allowed_cpus();
     for k in 0..a.workers {
         let mut w = common("worker");
         w.extend([
@@ -289,6 +309,9 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
             "--threads".into(),
             a.worker_threads.to_string(),
         ]);
+        if a.pin_workers && ctx.wait == WaitMode::Spin && !cpus.is_empty() {
+            w.extend(["--cpu".into(), cpus[k % cpus.len()].to_string()]);
+        }
         plan.push((format!("worker-{k}"), w, Restart::when(a.restart_workers)));
     }
     // A measurement log left by an earlier run with this id must not be replayed.
@@ -307,8 +330,19 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
     // The launcher's own node: it makes Ctrl-C (SIGINT/SIGTERM) observable here.
     let node = open_node(node::LAUNCHER).map_err(|e| CliError::Failed(e.into()))?;
     cleanup_dead_nodes(&node);
-    if dead > 0 {
-        eprintln!("removed the resources of {dead} dead node(s) left by an earlier run");
+    let left = fimrh_ipc::dead_nodes();
+    if dead > left {
+        eprintln!(
+            "removed the resources of {} dead node(s) left by an earlier run",
+            dead - left
+        );
+    }
+    if left > 0 {
+        eprintln!(
+            "{left} dead node(s) of earlier runs could not be removed (iceoryx2 cannot clean a \
+             node whose process was killed while it was being created or torn down); they do \
+             not affect this run"
+        );
     }
     let mut sup = Supervisor::new(out, exe)?;
     for (role, args, restart) in plan {

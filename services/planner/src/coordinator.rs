@@ -1,6 +1,8 @@
 //! The planner coordinator.
 
 use crate::{nodes_from_wire, problem_message, JOBS_IN_FLIGHT};
+use fimrh_core::fisher::Block;
+use fimrh_core::model::NodeParams;
 use fimrh_core::nalgebra::Vector3;
 use fimrh_core::plan::{self, better, Best, Method, Plan, PlanProblem, SearchStats, SearchTree};
 use fimrh_core::scenario::{self, Stream};
@@ -9,7 +11,7 @@ use fimrh_core::team;
 use fimrh_ipc::{
     cleanup_dead_nodes, clock_ns, csv_opt, latency_s, node, open_node, wait_until, write_out,
     Control, Estimate, IpcError, Job, JobResult, LiveNodes, Move, NoWorkers, Problem, Receiver,
-    RunContext, Sender, ServiceError, UniqueNodeId, WirePlan, MAX_HORIZON,
+    RunContext, Sender, ServiceError, UniqueNodeId, WirePlan, MAX_AGENTS, MAX_HORIZON, MAX_SENSORS,
 };
 use std::collections::VecDeque;
 use std::fmt::Write as _;
@@ -89,7 +91,7 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
     };
     let mut waiting_since = Instant::now();
     while step < config.steps {
-        let e = estimates.recv(&node, ctx.wait, ctx.timeout)?;
+        let e = estimates.recv_map(&node, ctx.wait, ctx.timeout, Received::of)?;
         let latency = latency_s(e.sent_ns);
         if e.step < step as u64 {
             // Re-sent by a restarted estimator.
@@ -111,8 +113,6 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
         if step + 1 == config.steps {
             break;
         }
-        let n = e.sensors as usize;
-        let (params, info) = nodes_from_wire(&e.params, &e.information, n);
         let t0 = Instant::now();
         let problems: Vec<PlanProblem> = (0..agents)
             .map(|a| {
@@ -121,9 +121,9 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
                     config.planner.method,
                     step + 1,
                     Vector3::from(e.positions[a]),
-                    &params,
-                    &e.noise_var[..n],
-                    &info,
+                    &e.params,
+                    &e.noise_var,
+                    &e.info,
                 )
             })
             .collect();
@@ -194,6 +194,35 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
     write_out(&ctx.out, "planner.csv", &log)?;
     control.shutdown()?;
     Ok(report)
+}
+
+/// What the coordinator takes from an estimate: the used part only, read in place.
+struct Received {
+    step: u64,
+    agents: u32,
+    sensors: u32,
+    sent_ns: u64,
+    positions: [[f64; 3]; MAX_AGENTS],
+    params: Vec<NodeParams>,
+    info: Vec<Block>,
+    noise_var: Vec<f64>,
+}
+
+impl Received {
+    fn of(e: &Estimate) -> Self {
+        let n = (e.sensors as usize).min(MAX_SENSORS);
+        let (params, info) = nodes_from_wire(&e.params, &e.information, n);
+        Self {
+            step: e.step,
+            agents: e.agents,
+            sensors: e.sensors,
+            sent_ns: e.sent_ns,
+            positions: e.positions,
+            params,
+            info,
+            noise_var: e.noise_var[..n].to_vec(),
+        }
+    }
 }
 
 /// Silence from every worker after which the coordinator looks for dead ones.

@@ -2,11 +2,11 @@
 
 use crate::plan_problem_of;
 use fimrh_core::plan::{better, exact_incumbent, Best, SearchStats, SearchTree, N_MOVES};
-use fimrh_ipc::Control;
 use fimrh_ipc::{
     node, open_node, IpcError, Job, JobResult, Problem, Receiver, RunContext, Sender, ServiceError,
     WirePlan,
 };
+use fimrh_ipc::{pin_main_thread, Control};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -40,7 +40,15 @@ pub struct WorkerReport {
 
 /// Run worker `index` of `ctx` until the coordinator announces the end of the run. With
 /// `threads` > 1 each job's subtree is split once more over a thread pool.
-pub fn run(ctx: &RunContext, index: usize, threads: usize) -> Result<WorkerReport, ServiceError> {
+///
+/// With `cpu`, the main thread runs on that CPU only (the thread pool is started before and is
+/// not pinned).
+pub fn run(
+    ctx: &RunContext,
+    index: usize,
+    threads: usize,
+    cpu: Option<usize>,
+) -> Result<WorkerReport, ServiceError> {
     let names = ctx.names();
     let node = open_node(&node::worker(index))?;
     let problems = Receiver::<Problem>::open(&node, &names.problems())?;
@@ -51,6 +59,9 @@ pub fn run(ctx: &RunContext, index: usize, threads: usize) -> Result<WorkerRepor
         .num_threads(threads.max(1))
         .build()
         .map_err(|e| ServiceError::Protocol(format!("cannot start the worker's threads: {e}")))?;
+    if let Some(c) = cpu {
+        pin_main_thread(c)?;
+    }
     let mut report = WorkerReport::default();
     let mut current: Option<Prepared> = None;
     let mut latest: Option<Problem> = None;

@@ -82,6 +82,8 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
         }
         // Logged after the send, while the estimator computes, and before anything of the next
         // step is sent (see fimrh_ipc::measurement_log for why that is enough for recovery).
+        // The yield first lets an estimator that shares this CPU take its measurements at once.
+        std::thread::yield_now();
         measurement_log.append_step(&sent)?;
         if step + 1 == config.steps {
             break;

@@ -318,6 +318,30 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
             })
     }
 
+    /// Wait for the next message for at most `timeout`, and return what `f` makes of it, read in
+    /// place (a large message whose arrays are mostly unused is not copied whole).
+    pub fn recv_map<R>(
+        &self,
+        node: &Node<ipc::Service>,
+        mode: WaitMode,
+        timeout: Duration,
+        mut f: impl FnMut(&T) -> R,
+    ) -> Result<R, IpcError> {
+        let mut got = None;
+        self.wait(node, mode, timeout, || {
+            let sample = self.subscriber.receive().map_err(|e| IpcError::Receive {
+                service: self.name.clone(),
+                reason: format!("{e:?}"),
+            })?;
+            got = sample.map(|s| f(&s));
+            Ok(got.is_some())
+        })?;
+        got.ok_or_else(|| IpcError::Receive {
+            service: self.name.clone(),
+            reason: "woken without a message".into(),
+        })
+    }
+
     /// True if a message is waiting.
     pub fn pending(&self) -> Result<bool, IpcError> {
         self.subscriber
