@@ -266,3 +266,144 @@ fn interrupt_stops_everything_and_cleans_up() {
         "services left behind"
     );
 }
+
+/// What a catch-up test does after the estimator has sent its first estimate: feed it and
+/// collect the estimates.
+type Feed<'a> = dyn Fn(
+        &std::path::Path,
+        &fimrh_ipc::Sender<fimrh_ipc::Measurement>,
+        &fimrh_ipc::Receiver<fimrh_ipc::Estimate>,
+    ) -> Vec<fimrh_ipc::Estimate>
+    + 'a;
+
+/// Start the estimator by hand for `run_id` in `dir`, waiting with `event`.
+fn start_estimator(
+    cfg: &std::path::Path,
+    run_id: &str,
+    dir: &std::path::Path,
+) -> std::process::Child {
+    std::process::Command::new(env!("CARGO_BIN_EXE_fimrh"))
+        .args([
+            "service",
+            "estimator",
+            cfg.to_str().expect("utf-8"),
+            "--run-id",
+            run_id,
+            "--out",
+        ])
+        .arg(dir)
+        .args(["--wait", "event", "--timeout-s", "20"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("estimator starts")
+}
+
+/// The world sends a step, then logs it. An estimator that starts in between must take that
+/// step from the log even though it never arrives over IPC; and when the first measurement it
+/// hears is ahead of the log it read, it must replay the steps before it. Either way its
+/// estimates are bit for bit those of an estimator fed every step over IPC.
+#[test]
+fn estimator_catches_up_with_a_log_that_lags_the_sends() {
+    let _lock = runtime_lock();
+    use fimrh_ipc::{
+        open_node, Control, Estimate, Measurement, MeasurementLog, Receiver, Sender, ServiceNames,
+        WaitMode, MAX_SENSORS,
+    };
+    use std::time::Duration;
+    let wait = Duration::from_secs(20);
+    let m = |step: u64| {
+        let mut v = Measurement {
+            step,
+            agent: 0,
+            sensors: 5,
+            position: [10.0 * step as f64, -50.0 + step as f64, 40.0],
+            rss: [0.0; MAX_SENSORS],
+            noise_var: [3.0; MAX_SENSORS],
+            sent_ns: 0,
+        };
+        for (j, r) in v.rss.iter_mut().take(5).enumerate() {
+            *r = -40.0 - 3.0 * j as f64 - 0.7 * step as f64;
+        }
+        v
+    };
+    let node = open_node("fimrh-test-feeder").expect("node");
+    let run = |name: &str, feed: &Feed<'_>| {
+        let dir = scratch(name);
+        let cfg = quick_config(&dir, |t| t.replace("steps = 30", "steps = 4"));
+        let run_id = format!("test-{name}-{}", std::process::id());
+        let names = ServiceNames::new(&run_id);
+        let tx = Sender::<Measurement>::open(&node, &names.measurements()).expect("measurements");
+        let rx = Receiver::<Estimate>::open(&node, &names.estimates()).expect("estimates");
+        let control = Control::open(&node, &names.control()).expect("control");
+        // Step 0 was sent and logged before this estimator started (a restart).
+        let mut log = MeasurementLog::create(&dir, &run_id, 5).expect("log");
+        log.append_step(&[m(0)]).expect("append");
+        let child = start_estimator(&cfg, &run_id, &dir);
+        let first = rx.recv(&node, WaitMode::Event, wait).expect("estimate 0");
+        let mut got = vec![first];
+        got.extend(feed(&dir, &tx, &rx));
+        control.shutdown().expect("shutdown");
+        let out = child.wait_with_output().expect("estimator exits");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        drop(log);
+        got
+    };
+    let reference = run("catch-up-ref", &|_, tx, rx| {
+        (1..4)
+            .map(|s| {
+                tx.send(&m(s)).expect("send");
+                rx.recv(&node, WaitMode::Event, wait).expect("estimate")
+            })
+            .collect()
+    });
+    let lagging = run("catch-up-lag", &|dir, tx, rx| {
+        let mut log = std::fs::OpenOptions::new()
+            .append(true)
+            .open(dir.join(fimrh_ipc::measurement_log::LOG_FILE))
+            .expect("log");
+        let line = |s: u64| {
+            let v = m(s);
+            let mut l = format!(
+                "{s},0,{},{},{}",
+                v.position[0], v.position[1], v.position[2]
+            );
+            for x in v.rss[..5].iter().chain(&v.noise_var[..5]) {
+                l.push_str(&format!(",{x}"));
+            }
+            l.push('\n');
+            l
+        };
+        use std::io::Write as _;
+        // Step 1 was sent before the estimator subscribed: it shows up in the log only.
+        log.write_all(line(1).as_bytes()).expect("log step 1");
+        let e1 = rx.recv(&node, WaitMode::Event, wait).expect("estimate 1");
+        // Step 2 is logged, and step 3 sent over IPC right away.
+        log.write_all(line(2).as_bytes()).expect("log step 2");
+        tx.send(&m(3)).expect("send");
+        let e2 = rx.recv(&node, WaitMode::Event, wait).expect("estimate 2");
+        let e3 = rx.recv(&node, WaitMode::Event, wait).expect("estimate 3");
+        vec![e1, e2, e3]
+    });
+    assert_eq!(lagging.len(), 4);
+    for (a, b) in lagging.iter().zip(&reference) {
+        assert_eq!(a.step, b.step);
+        let bits = |e: &Estimate| {
+            e.params[..5]
+                .iter()
+                .flatten()
+                .chain(e.information[..5].iter().flatten())
+                .chain([&e.trace])
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(a), bits(b), "step {}", a.step);
+    }
+    assert_eq!(
+        lagging.iter().map(|e| e.step).collect::<Vec<_>>(),
+        [0, 1, 2, 3]
+    );
+}

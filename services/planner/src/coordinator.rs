@@ -349,7 +349,10 @@ fn distributed(
                             let t = SearchTree::new(problem, problem.settings.horizon)?;
                             if let Some((b, s)) = plan::exact_incumbent(&t, &problem.settings)? {
                                 best = better(best, Some(b));
-                                stats.merge(&s);
+                                // A worker that answered job 0 has counted this search.
+                                if !done[0] {
+                                    stats.merge(&s);
+                                }
                             }
                             tree.insert(t)
                         }
