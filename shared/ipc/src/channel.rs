@@ -8,6 +8,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::*;
+use std::cell::Cell;
 use std::collections::HashSet;
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
@@ -277,6 +278,9 @@ pub struct Receiver<T: Debug + ZeroCopySend + 'static> {
     service: PubSub<T>,
     subscriber: Subscriber<ipc::Service, T, ()>,
     listener: Listener<ipc::Service>,
+    /// When a wait on this receiver last ended ready (or when it was opened): spinning stops
+    /// [`SPIN_WINDOW`] after that, however the caller slices its waits.
+    last_ready: Cell<Instant>,
 }
 
 impl<T: Debug + ZeroCopySend + 'static> Debug for Receiver<T> {
@@ -304,6 +308,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
             service,
             subscriber,
             listener,
+            last_ready: Cell::new(Instant::now()),
         })
     }
 
@@ -384,6 +389,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
         let mut signal_checked = start;
         loop {
             if ready()? {
+                self.last_ready.set(Instant::now());
                 return Ok(());
             }
             let waited = start.elapsed();
@@ -394,7 +400,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
                 });
             }
             match mode {
-                WaitMode::Spin if waited < SPIN_WINDOW => {
+                WaitMode::Spin if self.last_ready.get().elapsed() < SPIN_WINDOW => {
                     std::thread::yield_now();
                     if signal_checked.elapsed() >= SIGNAL_CHECK {
                         check_signal(node)?;
