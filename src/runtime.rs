@@ -160,22 +160,30 @@ fn context(p: &ProcessOptions, run_id: &str) -> Result<RunContext, CliError> {
 
 /// Resolve `--pipeline-cpu`.
 fn pipeline_cpu(choice: &str, wait: WaitMode) -> Result<Option<usize>, CliError> {
-    let allowed = fimrh_ipc::allowed_cpus();
     match choice {
         "none" => Ok(None),
         "auto" => Ok(match wait {
-            WaitMode::Event => allowed.first().copied(),
+            WaitMode::Event => fimrh_ipc::allowed_cpus().first().copied(),
             WaitMode::Spin => None,
         }),
         n => match n.parse::<usize>() {
-            Ok(cpu) if allowed.contains(&cpu) => Ok(Some(cpu)),
-            Ok(cpu) => Err(user(anyhow!(
-                "--pipeline-cpu {cpu}: this process may run on CPUs {allowed:?} only"
-            ))),
+            Ok(cpu) => allowed_cpu("--pipeline-cpu", cpu).map(Some),
             Err(_) => Err(user(anyhow!(
                 "--pipeline-cpu must be a CPU number, `auto` or `none`, got `{n}`"
             ))),
         },
+    }
+}
+
+/// `cpu` if this process may run on it; a user error naming `flag` otherwise.
+fn allowed_cpu(flag: &str, cpu: usize) -> Result<usize, CliError> {
+    let allowed = fimrh_ipc::allowed_cpus();
+    if allowed.contains(&cpu) {
+        Ok(cpu)
+    } else {
+        Err(user(anyhow!(
+            "{flag} {cpu}: this process may run on CPUs {allowed:?} only"
+        )))
     }
 }
 
@@ -232,12 +240,7 @@ pub fn service(role: Role) -> Result<(), CliError> {
                 return Err(user(anyhow!("--threads must be at least 1")));
             }
             if let Some(c) = cpu {
-                let allowed = fimrh_ipc::allowed_cpus();
-                if !allowed.contains(&c) {
-                    return Err(user(anyhow!(
-                        "--cpu {c}: this process may run on CPUs {allowed:?} only"
-                    )));
-                }
+                allowed_cpu("--cpu", c)?;
             }
             let ctx = context(&args.process, &args.run_id)?;
             fimrh_planner::run_worker(&ctx, index, threads, cpu).map_err(fail)?;

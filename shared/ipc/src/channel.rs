@@ -312,15 +312,24 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
         })
     }
 
+    fn receive_error(&self, reason: String) -> IpcError {
+        IpcError::Receive {
+            service: self.name.clone(),
+            reason,
+        }
+    }
+
     /// The next message if one is there.
     pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
+        self.try_recv_map(|v| *v)
+    }
+
+    /// What `f` makes of the next message, read in place, if one is there.
+    fn try_recv_map<R>(&self, f: impl FnOnce(&T) -> R) -> Result<Option<R>, IpcError> {
         self.subscriber
             .receive()
-            .map(|s| s.map(|s| *s))
-            .map_err(|e| IpcError::Receive {
-                service: self.name.clone(),
-                reason: format!("{e:?}"),
-            })
+            .map(|s| s.map(|s| f(&s)))
+            .map_err(|e| self.receive_error(format!("{e:?}")))
     }
 
     /// Wait for the next message for at most `timeout`, and return what `f` makes of it, read in
@@ -334,27 +343,17 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
     ) -> Result<R, IpcError> {
         let mut got = None;
         self.wait(node, mode, timeout, || {
-            let sample = self.subscriber.receive().map_err(|e| IpcError::Receive {
-                service: self.name.clone(),
-                reason: format!("{e:?}"),
-            })?;
-            got = sample.map(|s| f(&s));
+            got = self.try_recv_map(&mut f)?;
             Ok(got.is_some())
         })?;
-        got.ok_or_else(|| IpcError::Receive {
-            service: self.name.clone(),
-            reason: "woken without a message".into(),
-        })
+        got.ok_or_else(|| self.receive_error("woken without a message".into()))
     }
 
     /// True if a message is waiting.
     pub fn pending(&self) -> Result<bool, IpcError> {
         self.subscriber
             .has_samples()
-            .map_err(|e| IpcError::Receive {
-                service: self.name.clone(),
-                reason: format!("{e:?}"),
-            })
+            .map_err(|e| self.receive_error(format!("{e:?}")))
     }
 
     /// Wait for the next message for at most `timeout`.
@@ -364,15 +363,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
         mode: WaitMode,
         timeout: Duration,
     ) -> Result<T, IpcError> {
-        let mut got = None;
-        self.wait(node, mode, timeout, || {
-            got = self.try_recv()?;
-            Ok(got.is_some())
-        })?;
-        got.ok_or_else(|| IpcError::Receive {
-            service: self.name.clone(),
-            reason: "woken without a message".into(),
-        })
+        self.recv_map(node, mode, timeout, |v| *v)
     }
 
     /// Wait until `ready()` holds, for at most `timeout`, checking it whenever this receiver's
@@ -414,10 +405,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
                         .timed_wait(|_| {}, slice)
                         .map_err(|e| match e {
                             ListenerWaitError::InterruptSignal => IpcError::Terminated,
-                            e => IpcError::Receive {
-                                service: self.name.clone(),
-                                reason: format!("{e:?}"),
-                            },
+                            e => self.receive_error(format!("{e:?}")),
                         })?;
                     // A signal that lands outside the wait is seen here, once per silent slice
                     // (not before every wait: `Node::wait` sleeps, which costs a wake-up).
