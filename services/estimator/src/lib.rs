@@ -14,7 +14,7 @@ use fimrh_core::sim;
 use fimrh_ipc::measurement_log::read_steps;
 use fimrh_ipc::{
     clock_ns, csv_opt, latency_s, node, open_node, wait_until, write_out, Control, Estimate,
-    IpcError, Measurement, Receiver, RunContext, Sender, ServiceError, MAX_AGENTS, MAX_SENSORS,
+    IpcError, Measurement, Receiver, RunContext, Sender, ServiceError, MAX_AGENTS,
 };
 use std::fmt::Write as _;
 use std::time::{Duration, Instant};
@@ -60,9 +60,15 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
     };
     let mut state = State {
         estimator: None,
+        positions: [[0.0; 3]; MAX_AGENTS],
+        agents: 0,
+        information: Vec::new(),
+        trace: f64::NAN,
+        seconds: 0.0,
         history: Vec::with_capacity(config.steps),
         log: String::from("step,cost,seconds,measurement_latency\n"),
     };
+    estimates.prepare(1)?;
     // Recovery: the subscriber exists now, so whatever the world sends from now on arrives
     // here, and what it sent before is in its log or about to be (it logs right after sending,
     // before the next step).
@@ -74,17 +80,25 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
     while step < config.steps {
         if got.iter().all(Option::is_some) {
             let ms: Vec<&Measurement> = got.iter().flatten().collect();
-            let mut msg = state.step(config, step, &ms)?;
+            let latency = state.update(config, &ms)?;
             report.accepted += ms.len();
+            let done = step;
             step += 1;
             if step == config.steps {
                 // Written before the last estimate goes out: once the planner has it, the run
                 // may end at any moment.
+                state.log_step(done, latency);
                 state.write(ctx)?;
             }
-            msg.sent_ns = clock_ns();
-            estimates.send(&msg)?;
+            estimates.send_with(|msg| state.fill(done, msg))?;
             got.fill(None);
+            if step < config.steps {
+                // Off the way to the planner: a planner on this CPU goes first, then the row is
+                // logged and the next sample loaned.
+                std::thread::yield_now();
+                state.log_step(done, latency);
+                estimates.prepare(1)?;
+            }
             continue;
         }
         // Until the world is heard from, a step it sent before this process subscribed may
@@ -160,18 +174,19 @@ fn catch_up(
     let mut last = None;
     for ms in logged.iter().take(config.steps).skip(*step) {
         let refs: Vec<&Measurement> = ms.iter().collect();
-        last = Some(state.step(config, *step, &refs)?);
+        let latency = state.update(config, &refs)?;
+        state.log_step(*step, latency);
+        last = Some(*step);
         report.accepted += ms.len();
         report.replayed_steps += 1;
         *step += 1;
     }
     report.replay_seconds += t0.elapsed().as_secs_f64();
-    if let Some(mut msg) = last {
+    if let Some(done) = last {
         if *step == config.steps {
             state.write(ctx)?;
         }
-        msg.sent_ns = clock_ns();
-        estimates.send(&msg)?;
+        estimates.send_with(|msg| state.fill(done, msg))?;
     }
     Ok(())
 }
@@ -179,7 +194,19 @@ fn catch_up(
 /// The estimator's state across steps.
 struct State {
     estimator: Option<Estimator>,
+    /// Where each agent measured at the last step.
+    positions: [[f64; 3]; MAX_AGENTS],
+    /// Agents of the last step.
+    agents: usize,
+    /// Information per sensor at the last step's θ̂.
+    information: Vec<fisher::Block>,
+    /// tr(F⁻¹) at the last step's θ̂.
+    trace: f64,
+    /// Seconds the last update took.
+    seconds: f64,
+    /// θ̂ after each step.
     history: Vec<Vec<NodeParams>>,
+    /// estimator.csv.
     log: String,
 }
 
@@ -194,22 +221,16 @@ impl State {
         write_out(&ctx.out, "estimator.csv", &self.log)
     }
 
-    /// Add one step's measurements (in agent order, as the in-process loop does), re-estimate,
-    /// and build the step's message.
-    fn step(
-        &mut self,
-        config: &Config,
-        step: usize,
-        ms: &[&Measurement],
-    ) -> Result<Estimate, ServiceError> {
+    /// Add one step's measurements (in agent order, as the in-process loop does) and
+    /// re-estimate. Returns the latency of the measurement that completed the step (none if
+    /// replayed).
+    fn update(&mut self, config: &Config, ms: &[&Measurement]) -> Result<Option<f64>, ServiceError> {
         let sensors = config.world.sensors;
-        // The latency of the measurement that completed the step (none if replayed).
         let latency = ms
             .iter()
             .filter_map(|m| latency_s(m.sent_ns))
             .reduce(f64::min);
         let t0 = Instant::now();
-        let mut positions = [[0.0; 3]; MAX_AGENTS];
         for (a, m) in ms.iter().enumerate() {
             let est = self.estimator.get_or_insert_with(|| {
                 Estimator::new(
@@ -219,39 +240,53 @@ impl State {
                 )
             });
             est.add(Vector3::from(m.position), &m.rss[..sensors]);
-            positions[a] = m.position;
+            self.positions[a] = m.position;
         }
+        self.agents = ms.len();
         let est = self
             .estimator
             .as_mut()
             .ok_or_else(|| ServiceError::Protocol("no measurement arrived".into()))?;
         est.update();
-        let information = est.information();
-        let trace = fisher::a_optimal(&information);
-        let seconds = t0.elapsed().as_secs_f64();
-        let mut msg = Estimate {
-            step: step as u64,
-            sensors: sensors as u32,
-            agents: ms.len() as u32,
-            positions,
-            params: [[0.0; 5]; MAX_SENSORS],
-            noise_var: [0.0; MAX_SENSORS],
-            information: [[0.0; 25]; MAX_SENSORS],
-            trace,
-            seconds,
-            sent_ns: 0,
-        };
-        for (j, (p, f)) in est.estimate().iter().zip(&information).enumerate() {
-            msg.params[j].copy_from_slice(p.to_vector().as_slice());
-            msg.noise_var[j] = est.noise_var()[j];
-            for a in 0..5 {
-                for b in 0..5 {
-                    msg.information[j][5 * a + b] = f[(a, b)];
+        self.information = est.information();
+        self.trace = fisher::a_optimal(&self.information);
+        self.seconds = t0.elapsed().as_secs_f64();
+        self.history.push(est.estimate().to_vec());
+        Ok(latency)
+    }
+
+    /// Write the estimate of the last [`State::update`] into `msg`, which holds zeros (the
+    /// rows of unused sensors and agents stay so), and stamp it.
+    fn fill(&self, step: usize, msg: &mut Estimate) {
+        msg.step = step as u64;
+        msg.agents = self.agents as u32;
+        msg.positions = self.positions;
+        msg.trace = self.trace;
+        msg.seconds = self.seconds;
+        if let (Some(est), Some(theta)) = (&self.estimator, self.history.last()) {
+            msg.sensors = theta.len() as u32;
+            let rows = theta.iter().zip(&self.information).zip(est.noise_var());
+            for (j, ((p, f), nv)) in rows.enumerate() {
+                msg.params[j].copy_from_slice(p.to_vector().as_slice());
+                msg.noise_var[j] = *nv;
+                for a in 0..5 {
+                    for b in 0..5 {
+                        msg.information[j][5 * a + b] = f[(a, b)];
+                    }
                 }
             }
         }
-        self.history.push(est.estimate().to_vec());
-        let _ = writeln!(self.log, "{step},{trace},{seconds},{}", csv_opt(latency));
-        Ok(msg)
+        msg.sent_ns = clock_ns();
+    }
+
+    /// The estimator.csv row of the last update, as step `step`.
+    fn log_step(&mut self, step: usize, latency: Option<f64>) {
+        let _ = writeln!(
+            self.log,
+            "{step},{},{},{}",
+            self.trace,
+            self.seconds,
+            csv_opt(latency)
+        );
     }
 }

@@ -90,6 +90,7 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
         last_scan: None,
     };
     let mut waiting_since = Instant::now();
+    moves.prepare(agents)?;
     while step < config.steps {
         let e = estimates.recv_map(&node, ctx.wait, ctx.timeout, Received::of)?;
         let latency = latency_s(e.sent_ns);
@@ -168,6 +169,12 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
                 cost: p.cost,
                 sent_ns: clock_ns(),
             })?;
+        }
+        // Off the way to the world: a world on this CPU goes first, then the step is logged
+        // and the next samples loaned.
+        std::thread::yield_now();
+        moves.prepare(agents)?;
+        for (agent, p) in plans.iter().enumerate() {
             report.plans += 1;
             report.search.merge(&p.stats);
             let st = p.stats;

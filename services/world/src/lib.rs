@@ -40,6 +40,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
 
     let mut world = World::new(config, ctx.realization);
     let agents = config.agents.len();
+    measurements.prepare(agents)?;
     let mut measurement_log = MeasurementLog::create(&ctx.out, &ctx.run_id, config.world.sensors)?;
     let mut sent: Vec<Measurement> = Vec::with_capacity(agents);
     let mut report = WorldReport::default();
@@ -88,6 +89,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
         if step + 1 == config.steps {
             break;
         }
+        measurements.prepare(agents)?;
         let mut chosen: Vec<Option<usize>> = vec![None; agents];
         let mut latency = None;
         while chosen.iter().any(Option::is_none) {

@@ -8,7 +8,8 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::*;
-use std::cell::Cell;
+use iceoryx2::sample_mut::SampleMut;
+use std::cell::{Cell, RefCell};
 use std::collections::HashSet;
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
@@ -57,6 +58,8 @@ pub const SPIN_WINDOW: Duration = Duration::from_millis(200);
 const SIGNAL_CHECK: Duration = Duration::from_millis(50);
 /// Longest a send waits for a full receiver before it gives up on that receiver.
 const SEND_PATIENCE: Duration = Duration::from_secs(10);
+/// Most samples a sender loans ahead of its sends ([`Sender::prepare`]): one per agent.
+const MAX_SPARE: usize = crate::MAX_AGENTS;
 /// Samples a subscriber buffers.
 const BUFFER: usize = 1024;
 /// Most publishers (and notifiers) per service.
@@ -192,6 +195,8 @@ fn open_event(node: &Node<ipc::Service>, name: &str) -> Result<EventService, Ipc
 
 /// The sending side of a channel: a publisher and the notifier of the paired event.
 pub struct Sender<T: Debug + ZeroCopySend + 'static> {
+    /// Samples loaned ahead of their sends ([`Sender::prepare`]); dropped (returned) first.
+    spare: RefCell<Vec<SampleMut<ipc::Service, T, ()>>>,
     name: String,
     service: PubSub<T>,
     publisher: Publisher<ipc::Service, T, ()>,
@@ -212,6 +217,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
         let (service, event) = open_pair::<T>(node, name)?;
         let publisher = service
             .publisher_builder()
+            .max_loaned_samples(MAX_SPARE + 1)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
             .set_backpressure_handler(|info: &BackpressureInfo| {
                 if info.elapsed_time < SEND_PATIENCE {
@@ -228,6 +234,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
             .create()
             .map_err(|e| open_err(name, e))?;
         Ok(Self {
+            spare: RefCell::new(Vec::with_capacity(MAX_SPARE)),
             name: name.to_string(),
             service,
             publisher,
@@ -235,16 +242,34 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
         })
     }
 
-    /// Send a copy of `value` and notify the receivers.
-    pub fn send(&self, value: &T) -> Result<(), IpcError> {
-        let err = |e: &dyn Debug| IpcError::Send {
+    fn send_error(&self, e: impl Debug) -> IpcError {
+        IpcError::Send {
             service: self.name.clone(),
             reason: format!("{e:?}"),
+        }
+    }
+
+    /// Send a copy of `value` (into a sample loaned by [`Sender::prepare`] if one is left) and
+    /// notify the receivers.
+    pub fn send(&self, value: &T) -> Result<(), IpcError> {
+        let spare = self.spare.borrow_mut().pop();
+        let sample = match spare {
+            Some(mut sample) => {
+                *sample.payload_mut() = *value;
+                sample
+            }
+            None => self
+                .publisher
+                .loan_uninit()
+                .map_err(|e| self.send_error(e))?
+                .write_payload(*value),
         };
-        let sample = self.publisher.loan_uninit().map_err(|e| err(&e))?;
-        let sample = sample.write_payload(*value);
-        sample.send().map_err(|e| err(&e))?;
-        self.notifier.notify().map_err(|e| err(&e))?;
+        self.publish(sample)
+    }
+
+    fn publish(&self, sample: SampleMut<ipc::Service, T, ()>) -> Result<(), IpcError> {
+        sample.send().map_err(|e| self.send_error(e))?;
+        self.notifier.notify().map_err(|e| self.send_error(e))?;
         Ok(())
     }
 
@@ -269,6 +294,42 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
     /// The service name.
     pub fn name(&self) -> &str {
         &self.name
+    }
+}
+
+impl<T: Debug + ZeroCopySend + Copy + Default + 'static> Sender<T> {
+    /// Loan samples ahead of the sends, until `n` (at most one per agent) are waiting. A send then
+    /// only writes and publishes: the loan costs 2–3 µs when the caches are cold after a long
+    /// compute (measured here), which is better spent before that compute than after it, on the
+    /// way to the receiver.
+    pub fn prepare(&self, n: usize) -> Result<(), IpcError> {
+        let mut spare = self.spare.borrow_mut();
+        while spare.len() < n.min(MAX_SPARE) {
+            let sample = self
+                .publisher
+                .loan_uninit()
+                .map_err(|e| self.send_error(e))?
+                .write_payload(T::default());
+            spare.push(sample);
+        }
+        Ok(())
+    }
+
+    /// Build the message in place, in a sample that holds `T::default()` until `build` writes
+    /// it (loaned by [`Sender::prepare`] if one is left), and send it: a large message whose
+    /// arrays are mostly unused is neither built elsewhere nor copied.
+    pub fn send_with(&self, build: impl FnOnce(&mut T)) -> Result<(), IpcError> {
+        let spare = self.spare.borrow_mut().pop();
+        let mut sample = match spare {
+            Some(sample) => sample,
+            None => self
+                .publisher
+                .loan_uninit()
+                .map_err(|e| self.send_error(e))?
+                .write_payload(T::default()),
+        };
+        build(sample.payload_mut());
+        self.publish(sample)
     }
 }
 

@@ -48,6 +48,21 @@ pub struct Measurement {
     pub sent_ns: u64,
 }
 
+impl Default for Measurement {
+    /// All zero (what a [`crate::Sender`] loans ahead of a send).
+    fn default() -> Self {
+        Self {
+            step: 0,
+            agent: 0,
+            sensors: 0,
+            position: [0.0; 3],
+            rss: [0.0; MAX_SENSORS],
+            noise_var: [0.0; MAX_SENSORS],
+            sent_ns: 0,
+        }
+    }
+}
+
 impl Measurement {
     /// True if every used value is finite (and variances positive).
     pub fn is_valid(&self) -> bool {
@@ -88,6 +103,25 @@ pub struct Estimate {
     pub sent_ns: u64,
 }
 
+impl Default for Estimate {
+    /// All zero (what a [`crate::Sender`] loans ahead of a send, for the estimator to fill in
+    /// place).
+    fn default() -> Self {
+        Self {
+            step: 0,
+            sensors: 0,
+            agents: 0,
+            positions: [[0.0; 3]; MAX_AGENTS],
+            params: [[0.0; 5]; MAX_SENSORS],
+            noise_var: [0.0; MAX_SENSORS],
+            information: [[0.0; 25]; MAX_SENSORS],
+            trace: 0.0,
+            seconds: 0.0,
+            sent_ns: 0,
+        }
+    }
+}
+
 impl Estimate {
     /// θ̂ of sensor `j`.
     pub fn node(&self, j: usize) -> NodeParams {
@@ -101,7 +135,7 @@ fn nalgebra_vector(p: &[f64; 5]) -> fimrh_core::nalgebra::Vector5<f64> {
 }
 
 /// One agent's next move (planner → world).
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[repr(C)]
 #[type_name("fimrh::Move")]
 pub struct Move {
