@@ -37,7 +37,7 @@ pub enum Bench {
         #[arg(long)]
         out: PathBuf,
         /// Steps per closed-loop run.
-        #[arg(long, default_value_t = 30)]
+        #[arg(long, default_value_t = 100)]
         steps: usize,
     },
 }

@@ -224,7 +224,11 @@ impl State {
     /// Add one step's measurements (in agent order, as the in-process loop does) and
     /// re-estimate. Returns the latency of the measurement that completed the step (none if
     /// replayed).
-    fn update(&mut self, config: &Config, ms: &[&Measurement]) -> Result<Option<f64>, ServiceError> {
+    fn update(
+        &mut self,
+        config: &Config,
+        ms: &[&Measurement],
+    ) -> Result<Option<f64>, ServiceError> {
         let sensors = config.world.sensors;
         let latency = ms
             .iter()
