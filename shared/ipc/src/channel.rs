@@ -633,3 +633,72 @@ pub fn wait_until(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Estimate, Measurement};
+
+    fn service(what: &str) -> String {
+        format!("fimrh/test-channel-{}/{what}", std::process::id())
+    }
+
+    /// A sample built in place holds zeros wherever the builder wrote nothing, even in a chunk
+    /// that carried a full message before; copies sent through loaned samples arrive in order.
+    #[test]
+    fn in_place_sends_start_from_zero_and_loaned_copies_keep_their_order() {
+        let node = open_node("fimrh-test-channel").expect("node");
+        let name = service("estimates");
+        let tx = Sender::<Estimate>::open(&node, &name).expect("sender");
+        let rx = Receiver::<Estimate>::open(&node, &name).expect("receiver");
+        let full = Estimate {
+            step: 1,
+            sensors: MAX_SENSORS_U32,
+            params: [[7.0; 5]; crate::MAX_SENSORS],
+            information: [[3.0; 25]; crate::MAX_SENSORS],
+            ..Estimate::default()
+        };
+        for round in 0..4u64 {
+            tx.send(&full).expect("send");
+            let got = rx.recv(&node, WaitMode::Spin, Duration::from_secs(5));
+            assert_eq!(
+                got.expect("full").information[crate::MAX_SENSORS - 1][24],
+                3.0
+            );
+            tx.prepare(1).expect("prepare");
+            tx.send_with(|e| {
+                e.step = 2 + round;
+                e.sensors = 2;
+                e.params[1] = [1.0, 2.0, 3.0, 4.0, 5.0];
+            })
+            .expect("send_with");
+            let got = rx
+                .recv(&node, WaitMode::Event, Duration::from_secs(5))
+                .expect("built");
+            assert_eq!(got.step, 2 + round);
+            assert_eq!(got.params[1], [1.0, 2.0, 3.0, 4.0, 5.0]);
+            assert_eq!(got.params[0], [0.0; 5]);
+            assert!(got.params[2..].iter().all(|p| *p == [0.0; 5]));
+            assert!(got.information.iter().flatten().all(|v| *v == 0.0));
+        }
+
+        let name = service("measurements");
+        let tx = Sender::<Measurement>::open(&node, &name).expect("sender");
+        let rx = Receiver::<Measurement>::open(&node, &name).expect("receiver");
+        tx.prepare(3).expect("prepare");
+        for step in 0..5 {
+            tx.send(&Measurement {
+                step,
+                ..Measurement::default()
+            })
+            .expect("send");
+        }
+        for step in 0..5 {
+            let m = rx.recv(&node, WaitMode::Spin, Duration::from_secs(5));
+            assert_eq!(m.expect("measurement").step, step);
+        }
+        assert!(rx.try_recv().expect("try_recv").is_none());
+    }
+
+    const MAX_SENSORS_U32: u32 = crate::MAX_SENSORS as u32;
+}
