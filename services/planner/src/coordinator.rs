@@ -10,8 +10,9 @@ use fimrh_core::sim;
 use fimrh_core::team;
 use fimrh_ipc::{
     cleanup_dead_nodes, clock_ns, csv_opt, latency_s, node, open_node, wait_until, write_out,
-    Control, Estimate, IpcError, Job, JobResult, LiveNodes, Move, NoWorkers, Problem, Receiver,
-    RunContext, Sender, ServiceError, UniqueNodeId, WirePlan, MAX_AGENTS, MAX_HORIZON, MAX_SENSORS,
+    Control, Estimate, IpcError, Job, JobResult, LiveNodes, Move, NoWorkers, Polling, Problem,
+    Receiver, RunContext, Sender, ServiceError, UniqueNodeId, WirePlan, MAX_AGENTS, MAX_HORIZON,
+    MAX_SENSORS,
 };
 use std::collections::VecDeque;
 use std::fmt::Write as _;
@@ -55,7 +56,10 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
     let _ = rayon::current_num_threads();
     ctx.pin_pipeline()?;
     let node = open_node(node::COORDINATOR)?;
-    let estimates = Receiver::<Estimate>::open(&node, &names.estimates())?;
+    // With spin, the coordinator polls for an estimate only once the world has nudged it, after
+    // its measurements went out (see Polling).
+    let estimates =
+        Receiver::<Estimate>::open(&node, &names.estimates())?.with_polling(Polling::WhenNudged);
     let moves = Sender::<Move>::open(&node, &names.moves())?;
     let control = Control::open(&node, &names.control())?;
     let pool = Pool {

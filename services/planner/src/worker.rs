@@ -6,7 +6,7 @@ use fimrh_ipc::{
     node, open_node, IpcError, Job, JobResult, Problem, Receiver, RunContext, Sender, ServiceError,
     WirePlan,
 };
-use fimrh_ipc::{pin_main_thread, Control};
+use fimrh_ipc::{pin_main_thread, Control, Polling};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -52,7 +52,9 @@ pub fn run(
     let names = ctx.names();
     let node = open_node(&node::worker(index))?;
     let problems = Receiver::<Problem>::open(&node, &names.problems())?;
-    let jobs = Receiver::<Job>::open(&node, &names.jobs(index))?;
+    // With spin, a worker polls for a while after each answer (the next job follows at once
+    // during a search) and blocks between searches, off the cores of the closed loop.
+    let jobs = Receiver::<Job>::open(&node, &names.jobs(index))?.with_polling(Polling::WhenNudged);
     let results = Sender::<JobResult>::open(&node, &names.results())?;
     let control = Control::open(&node, &names.control())?;
     let pool = rayon::ThreadPoolBuilder::new()

@@ -8,7 +8,8 @@ use fimrh_core::scenario::World;
 use fimrh_core::sim::{self, TrajectoryPoint};
 use fimrh_ipc::{
     clock_ns, csv_opt, latency_s, node, open_node, wait_until, write_out, Control, Measurement,
-    MeasurementLog, Move, Receiver, RunContext, Sender, ServiceError, MAX_SENSORS,
+    MeasurementLog, Move, Nudger, Receiver, RunContext, Sender, ServiceError, WaitMode,
+    MAX_SENSORS,
 };
 use std::fmt::Write as _;
 use std::time::Duration;
@@ -29,7 +30,15 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
     ctx.pin_pipeline()?;
     let node = open_node(node::WORLD)?;
     let measurements = Sender::<Measurement>::open(&node, &names.measurements())?;
+    // With spin, the world polls for its moves from its send on: it is woken by nothing else.
+    // (Polling only once nudged by the estimator after its send was measured too: that made
+    // the move's hop 4–7 µs slower here, and the step no faster.) It nudges the coordinator
+    // once its measurements are out, so that the coordinator polls for the next estimate.
     let moves = Receiver::<Move>::open(&node, &names.moves())?;
+    let nudge_planner = match ctx.wait {
+        WaitMode::Spin => Some(Nudger::open(&node, &names.estimates())?),
+        WaitMode::Event => None,
+    };
     let control = Control::open(&node, &names.control())?;
     wait_until(
         &node,
@@ -80,6 +89,11 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
             m.sent_ns = clock_ns();
             measurements.send(m)?;
             report.measurements += 1;
+        }
+        // The coordinator starts polling for the estimate now: a yield can keep this process
+        // off the CPU for a tick (4 ms here) while the estimator computes beside it.
+        if let Some(n) = &nudge_planner {
+            n.nudge()?;
         }
         // Logged after the send, while the estimator computes, and before anything of the next
         // step is sent (see fimrh_ipc::measurement_log for why that is enough for recovery).

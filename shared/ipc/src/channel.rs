@@ -54,6 +54,11 @@ impl std::str::FromStr for WaitMode {
 /// (2 cores here), a pure spin right after a send kept the receiver of that send off the core
 /// for the whole spin (50 µs per hop, measured).
 pub const SPIN_WINDOW: Duration = Duration::from_millis(200);
+/// A receiver that polls only when nudged ([`Polling::WhenNudged`]) still polls this long after
+/// each wait begins: the next job of a search, or the next move of a team, follows at once.
+pub const BURST_GAP: Duration = Duration::from_micros(100);
+/// The event id of a nudge ([`Nudger`]); a message's own notification has id 0.
+const NUDGE: EventId = EventId::new(2);
 /// Longest a blocked receiver sleeps before it checks for a termination signal.
 const SIGNAL_CHECK: Duration = Duration::from_millis(50);
 /// Longest a send waits for a full receiver before it gives up on that receiver.
@@ -333,6 +338,18 @@ impl<T: Debug + ZeroCopySend + Copy + Default + 'static> Sender<T> {
     }
 }
 
+/// When a receiver polls with [`WaitMode::Spin`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Polling {
+    /// Whenever it waits, up to [`SPIN_WINDOW`] after its last message.
+    Always,
+    /// For [`BURST_GAP`] after each wait begins, and from a [`Nudger`]'s nudge until its message
+    /// comes; otherwise it blocks. On a machine with more processes than cores this keeps the
+    /// stages of a closed loop that are not next off the cores of those that are: a nudge from
+    /// a stage upstream says when to start.
+    WhenNudged,
+}
+
 /// The receiving side of a channel: a subscriber and the listener of the paired event.
 pub struct Receiver<T: Debug + ZeroCopySend + 'static> {
     name: String,
@@ -342,6 +359,9 @@ pub struct Receiver<T: Debug + ZeroCopySend + 'static> {
     /// When a wait on this receiver last ended ready (or when it was opened): spinning stops
     /// [`SPIN_WINDOW`] after that, however the caller slices its waits.
     last_ready: Cell<Instant>,
+    polling: Polling,
+    /// When a nudge came that this receiver's message has not yet followed.
+    nudged: Cell<Option<Instant>>,
 }
 
 impl<T: Debug + ZeroCopySend + 'static> Debug for Receiver<T> {
@@ -370,7 +390,33 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
             subscriber,
             listener,
             last_ready: Cell::new(Instant::now()),
+            polling: Polling::Always,
+            nudged: Cell::new(None),
         })
+    }
+
+    /// The same receiver, polling as `polling` says.
+    pub fn with_polling(mut self, polling: Polling) -> Self {
+        self.polling = polling;
+        self
+    }
+
+    /// Take the pending notifications (blocking for at most `timeout`), and note a nudge among
+    /// them. Returns how many there were.
+    fn take_events(&self, timeout: Option<Duration>) -> Result<u64, IpcError> {
+        let mut nudge = false;
+        let n = match timeout {
+            Some(t) => self.listener.timed_wait(|a| nudge |= a.id == NUDGE, t),
+            None => self.listener.try_wait(|a| nudge |= a.id == NUDGE),
+        }
+        .map_err(|e| match e {
+            ListenerWaitError::InterruptSignal => IpcError::Terminated,
+            e => self.receive_error(format!("{e:?}")),
+        })?;
+        if nudge {
+            self.nudged.set(Some(Instant::now()));
+        }
+        Ok(n)
     }
 
     fn receive_error(&self, reason: String) -> IpcError {
@@ -439,40 +485,49 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
     ) -> Result<(), IpcError> {
         let start = Instant::now();
         let mut signal_checked = start;
+        // Whether the notifications left by messages taken while polling have been drained,
+        // so that a block waits for a new one.
+        let mut drained = false;
         loop {
             if ready()? {
                 self.last_ready.set(Instant::now());
+                self.nudged.set(None);
                 return Ok(());
             }
-            let waited = start.elapsed();
+            let now = Instant::now();
+            let waited = now - start;
             if waited >= timeout {
                 return Err(IpcError::Timeout {
                     service: self.name.clone(),
                     timeout,
                 });
             }
-            match mode {
-                WaitMode::Spin if self.last_ready.get().elapsed() < SPIN_WINDOW => {
-                    std::thread::yield_now();
-                    if signal_checked.elapsed() >= SIGNAL_CHECK {
-                        check_signal(node)?;
-                        signal_checked = Instant::now();
+            let poll = mode == WaitMode::Spin
+                && match self.polling {
+                    Polling::Always => now - self.last_ready.get() < SPIN_WINDOW,
+                    Polling::WhenNudged => {
+                        waited < BURST_GAP
+                            || self.nudged.get().is_some_and(|t| now - t < SPIN_WINDOW)
                     }
+                };
+            if poll {
+                std::thread::yield_now();
+                if signal_checked.elapsed() >= SIGNAL_CHECK {
+                    check_signal(node)?;
+                    signal_checked = Instant::now();
                 }
-                _ => {
-                    let slice = (timeout - waited).min(SIGNAL_CHECK);
-                    let woken = self
-                        .listener
-                        .timed_wait(|_| {}, slice)
-                        .map_err(|e| match e {
-                            ListenerWaitError::InterruptSignal => IpcError::Terminated,
-                            e => self.receive_error(format!("{e:?}")),
-                        })?;
-                    // A signal that lands outside the wait is seen here, once per silent slice
-                    // (not before every wait: `Node::wait` sleeps, which costs a wake-up).
-                    if woken == 0 {
-                        check_signal(node)?;
-                    }
+            } else if mode == WaitMode::Spin && !drained {
+                // A nudge may be among them; look once more before blocking.
+                self.take_events(None)?;
+                drained = true;
+            } else {
+                let slice = (timeout - waited).min(SIGNAL_CHECK);
+                let woken = self.take_events(Some(slice))?;
+                drained = true;
+                // A signal that lands outside the wait is seen here, once per silent slice
+                // (not before every wait: `Node::wait` sleeps, which costs a wake-up).
+                if woken == 0 {
+                    check_signal(node)?;
                 }
             }
         }
@@ -491,6 +546,45 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
     /// The service name.
     pub fn name(&self) -> &str {
         &self.name
+    }
+}
+
+/// Nudges the receivers of a channel: "your next message comes soon, start polling" (see
+/// [`Polling::WhenNudged`]). It is a notifier on the channel's event, so any process can nudge
+/// any channel.
+pub struct Nudger {
+    name: String,
+    notifier: Notifier<ipc::Service>,
+}
+
+impl Debug for Nudger {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Nudger").field("name", &self.name).finish()
+    }
+}
+
+impl Nudger {
+    /// Open (or create) the event of channel `name` and a notifier on it.
+    pub fn open(node: &Node<ipc::Service>, name: &str) -> Result<Self, IpcError> {
+        let notifier = open_event(node, name)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| open_err(name, e))?;
+        Ok(Self {
+            name: name.to_string(),
+            notifier,
+        })
+    }
+
+    /// Nudge every receiver of the channel.
+    pub fn nudge(&self) -> Result<(), IpcError> {
+        self.notifier
+            .notify_with_custom_event_id(NUDGE)
+            .map(|_| ())
+            .map_err(|e| IpcError::Send {
+                service: self.name.clone(),
+                reason: format!("{e:?}"),
+            })
     }
 }
 
@@ -637,7 +731,7 @@ pub fn wait_until(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{Estimate, Measurement};
+    use crate::{Estimate, Measurement, Move};
 
     fn service(what: &str) -> String {
         format!("fimrh/test-channel-{}/{what}", std::process::id())
@@ -701,4 +795,68 @@ mod tests {
     }
 
     const MAX_SENSORS_U32: u32 = crate::MAX_SENSORS as u32;
+
+    fn thread_cpu() -> Duration {
+        use nix::time::{clock_gettime, ClockId};
+        let t = clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID).expect("thread clock");
+        Duration::new(t.tv_sec() as u64, t.tv_nsec() as u32)
+    }
+
+    /// CPU time of this thread over a spinning wait of `wait` on `rx` that times out.
+    fn cpu_of_silent_wait(
+        node: &Node<ipc::Service>,
+        rx: &Receiver<Move>,
+        wait: Duration,
+    ) -> Duration {
+        let cpu = thread_cpu();
+        let r = rx.recv(node, WaitMode::Spin, wait);
+        assert!(matches!(r, Err(IpcError::Timeout { .. })), "{r:?}");
+        thread_cpu() - cpu
+    }
+
+    /// A receiver that polls only when nudged blocks while it is not (no busy loop), polls once
+    /// nudged, and gets its message either way; one that always polls spins.
+    #[test]
+    fn a_receiver_polls_when_nudged_and_blocks_otherwise() {
+        let node = open_node("fimrh-test-nudge").expect("node");
+        let name = service("moves");
+        let tx = Sender::<Move>::open(&node, &name).expect("sender");
+        let nudger = Nudger::open(&node, &name).expect("nudger");
+        let nudged = Receiver::<Move>::open(&node, &name)
+            .expect("receiver")
+            .with_polling(Polling::WhenNudged);
+        let always = Receiver::<Move>::open(&node, &name).expect("receiver");
+        // Shorter than SPIN_WINDOW, which the always-polling receiver counts from its opening.
+        let wait = Duration::from_millis(150);
+
+        let spun = cpu_of_silent_wait(&node, &always, wait);
+        let blocked = cpu_of_silent_wait(&node, &nudged, wait);
+        assert!(
+            blocked < wait / 10,
+            "un-nudged wait used {blocked:?} of CPU in {wait:?}"
+        );
+        assert!(
+            spun > blocked * 2,
+            "always-polling wait used {spun:?}, blocked {blocked:?}"
+        );
+        nudger.nudge().expect("nudge");
+        let polled = cpu_of_silent_wait(&node, &nudged, wait);
+        assert!(
+            polled > blocked * 2,
+            "nudged wait used {polled:?}, un-nudged {blocked:?}"
+        );
+
+        // A message wakes a blocked receiver, and a nudge does not stand in for one.
+        tx.send(&Move {
+            step: 9,
+            ..Move::default()
+        })
+        .expect("send");
+        for rx in [&nudged, &always] {
+            let m = rx.recv(&node, WaitMode::Spin, Duration::from_secs(5));
+            assert_eq!(m.expect("move").step, 9);
+        }
+        nudger.nudge().expect("nudge");
+        assert!(nudged.try_recv().expect("try_recv").is_none());
+    }
 }

@@ -17,8 +17,8 @@ mod messages;
 mod names;
 
 pub use channel::{
-    cleanup_dead_nodes, dead_nodes, open_node, wait_until, Control, IpcError, LiveNodes, Receiver,
-    Sender, WaitMode,
+    cleanup_dead_nodes, dead_nodes, open_node, wait_until, Control, IpcError, LiveNodes, Nudger,
+    Polling, Receiver, Sender, WaitMode,
 };
 pub use context::{
     allowed_cpus, csv_opt, pin_main_thread, write_out, NoWorkers, RunContext, ServiceError,
