@@ -8,7 +8,12 @@
 //!
 //! Every pub-sub service has an event service of the same name beside it: the sender notifies
 //! after each send, so a receiver can block on the event (no CPU while idle) or poll the
-//! subscriber (lowest latency), see [`WaitMode`].
+//! subscriber (lowest latency), see [`WaitMode`]. A polling receiver can also be told to poll
+//! only once a stage upstream nudges it ([`Polling`], [`Nudger`]).
+//!
+//! A sender can loan its next sample ahead of time ([`Sender::prepare`]) and build a large
+//! message in place ([`Sender::send_with`]), so that a send right after a long compute only
+//! writes and publishes.
 
 mod channel;
 mod context;
