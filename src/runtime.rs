@@ -224,6 +224,13 @@ pub fn service(role: Role) -> Result<(), CliError> {
                     r.worker_losses, r.reassigned, r.searched_in_place
                 );
             }
+            if r.slow_workers > 0 {
+                eprintln!(
+                    "coordinator: found a worker not answering {} time(s), dealt {} of its \
+                     job(s) again",
+                    r.slow_workers, r.redealt
+                );
+            }
             let (wait, step) = r.longest_estimate_wait;
             if wait > 1.0 {
                 eprintln!("coordinator: waited {wait:.2} s for the estimate of step {step}");

@@ -233,11 +233,13 @@ impl Supervisor {
         }
     }
 
-    /// SIGTERM every running process, give them a moment, then SIGKILL what is left.
+    /// SIGTERM every running process (and SIGCONT, so that a stopped one sees it), give them
+    /// a moment, then SIGKILL what is left.
     pub fn stop_all(&mut self) {
         for p in self.procs.iter().filter(|p| p.status.is_none()) {
             if let Ok(pid) = i32::try_from(p.child.id()) {
                 let _ = kill(Pid::from_raw(pid), Signal::SIGTERM);
+                let _ = kill(Pid::from_raw(pid), Signal::SIGCONT);
             }
         }
         let deadline = Instant::now() + Duration::from_secs(5);

@@ -127,6 +127,42 @@ fn killed_worker_is_replaced_and_the_output_is_unchanged() {
     assert_same_as_sim(&sim, &out, "worker killed");
 }
 
+/// Sends SIGCONT to a process on drop, so that a failing test leaves nothing stopped.
+struct Resume(Pid);
+
+impl Drop for Resume {
+    fn drop(&mut self) {
+        let _ = kill(self.0, Signal::SIGCONT);
+    }
+}
+
+/// A worker stopped with SIGSTOP (alive but silent) while the pool searches T = 5 trees: its
+/// jobs are dealt again to the other worker, it gets no new ones, and the run's output is that
+/// of an unfaulted run. The launcher ends the stopped worker after the run.
+#[test]
+fn stopped_worker_is_worked_around_and_the_output_is_unchanged() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-stopped-worker");
+    let (cfg, sim) = reference(&dir, 40, 5);
+    let out = dir.join("run");
+    let child = start_run(&cfg, &out, &["--workers", "2"], false);
+    wait_for_steps(&out, 2);
+    let worker = pid_of(&out, "worker-1");
+    kill(worker, Signal::SIGSTOP).expect("stop worker-1");
+    let _resume = Resume(worker);
+    let (o, err) = finish(child);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("planner worker 1 has not answered"),
+        "the coordinator saw it: {err}"
+    );
+    assert!(
+        err.contains("found a worker not answering 1 time(s)"),
+        "{err}"
+    );
+    assert_same_as_sim(&sim, &out, "worker stopped");
+}
+
 /// With no worker left (and no restarts), the coordinator searches the rest itself; with
 /// `--on-no-workers stop` it stops the run and says why.
 #[test]

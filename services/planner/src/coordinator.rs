@@ -34,6 +34,11 @@ pub struct CoordinatorReport {
     pub worker_losses: usize,
     /// Jobs dealt again because their worker was lost.
     pub reassigned: usize,
+    /// Times a live worker sat on a job far longer than the others took (stopped, hung or
+    /// starved of CPU), so that its jobs were dealt again.
+    pub slow_workers: usize,
+    /// Jobs dealt again because their worker was slow.
+    pub redealt: usize,
     /// Subtrees the coordinator searched itself, with no worker alive.
     pub searched_in_place: usize,
     /// The longest wait for an estimate after the moves went out (seconds), and its step.
@@ -256,9 +261,24 @@ struct Slot {
     node: Option<UniqueNodeId>,
     /// The node that has been sent the current problem.
     has_problem: Option<UniqueNodeId>,
-    /// Jobs sent to it and not answered.
+    /// Jobs sent to it and not answered (by anyone).
     in_flight: Vec<usize>,
+    /// It sat on a job far longer than the others took: it gets no new job until it answers.
+    slow: bool,
 }
+
+impl Slot {
+    /// Alive, answering, and with room for another job.
+    fn can_take(&self) -> bool {
+        self.node.is_some() && !self.slow && self.in_flight.len() < JOBS_IN_FLIGHT
+    }
+}
+
+/// A job in flight for longer than this (and than [`SLOW_FACTOR`] times the longest answered
+/// one of the search) is dealt again once nothing else is left to deal.
+const SLOW_AFTER: Duration = Duration::from_millis(50);
+/// See [`SLOW_AFTER`].
+const SLOW_FACTOR: u32 = 8;
 
 /// The exact search of `problem` over the pool: the same result as [`plan::plan`], whichever
 /// workers answer, die or come back during the search. A worker that dies has its unanswered
@@ -303,6 +323,10 @@ fn distributed(
         }
     };
     let mut done = vec![false; prefixes.len()];
+    // When each job was first dealt, and whether it was dealt again for a slow worker.
+    let mut dealt: Vec<Option<Instant>> = vec![None; prefixes.len()];
+    let mut copied = vec![false; prefixes.len()];
+    let mut longest = Duration::ZERO;
     let mut last_progress = Instant::now();
     let mut silent = false;
     loop {
@@ -318,12 +342,41 @@ fn distributed(
             silent = false;
         }
         let slots = &mut workers.slots;
-        // Deal: every live worker holds up to JOBS_IN_FLIGHT jobs.
+        // A worker that sits on a job far longer than the others took (stopped, hung, starved)
+        // has its jobs dealt again once nothing else is left; the first answer counts, and it
+        // gets no new job until it answers.
+        if pending.is_empty() {
+            let limit = SLOW_AFTER.max(longest * SLOW_FACTOR);
+            for (k, slot) in slots.iter_mut().enumerate() {
+                let late: Vec<usize> = slot
+                    .in_flight
+                    .iter()
+                    .copied()
+                    .filter(|&id| !copied[id] && dealt[id].is_some_and(|t| t.elapsed() > limit))
+                    .collect();
+                if late.is_empty() {
+                    continue;
+                }
+                if !slot.slow {
+                    slot.slow = true;
+                    report.slow_workers += 1;
+                    eprintln!(
+                        "coordinator: planner worker {k} has not answered for {:.0} ms; \
+                         dealing its {} job(s) again",
+                        limit.as_secs_f64() * 1e3,
+                        late.len()
+                    );
+                }
+                for id in late {
+                    copied[id] = true;
+                    report.redealt += 1;
+                    pending.push_back(id);
+                }
+            }
+        }
+        // Deal: every live, answering worker holds up to JOBS_IN_FLIGHT jobs.
         for k in 0..slots.len() {
-            while slots[k].node.is_some()
-                && slots[k].in_flight.len() < JOBS_IN_FLIGHT
-                && !pending.is_empty()
-            {
+            while slots[k].can_take() && !pending.is_empty() {
                 if slots[k].has_problem != slots[k].node {
                     // New (or restarted) workers get the problem first; the others ignore a
                     // copy of one they have.
@@ -335,17 +388,18 @@ fn distributed(
                 let Some(id) = pending.pop_front() else { break };
                 pool.jobs[k].send(&job(id, &best))?;
                 slots[k].in_flight.push(id);
+                dealt[id].get_or_insert_with(Instant::now);
             }
         }
-        if pending.is_empty() && slots.iter().all(|s| s.in_flight.is_empty()) {
+        if done.iter().all(|&d| d) {
             break;
         }
-        if !pending.is_empty() && slots.iter().all(|s| s.node.is_none()) {
+        if !pending.is_empty() && !slots.iter().any(|s| s.node.is_some() && !s.slow) {
             match ctx.on_no_workers {
                 NoWorkers::Stop => {
                     return Err(ServiceError::Protocol(format!(
-                        "no planner worker is alive (of {}) with {} of {} subtrees of step {} \
-                         unsearched, and --on-no-workers is stop",
+                        "no planner worker is alive and answering (of {}) with {} of {} \
+                         subtrees of step {} unsearched, and --on-no-workers is stop",
                         slots.len(),
                         pending.len(),
                         prefixes.len(),
@@ -395,6 +449,12 @@ fn distributed(
             Err(e) => return Err(e.into()),
         };
         let id = r.id as usize;
+        if let Some(slot) = slots.get_mut(r.worker as usize) {
+            if slot.slow {
+                slot.slow = false;
+                eprintln!("coordinator: planner worker {} answers again", r.worker);
+            }
+        }
         if r.seq != seq {
             // An answer to an earlier problem, from a job dealt twice.
             report.stale += 1;
@@ -411,7 +471,14 @@ fn distributed(
             continue;
         }
         done[id] = true;
+        if let Some(t) = dealt[id] {
+            longest = longest.max(t.elapsed());
+        }
+        // A copy dealt for a slow worker may be anywhere: it is answered.
         pending.retain(|&j| j != id);
+        for slot in slots.iter_mut() {
+            slot.in_flight.retain(|&j| j != id);
+        }
         last_progress = Instant::now();
         best = better(best, r.best.to_best());
         stats.merge(&SearchStats {
@@ -463,7 +530,9 @@ fn scan(
             eprintln!("coordinator: planner worker {k} is back");
         }
         for id in slot.in_flight.drain(..).rev() {
-            pending.push_front(id);
+            if !pending.contains(&id) {
+                pending.push_front(id);
+            }
         }
         slot.node = now;
     }

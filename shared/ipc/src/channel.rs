@@ -796,26 +796,27 @@ mod tests {
 
     const MAX_SENSORS_U32: u32 = crate::MAX_SENSORS as u32;
 
-    fn thread_cpu() -> Duration {
-        use nix::time::{clock_gettime, ClockId};
-        let t = clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID).expect("thread clock");
-        Duration::new(t.tv_sec() as u64, t.tv_nsec() as u32)
-    }
-
-    /// CPU time of this thread over a spinning wait of `wait` on `rx` that times out.
-    fn cpu_of_silent_wait(
+    /// How often a spinning wait of `wait` on `rx` that times out looks for its message after
+    /// its first millisecond (a poll, or a wake-up when it blocks).
+    fn looks_in_silent_wait(
         node: &Node<ipc::Service>,
         rx: &Receiver<Move>,
         wait: Duration,
-    ) -> Duration {
-        let cpu = thread_cpu();
-        let r = rx.recv(node, WaitMode::Spin, wait);
+    ) -> usize {
+        let start = Instant::now();
+        let mut looks = 0;
+        let r = rx.wait(node, WaitMode::Spin, wait, || {
+            looks += usize::from(start.elapsed() > Duration::from_millis(1));
+            Ok(false)
+        });
         assert!(matches!(r, Err(IpcError::Timeout { .. })), "{r:?}");
-        thread_cpu() - cpu
+        looks
     }
 
-    /// A receiver that polls only when nudged blocks while it is not (no busy loop), polls once
-    /// nudged, and gets its message either way; one that always polls spins.
+    /// A receiver that polls only when nudged blocks while it is not (it looks once per
+    /// SIGNAL_CHECK slice), polls once nudged, and gets its message either way; one that always
+    /// polls polls. (Polls are counted, not CPU time: on a loaded machine a yielding poller may
+    /// run only once per scheduler tick, 4 ms here, which still makes dozens of polls.)
     #[test]
     fn a_receiver_polls_when_nudged_and_blocks_otherwise() {
         let node = open_node("fimrh-test-nudge").expect("node");
@@ -828,22 +829,23 @@ mod tests {
         let always = Receiver::<Move>::open(&node, &name).expect("receiver");
         // Shorter than SPIN_WINDOW, which the always-polling receiver counts from its opening.
         let wait = Duration::from_millis(150);
+        let slices = (wait.as_millis() / SIGNAL_CHECK.as_millis()) as usize;
 
-        let spun = cpu_of_silent_wait(&node, &always, wait);
-        let blocked = cpu_of_silent_wait(&node, &nudged, wait);
+        let spun = looks_in_silent_wait(&node, &always, wait);
+        let blocked = looks_in_silent_wait(&node, &nudged, wait);
         assert!(
-            blocked < wait / 10,
-            "un-nudged wait used {blocked:?} of CPU in {wait:?}"
+            blocked <= slices + 2,
+            "un-nudged: {blocked} looks in {wait:?}"
         );
         assert!(
-            spun > blocked * 2,
-            "always-polling wait used {spun:?}, blocked {blocked:?}"
+            spun > 10 * (slices + 2),
+            "always polling: {spun} looks in {wait:?}"
         );
         nudger.nudge().expect("nudge");
-        let polled = cpu_of_silent_wait(&node, &nudged, wait);
+        let polled = looks_in_silent_wait(&node, &nudged, wait);
         assert!(
-            polled > blocked * 2,
-            "nudged wait used {polled:?}, un-nudged {blocked:?}"
+            polled > 10 * (slices + 2),
+            "nudged: {polled} looks in {wait:?}"
         );
 
         // A message wakes a blocked receiver, and a nudge does not stand in for one.

@@ -107,6 +107,14 @@ fn brute_cost(p: &PlanProblem, seq: &[usize], penalised: bool) -> f64 {
 }
 
 /// The minimum over all 24^T sequences and every sequence within `tol` of it.
+/// How far two computations of one plan's cost may differ: 1e-9 relative, and more beyond a
+/// cost of 1e5. A tr F⁻¹ that large means nearly singular information, whose inverse loses
+/// digits with its condition number: the planner and the brute force differed by 2.8e-9
+/// relative at a cost of 1.9e6 (1 node, 6 measurements for 5 parameters, no prior).
+fn tolerance(cost: f64) -> f64 {
+    1e-9 * cost.abs() * (1.0 + cost.abs() / 1e5)
+}
+
 fn brute_force(p: &PlanProblem, horizon: usize, penalised: bool) -> (f64, Vec<Vec<usize>>) {
     let total = N_MOVES.pow(horizon as u32);
     let mut costs = Vec::with_capacity(total);
@@ -122,7 +130,7 @@ fn brute_force(p: &PlanProblem, horizon: usize, penalised: bool) -> (f64, Vec<Ve
     let min = costs.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
     let near: Vec<Vec<usize>> = costs
         .into_iter()
-        .filter(|c| c.0 <= min + 1e-9 * min.abs())
+        .filter(|c| c.0 <= min + tolerance(min))
         .map(|c| c.1)
         .collect();
     (min, near)
@@ -132,7 +140,7 @@ fn assert_matches_brute(p: &PlanProblem, horizon: usize, penalised: bool, what: 
     let plan = plan(p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
     let (min, near) = brute_force(p, horizon, penalised);
     assert!(
-        (plan.cost - min).abs() <= 1e-9 * min.abs().max(1e-300),
+        (plan.cost - min).abs() <= tolerance(min),
         "{what}: planner cost {} vs brute force {min}",
         plan.cost
     );
@@ -374,8 +382,8 @@ mod properties {
         #![proptest_config(ProptestConfig { cases: 48, .. ProptestConfig::default() })]
 
         /// Every optimisation (Sherman–Morrison fast path, vectorised leaves, branch and bound,
-        /// beam incumbent, parallel split) agrees with the brute force: same cost within 1e-9
-        /// relative, and the same moves unless two plans tie within that tolerance.
+        /// beam incumbent, parallel split) agrees with the brute force: same cost within
+        /// [`tolerance`], and the same moves unless two plans tie within it.
         #[test]
         fn exact_planners_agree_with_brute_force(
             seed in 0u64..1_000_000,
@@ -398,7 +406,7 @@ mod properties {
             // (the two pivot tests disagree at that edge).
             prop_assume!(!(min.is_infinite() && plan.cost.is_finite() && plan.cost > 1e12));
             if min.is_finite() {
-                prop_assert!((plan.cost - min).abs() <= 1e-9 * min.abs(), "cost {} vs brute force {}", plan.cost, min);
+                prop_assert!((plan.cost - min).abs() <= tolerance(min), "cost {} vs brute force {}", plan.cost, min);
                 prop_assert!(near.contains(&plan.moves), "moves {:?} not among {:?}", plan.moves, near);
             } else {
                 // Every plan is singular: all tie at +∞ and the first sequence wins.
