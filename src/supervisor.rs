@@ -132,6 +132,10 @@ impl Supervisor {
                 return None;
             }
             if essential_done {
+                if over_since.is_none() {
+                    // A stopped worker (SIGSTOP) would sit out the grace: let it hear the end.
+                    self.signal_running(Signal::SIGCONT);
+                }
                 // Workers that were restarted after the coordinator's shutdown never hear it.
                 let since = *over_since.get_or_insert_with(Instant::now);
                 if since.elapsed() > GRACE {
@@ -233,15 +237,20 @@ impl Supervisor {
         }
     }
 
+    /// Send `signal` to every process of the run that is still running.
+    fn signal_running(&self, signal: Signal) {
+        for p in self.procs.iter().filter(|p| p.status.is_none()) {
+            if let Ok(pid) = i32::try_from(p.child.id()) {
+                let _ = kill(Pid::from_raw(pid), signal);
+            }
+        }
+    }
+
     /// SIGTERM every running process (and SIGCONT, so that a stopped one sees it), give them
     /// a moment, then SIGKILL what is left.
     pub fn stop_all(&mut self) {
-        for p in self.procs.iter().filter(|p| p.status.is_none()) {
-            if let Ok(pid) = i32::try_from(p.child.id()) {
-                let _ = kill(Pid::from_raw(pid), Signal::SIGTERM);
-                let _ = kill(Pid::from_raw(pid), Signal::SIGCONT);
-            }
-        }
+        self.signal_running(Signal::SIGTERM);
+        self.signal_running(Signal::SIGCONT);
         let deadline = Instant::now() + Duration::from_secs(5);
         while Instant::now() < deadline && self.procs.iter().any(|p| p.status.is_none()) {
             for p in self.procs.iter_mut().filter(|p| p.status.is_none()) {

@@ -161,6 +161,18 @@ fn stopped_worker_is_worked_around_and_the_output_is_unchanged() {
         "{err}"
     );
     assert_same_as_sim(&sim, &out, "worker stopped");
+    // The launcher lets the stopped worker go on once the run is over, and it leaves cleanly;
+    // the other worker is not mistaken for one stopped by a signal.
+    assert!(!err.contains("termination signal"), "{err}");
+    let events = read(&out.join("events.csv"));
+    for w in ["worker-0", "worker-1"] {
+        assert!(
+            events
+                .lines()
+                .any(|l| l.contains(w) && l.contains("exited (exit status: 0)")),
+            "{w} left cleanly: {events}"
+        );
+    }
 }
 
 /// With no worker left (and no restarts), the coordinator searches the rest itself; with

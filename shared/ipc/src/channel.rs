@@ -405,14 +405,17 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
     /// them. Returns how many there were.
     fn take_events(&self, timeout: Option<Duration>) -> Result<u64, IpcError> {
         let mut nudge = false;
-        let n = match timeout {
+        let taken = match timeout {
             Some(t) => self.listener.timed_wait(|a| nudge |= a.id == NUDGE, t),
             None => self.listener.try_wait(|a| nudge |= a.id == NUDGE),
-        }
-        .map_err(|e| match e {
-            ListenerWaitError::InterruptSignal => IpcError::Terminated,
-            e => self.receive_error(format!("{e:?}")),
-        })?;
+        };
+        let n = match taken {
+            Ok(n) => n,
+            // Whether the signal asks to terminate is for `check_signal` to say: a SIGCONT,
+            // for one, interrupts a wait too.
+            Err(ListenerWaitError::InterruptSignal) => 0,
+            Err(e) => return Err(self.receive_error(format!("{e:?}"))),
+        };
         if nudge {
             self.nudged.set(Some(Instant::now()));
         }
