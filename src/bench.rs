@@ -14,9 +14,7 @@ use anyhow::{anyhow, Context, Result};
 use clap::{Args, Subcommand};
 use fimrh_core::config::Config;
 use fimrh_core::plan::Method;
-use fimrh_ipc::{
-    open_node, Estimate, Measurement, Receiver, Sender, WaitMode, MAX_AGENTS, MAX_SENSORS,
-};
+use fimrh_ipc::{open_node, Estimate, Measurement, Receiver, Sender, WaitMode, MAX_SENSORS};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -68,28 +66,23 @@ fn names(run_id: &str) -> (String, String) {
 
 fn measurement() -> Measurement {
     Measurement {
-        step: 0,
-        agent: 0,
         sensors: 5,
         position: [1.0, 2.0, 3.0],
         rss: [-40.0; MAX_SENSORS],
         noise_var: [3.0; MAX_SENSORS],
-        sent_ns: 0,
+        ..Measurement::default()
     }
 }
 
 fn estimate() -> Estimate {
     Estimate {
-        step: 0,
         sensors: 5,
         agents: 1,
-        positions: [[0.0; 3]; MAX_AGENTS],
         params: [[1.0; 5]; MAX_SENSORS],
         noise_var: [3.0; MAX_SENSORS],
         information: [[0.5; 25]; MAX_SENSORS],
         trace: 1.0,
-        seconds: 0.0,
-        sent_ns: 0,
+        ..Estimate::default()
     }
 }
 
@@ -211,20 +204,26 @@ pub fn run(b: Bench) -> Result<(), CliError> {
     Ok(())
 }
 
-/// The non-empty values of column `col` (an empty field is a value that was not measured).
-fn measured(path: &Path, col: usize) -> Result<Vec<f64>> {
+/// Column `col` of a CSV file with a header line: None for an empty field (a value that was
+/// not measured), an error for a missing or unreadable one.
+fn fields(path: &Path, col: usize) -> Result<Vec<Option<f64>>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     text.lines()
         .skip(1)
-        .filter_map(|l| match l.split(',').nth(col) {
-            Some("") => None,
-            v => Some(
-                v.and_then(|v| v.parse().ok())
-                    .ok_or_else(|| anyhow!("bad row `{l}` in {}", path.display())),
-            ),
+        .map(|l| match l.split(',').nth(col) {
+            Some("") => Ok(None),
+            v => v
+                .and_then(|v| v.parse().ok())
+                .map(Some)
+                .ok_or_else(|| anyhow!("bad row `{l}` in {}", path.display())),
         })
         .collect()
+}
+
+/// The non-empty values of column `col`.
+fn measured(path: &Path, col: usize) -> Result<Vec<f64>> {
+    Ok(fields(path, col)?.into_iter().flatten().collect())
 }
 
 /// Median one-way latency (µs) of the measurement, estimate and move hops of a run directory.
@@ -240,18 +239,12 @@ fn hops(dir: &Path) -> Result<String> {
     ))
 }
 
+/// Column `col`, every row of which must hold a number.
 fn column(path: &Path, col: usize) -> Result<Vec<f64>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            l.split(',')
-                .nth(col)
-                .and_then(|v| v.parse().ok())
-                .ok_or_else(|| anyhow!("bad row `{l}` in {}", path.display()))
-        })
-        .collect()
+    fields(path, col)?
+        .into_iter()
+        .collect::<Option<Vec<f64>>>()
+        .ok_or_else(|| anyhow!("an empty field in column {col} of {}", path.display()))
 }
 
 fn fimrh(args: &[String]) -> Result<()> {

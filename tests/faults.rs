@@ -98,9 +98,34 @@ fn run_killing(
     at_step: usize,
     role: &str,
 ) -> (Output, String) {
+    run_signalling(cfg, out, extra, at_step, role, Signal::SIGKILL)
+}
+
+/// Sends SIGCONT to a process on drop, so that a failing test leaves nothing stopped.
+struct Resume(Pid);
+
+impl Drop for Resume {
+    fn drop(&mut self) {
+        let _ = kill(self.0, Signal::SIGCONT);
+    }
+}
+
+/// `fimrh run cfg --out out extra…`, `signal` to its `role` process once the world has logged
+/// `at_step` steps, and the run's exit. A process stopped with SIGSTOP is sent SIGCONT when
+/// this returns, even by a panic.
+fn run_signalling(
+    cfg: &Path,
+    out: &Path,
+    extra: &[&str],
+    at_step: usize,
+    role: &str,
+    signal: Signal,
+) -> (Output, String) {
     let child = start_run(cfg, out, extra, false);
     wait_for_steps(out, at_step);
-    kill(pid_of(out, role), Signal::SIGKILL).unwrap_or_else(|e| panic!("kill {role}: {e}"));
+    let pid = pid_of(out, role);
+    kill(pid, signal).unwrap_or_else(|e| panic!("{signal} to {role}: {e}"));
+    let _resume = (signal == Signal::SIGSTOP).then_some(Resume(pid));
     finish(child)
 }
 
@@ -127,15 +152,6 @@ fn killed_worker_is_replaced_and_the_output_is_unchanged() {
     assert_same_as_sim(&sim, &out, "worker killed");
 }
 
-/// Sends SIGCONT to a process on drop, so that a failing test leaves nothing stopped.
-struct Resume(Pid);
-
-impl Drop for Resume {
-    fn drop(&mut self) {
-        let _ = kill(self.0, Signal::SIGCONT);
-    }
-}
-
 /// A worker stopped with SIGSTOP (alive but silent) while the pool searches T = 5 trees: its
 /// jobs are dealt again to the other worker, it gets no new ones, and the run's output is that
 /// of an unfaulted run. The launcher ends the stopped worker after the run.
@@ -145,12 +161,14 @@ fn stopped_worker_is_worked_around_and_the_output_is_unchanged() {
     let dir = scratch("fault-stopped-worker");
     let (cfg, sim) = reference(&dir, 40, 5);
     let out = dir.join("run");
-    let child = start_run(&cfg, &out, &["--workers", "2"], false);
-    wait_for_steps(&out, 2);
-    let worker = pid_of(&out, "worker-1");
-    kill(worker, Signal::SIGSTOP).expect("stop worker-1");
-    let _resume = Resume(worker);
-    let (o, err) = finish(child);
+    let (o, err) = run_signalling(
+        &cfg,
+        &out,
+        &["--workers", "2"],
+        2,
+        "worker-1",
+        Signal::SIGSTOP,
+    );
     assert!(o.status.success(), "{err}");
     assert!(
         err.contains("planner worker 1 has not answered"),

@@ -268,9 +268,14 @@ struct Slot {
 }
 
 impl Slot {
+    /// Alive and answering.
+    fn answering(&self) -> bool {
+        self.node.is_some() && !self.slow
+    }
+
     /// Alive, answering, and with room for another job.
     fn can_take(&self) -> bool {
-        self.node.is_some() && !self.slow && self.in_flight.len() < JOBS_IN_FLIGHT
+        self.answering() && self.in_flight.len() < JOBS_IN_FLIGHT
     }
 }
 
@@ -394,7 +399,7 @@ fn distributed(
         if done.iter().all(|&d| d) {
             break;
         }
-        if !pending.is_empty() && !slots.iter().any(|s| s.node.is_some() && !s.slow) {
+        if !pending.is_empty() && !slots.iter().any(Slot::answering) {
             match ctx.on_no_workers {
                 NoWorkers::Stop => {
                     return Err(ServiceError::Protocol(format!(

@@ -128,6 +128,21 @@ fn open_err(service: &str, e: impl Debug) -> IpcError {
     }
 }
 
+fn send_err(service: &str, e: impl Debug) -> IpcError {
+    IpcError::Send {
+        service: service.to_string(),
+        reason: format!("{e:?}"),
+    }
+}
+
+/// Notify the listeners of `notifier`'s event (service `name`) with event `id`.
+fn notify_id(notifier: &Notifier<ipc::Service>, id: EventId, name: &str) -> Result<(), IpcError> {
+    notifier
+        .notify_with_custom_event_id(id)
+        .map(|_| ())
+        .map_err(|e| send_err(name, e))
+}
+
 fn service_name(name: &str) -> Result<ServiceName, IpcError> {
     ServiceName::new(name).map_err(|e| open_err(name, e))
 }
@@ -248,10 +263,16 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
     }
 
     fn send_error(&self, e: impl Debug) -> IpcError {
-        IpcError::Send {
-            service: self.name.clone(),
-            reason: format!("{e:?}"),
-        }
+        send_err(&self.name, e)
+    }
+
+    /// A fresh sample that holds `value`.
+    fn loan(&self, value: T) -> Result<SampleMut<ipc::Service, T, ()>, IpcError> {
+        Ok(self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| self.send_error(e))?
+            .write_payload(value))
     }
 
     /// Send a copy of `value` (into a sample loaned by [`Sender::prepare`] if one is left) and
@@ -263,11 +284,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
                 *sample.payload_mut() = *value;
                 sample
             }
-            None => self
-                .publisher
-                .loan_uninit()
-                .map_err(|e| self.send_error(e))?
-                .write_payload(*value),
+            None => self.loan(*value)?,
         };
         self.publish(sample)
     }
@@ -310,12 +327,7 @@ impl<T: Debug + ZeroCopySend + Copy + Default + 'static> Sender<T> {
     pub fn prepare(&self, n: usize) -> Result<(), IpcError> {
         let mut spare = self.spare.borrow_mut();
         while spare.len() < n.min(MAX_SPARE) {
-            let sample = self
-                .publisher
-                .loan_uninit()
-                .map_err(|e| self.send_error(e))?
-                .write_payload(T::default());
-            spare.push(sample);
+            spare.push(self.loan(T::default())?);
         }
         Ok(())
     }
@@ -327,11 +339,7 @@ impl<T: Debug + ZeroCopySend + Copy + Default + 'static> Sender<T> {
         let spare = self.spare.borrow_mut().pop();
         let mut sample = match spare {
             Some(sample) => sample,
-            None => self
-                .publisher
-                .loan_uninit()
-                .map_err(|e| self.send_error(e))?
-                .write_payload(T::default()),
+            None => self.loan(T::default())?,
         };
         build(sample.payload_mut());
         self.publish(sample)
@@ -581,13 +589,7 @@ impl Nudger {
 
     /// Nudge every receiver of the channel.
     pub fn nudge(&self) -> Result<(), IpcError> {
-        self.notifier
-            .notify_with_custom_event_id(NUDGE)
-            .map(|_| ())
-            .map_err(|e| IpcError::Send {
-                service: self.name.clone(),
-                reason: format!("{e:?}"),
-            })
+        notify_id(&self.notifier, NUDGE, &self.name)
     }
 }
 
@@ -623,13 +625,7 @@ impl Control {
 
     /// Tell everyone to shut down.
     pub fn shutdown(&self) -> Result<(), IpcError> {
-        self.notifier
-            .notify_with_custom_event_id(crate::SHUTDOWN_EVENT)
-            .map(|_| ())
-            .map_err(|e| IpcError::Send {
-                service: self.name.clone(),
-                reason: format!("{e:?}"),
-            })
+        notify_id(&self.notifier, crate::SHUTDOWN_EVENT, &self.name)
     }
 
     /// Block until a shutdown is announced (Err(Timeout) after `timeout`).
