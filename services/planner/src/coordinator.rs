@@ -10,9 +10,9 @@ use fimrh_core::sim;
 use fimrh_core::team;
 use fimrh_ipc::{
     cleanup_dead_nodes, clock_ns, csv_opt, latency_s, node, open_node, wait_until, write_out,
-    Control, Estimate, IpcError, Job, JobResult, LiveNodes, Move, NoWorkers, Polling, Problem,
-    Receiver, RunContext, Sender, ServiceError, UniqueNodeId, WirePlan, MAX_AGENTS, MAX_HORIZON,
-    MAX_SENSORS,
+    Backlog, Control, Estimate, IpcError, Job, JobResult, LiveNodes, Move, NoWorkers, Polling,
+    Problem, Receiver, RunContext, Sender, ServiceError, UniqueNodeId, WirePlan, MAX_AGENTS,
+    MAX_HORIZON, MAX_SENSORS,
 };
 use std::collections::VecDeque;
 use std::fmt::Write as _;
@@ -68,7 +68,8 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
     let moves = Sender::<Move>::open(&node, &names.moves())?;
     let control = Control::open(&node, &names.control())?;
     let pool = Pool {
-        problems: Sender::open(&node, &names.problems())?,
+        // A worker that stopped reading (stopped, hung) must not stall the problem broadcast.
+        problems: Sender::open_with(&node, &names.problems(), Backlog::Newest)?,
         jobs: (0..workers)
             .map(|k| Sender::open(&node, &names.jobs(k)))
             .collect::<Result<_, _>>()?,

@@ -3,8 +3,8 @@
 use crate::plan_problem_of;
 use fimrh_core::plan::{better, exact_incumbent, Best, SearchStats, SearchTree, N_MOVES};
 use fimrh_ipc::{
-    node, open_node, IpcError, Job, JobResult, Problem, Receiver, RunContext, Sender, ServiceError,
-    WirePlan,
+    node, open_node, Backlog, IpcError, Job, JobResult, Problem, Receiver, RunContext, Sender,
+    ServiceError, WirePlan,
 };
 use fimrh_ipc::{pin_main_thread, Control, Polling};
 use rayon::prelude::*;
@@ -51,7 +51,9 @@ pub fn run(
 ) -> Result<WorkerReport, ServiceError> {
     let names = ctx.names();
     let node = open_node(&node::worker(index))?;
-    let problems = Receiver::<Problem>::open(&node, &names.problems())?;
+    // Only the newest problem is kept: one that replaced another while this worker was not
+    // reading (stopped, hung) ended that problem's search.
+    let problems = Receiver::<Problem>::open_with(&node, &names.problems(), Backlog::Newest)?;
     // With spin, a worker polls for a while after each answer (the next job follows at once
     // during a search) and blocks between searches, off the cores of the closed loop.
     let jobs = Receiver::<Job>::open(&node, &names.jobs(index))?.with_polling(Polling::WhenNudged);
@@ -121,13 +123,13 @@ pub fn run(
                 }
             }
             problems.drain_events();
-            let p = latest.filter(|p| p.seq == job.seq).ok_or_else(|| {
-                ServiceError::Protocol(format!(
-                    "job for problem {} but the latest problem is another",
-                    job.seq
-                ))
-            })?;
+            let Some(p) = latest else { continue };
             current = Some(Prepared::new(ctx, &p)?);
+            if p.seq > job.seq {
+                // Its problem was replaced while this worker was not reading: that search
+                // has ended.
+                continue;
+            }
         }
         let Some(Prepared {
             tree, incumbent, ..

@@ -65,7 +65,7 @@ const SIGNAL_CHECK: Duration = Duration::from_millis(50);
 const SEND_PATIENCE: Duration = Duration::from_secs(10);
 /// Most samples a sender loans ahead of its sends ([`Sender::prepare`]): one per agent.
 const MAX_SPARE: usize = crate::MAX_AGENTS;
-/// Samples a subscriber buffers.
+/// Samples a subscriber buffers on a [`Backlog::Every`] channel.
 const BUFFER: usize = 1024;
 /// Most publishers (and notifiers) per service.
 const MAX_PUBLISHERS: usize = 80;
@@ -181,23 +181,42 @@ fn check_signal(node: &Node<ipc::Service>) -> Result<(), IpcError> {
     }
 }
 
+/// What a receiver that falls behind is left with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backlog {
+    /// Every message, in order: a send to a receiver that holds `BUFFER` (1024) unread
+    /// messages waits for it, for at most `SEND_PATIENCE` (10 s), and then fails.
+    Every,
+    /// Only the newest message: a send replaces a message its receiver has not read, and never
+    /// waits. For a channel where only the latest message matters (the planner's problems), so
+    /// that a receiver that stopped reading cannot stall its sender.
+    Newest,
+}
+
 type PubSub<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
 type EventService = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
+/// Open (or create) the pub-sub service `name` and its event service. Both sides of a channel
+/// must ask for the same `backlog` (iceoryx2 refuses to open it otherwise).
 fn open_pair<T: Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
+    backlog: Backlog,
 ) -> Result<(PubSub<T>, EventService), IpcError> {
     let sn = service_name(name)?;
+    let (buffer, overflow) = match backlog {
+        Backlog::Every => (BUFFER, false),
+        Backlog::Newest => (1, true),
+    };
     let pubsub = node
         .service_builder(&sn)
         .publish_subscribe::<T>()
         .max_publishers(MAX_PUBLISHERS)
         .max_subscribers(MAX_SUBSCRIBERS)
-        .subscriber_max_buffer_size(BUFFER)
+        .subscriber_max_buffer_size(buffer)
         .history_size(0)
-        .enable_safe_overflow(false)
+        .enable_safe_overflow(overflow)
         .open_or_create()
         .map_err(|e| open_err(name, e))?;
     Ok((pubsub, open_event(node, name)?))
@@ -230,11 +249,21 @@ impl<T: Debug + ZeroCopySend + 'static> Debug for Sender<T> {
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
-    /// Open (or create) service `name` and a publisher on it. A send to a full receiver retries
-    /// for at most `SEND_PATIENCE` and then gives up on that receiver, so a dead subscriber
-    /// cannot hang the sender.
+    /// Open (or create) service `name` and a publisher on it, delivering every message
+    /// ([`Backlog::Every`]). A send to a full receiver retries for at most `SEND_PATIENCE` and
+    /// then fails, so a dead subscriber cannot hang the sender.
     pub fn open(node: &Node<ipc::Service>, name: &str) -> Result<Self, IpcError> {
-        let (service, event) = open_pair::<T>(node, name)?;
+        Self::open_with(node, name, Backlog::Every)
+    }
+
+    /// Open (or create) service `name`, whose receivers keep the `backlog` it says, and a
+    /// publisher on it.
+    pub fn open_with(
+        node: &Node<ipc::Service>,
+        name: &str,
+        backlog: Backlog,
+    ) -> Result<Self, IpcError> {
+        let (service, event) = open_pair::<T>(node, name, backlog)?;
         let publisher = service
             .publisher_builder()
             .max_loaned_samples(MAX_SPARE + 1)
@@ -381,9 +410,20 @@ impl<T: Debug + ZeroCopySend + 'static> Debug for Receiver<T> {
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
-    /// Open (or create) service `name` and a subscriber on it.
+    /// Open (or create) service `name` and a subscriber on it that gets every message
+    /// ([`Backlog::Every`]).
     pub fn open(node: &Node<ipc::Service>, name: &str) -> Result<Self, IpcError> {
-        let (service, event) = open_pair::<T>(node, name)?;
+        Self::open_with(node, name, Backlog::Every)
+    }
+
+    /// Open (or create) service `name`, whose receivers keep the `backlog` it says, and a
+    /// subscriber on it.
+    pub fn open_with(
+        node: &Node<ipc::Service>,
+        name: &str,
+        backlog: Backlog,
+    ) -> Result<Self, IpcError> {
+        let (service, event) = open_pair::<T>(node, name, backlog)?;
         let subscriber = service
             .subscriber_builder()
             .create()
@@ -794,6 +834,35 @@ mod tests {
     }
 
     const MAX_SENSORS_U32: u32 = crate::MAX_SENSORS as u32;
+
+    /// On a [`Backlog::Newest`] channel a receiver that does not read holds only the newest
+    /// message, and sends to it never wait: far more sends than an [`Backlog::Every`] receiver
+    /// buffers go through at once. Both sides must ask for the same backlog.
+    #[test]
+    fn a_receiver_that_stops_reading_keeps_the_newest_message_and_never_stalls_its_sender() {
+        let node = open_node("fimrh-test-backlog").expect("node");
+        let name = service("problems");
+        let tx = Sender::<Move>::open_with(&node, &name, Backlog::Newest).expect("sender");
+        let idle = Receiver::<Move>::open_with(&node, &name, Backlog::Newest).expect("receiver");
+        let reading = Receiver::<Move>::open_with(&node, &name, Backlog::Newest).expect("reader");
+        let sends = 3 * BUFFER as u64;
+        for step in 0..sends {
+            tx.send(&Move {
+                step,
+                ..Move::default()
+            })
+            .expect("a send to a receiver that does not read");
+            let m = reading.recv(&node, WaitMode::Spin, Duration::from_secs(5));
+            assert_eq!(m.expect("the reading receiver").step, step);
+        }
+        let newest = idle.try_recv().expect("try_recv").expect("the newest");
+        assert_eq!(newest.step, sends - 1);
+        assert!(idle.try_recv().expect("try_recv").is_none());
+        assert!(
+            Receiver::<Move>::open(&node, &name).is_err(),
+            "a receiver that asks for every message of a Newest channel"
+        );
+    }
 
     /// How often a spinning wait of `wait` on `rx` that times out looks for its message after
     /// its first millisecond (a poll, or a wake-up when it blocks).

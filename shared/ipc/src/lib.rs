@@ -22,8 +22,8 @@ mod messages;
 mod names;
 
 pub use channel::{
-    cleanup_dead_nodes, dead_nodes, open_node, wait_until, Control, IpcError, LiveNodes, Nudger,
-    Polling, Receiver, Sender, WaitMode, BURST_GAP, SPIN_WINDOW,
+    cleanup_dead_nodes, dead_nodes, open_node, wait_until, Backlog, Control, IpcError, LiveNodes,
+    Nudger, Polling, Receiver, Sender, WaitMode, BURST_GAP, SPIN_WINDOW,
 };
 pub use context::{
     allowed_cpus, csv_opt, pin_main_thread, write_out, NoWorkers, RunContext, ServiceError,

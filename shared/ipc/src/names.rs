@@ -36,7 +36,8 @@ impl ServiceNames {
     pub fn moves(&self) -> String {
         format!("{}/moves", self.root)
     }
-    /// coordinator → workers: the problem state.
+    /// coordinator → workers: the problem state. Only the newest problem matters to a worker:
+    /// both sides open it with [`crate::Backlog::Newest`].
     pub fn problems(&self) -> String {
         format!("{}/planner/problems", self.root)
     }
