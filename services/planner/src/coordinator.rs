@@ -57,8 +57,6 @@ struct Pool {
 pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, ServiceError> {
     let config = &ctx.config;
     let names = ctx.names();
-    // The planner's threads start unpinned, before the main thread is pinned.
-    let _ = rayon::current_num_threads();
     ctx.pin_pipeline()?;
     let node = open_node(node::COORDINATOR)?;
     // With spin, the coordinator polls for an estimate only once the world has nudged it, after

@@ -64,10 +64,17 @@ impl RunContext {
     }
 
     /// Pin the calling thread to [`RunContext::pipeline_cpu`], if one is set (call it from the
-    /// main thread of a pipeline service, after any thread pool it plans with is started).
+    /// main thread of a pipeline service, after any thread pool of its own is started).
+    ///
+    /// The global rayon pool (the estimator's fits, the planner's searches) is started first,
+    /// so that its threads keep every CPU: started later by the pinned thread, they would
+    /// inherit its pin and share its one CPU (the estimator's step took 3.6 ms instead of 2.4).
     pub fn pin_pipeline(&self) -> Result<(), ServiceError> {
         match self.pipeline_cpu {
-            Some(cpu) => pin_main_thread(cpu),
+            Some(cpu) => {
+                let _ = rayon::current_num_threads();
+                pin_main_thread(cpu)
+            }
             None => Ok(()),
         }
     }
@@ -134,4 +141,39 @@ pub fn write_out(dir: &Path, name: &str, contents: &str) -> Result<(), ServiceEr
     std::fs::create_dir_all(dir)
         .and_then(|_| std::fs::write(&path, contents))
         .map_err(|source| ServiceError::Io { path, source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Pinning a pipeline thread leaves the global thread pool on every CPU the process may use,
+    /// even when the pool is first used after the pin.
+    #[test]
+    fn pinning_the_pipeline_leaves_the_thread_pool_on_every_cpu() {
+        let all = allowed_cpus();
+        let ctx = RunContext {
+            run_id: "pin-test".into(),
+            config: Config::paper(),
+            realization: 0,
+            out: PathBuf::from("unused"),
+            wait: WaitMode::Event,
+            timeout: Duration::from_secs(1),
+            on_no_workers: NoWorkers::Search,
+            pipeline_cpu: all.first().copied(),
+        };
+        let pinned = std::thread::spawn(move || {
+            ctx.pin_pipeline().expect("pin");
+            let mine = allowed_cpus();
+            let pool: Vec<Vec<usize>> = rayon::broadcast(|_| allowed_cpus());
+            (mine, pool)
+        })
+        .join()
+        .expect("the pinned thread");
+        assert_eq!(pinned.0, all[..1], "the pinned thread");
+        assert!(!pinned.1.is_empty());
+        for cpus in pinned.1 {
+            assert_eq!(cpus, all, "a thread of the pool");
+        }
+    }
 }
