@@ -31,7 +31,7 @@ struct Run {
 }
 
 /// A progress bar over `len` runs (hidden when stderr is no terminal).
-pub(crate) fn progress_bar(len: usize) -> Result<ProgressBar> {
+fn progress_bar(len: usize) -> Result<ProgressBar> {
     let bar = ProgressBar::new(len as u64);
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} runs, eta {eta}")
@@ -42,12 +42,49 @@ pub(crate) fn progress_bar(len: usize) -> Result<ProgressBar> {
 }
 
 /// The pool the runs share: `jobs` threads, or one per core.
-pub(crate) fn thread_pool(jobs: Option<usize>) -> Result<rayon::ThreadPool> {
+fn thread_pool(jobs: Option<usize>) -> Result<rayon::ThreadPool> {
     let mut builder = rayon::ThreadPoolBuilder::new();
     if let Some(n) = jobs {
         builder = builder.num_threads(n);
     }
     builder.build().context("cannot start the thread pool")
+}
+
+/// The finished runs of a sweep, in the order of its setups.
+pub(crate) struct Finished<R> {
+    pub runs: Vec<R>,
+    /// Wall-clock seconds of the whole sweep.
+    pub wall: f64,
+    /// Threads the runs shared.
+    pub threads: usize,
+}
+
+/// `run` on every setup, in parallel on `jobs` threads (one per core by default), with a
+/// progress bar; the first failure (in setup order) is the error.
+pub(crate) fn run_all<S: Sync, R: Send>(
+    setups: &[S],
+    jobs: Option<usize>,
+    run: impl Fn(&S) -> Result<R> + Sync,
+) -> Result<Finished<R>> {
+    let bar = progress_bar(setups.len())?;
+    let pool = thread_pool(jobs)?;
+    let t0 = Instant::now();
+    let results: Vec<Result<R>> = pool.install(|| {
+        setups
+            .par_iter()
+            .map(|s| {
+                let r = run(s);
+                bar.inc(1);
+                r
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    Ok(Finished {
+        runs: results.into_iter().collect::<Result<_>>()?,
+        wall: t0.elapsed().as_secs_f64(),
+        threads: pool.current_num_threads(),
+    })
 }
 
 /// Run the experiment and write everything into `out`. With a `[team_experiment]` section it
@@ -61,30 +98,22 @@ pub fn run(config: &Config, out: &Path, jobs: Option<usize>) -> Result<(), CliEr
     let pairs: Vec<(usize, Method)> = (0..config.realizations)
         .flat_map(|r| methods.iter().map(move |&m| (r, m)))
         .collect();
-    let bar = progress_bar(pairs.len())?;
-    let pool = thread_pool(jobs)?;
-    let t0 = Instant::now();
-    let results: Vec<Result<Run>> = pool.install(|| {
-        pairs
-            .par_iter()
-            .map(|&(realization, method)| {
-                let result = sim::simulate(config, method, realization)
-                    .with_context(|| format!("realization {realization}, method {method}"))?;
-                bar.inc(1);
-                Ok(Run {
-                    realization,
-                    method,
-                    result,
-                })
-            })
-            .collect()
-    });
-    bar.finish_and_clear();
-    let wall = t0.elapsed().as_secs_f64();
-    let runs: Vec<Run> = results.into_iter().collect::<Result<_>>()?;
+    let Finished {
+        runs,
+        wall,
+        threads,
+    } = run_all(&pairs, jobs, |&(realization, method)| {
+        let result = sim::simulate(config, method, realization)
+            .with_context(|| format!("realization {realization}, method {method}"))?;
+        Ok(Run {
+            realization,
+            method,
+            result,
+        })
+    })?;
     write_tables(out, &runs)?;
     write_figures(out, config, &methods, &runs)?;
-    let report = report(config, &methods, &runs, wall, pool.current_num_threads());
+    let report = report(config, &methods, &runs, wall, threads);
     write_file(out, "report.md", &report)?;
     eprintln!(
         "{} runs in {wall:.1} s; wrote {}",

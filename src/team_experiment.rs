@@ -3,7 +3,7 @@
 //! the exact joint optimum measured at each planning step where the joint search is feasible.
 
 use crate::cli::CliError;
-use crate::experiment::{progress_bar, stats3, thread_pool};
+use crate::experiment::{run_all, stats3, Finished};
 use crate::figures::{self, CostSeries};
 use crate::output::{median, quantile, write_file};
 use anyhow::{Context, Result};
@@ -12,10 +12,8 @@ use fimrh_core::fisher::Criterion;
 use fimrh_core::plan::PlanError;
 use fimrh_core::sim::{self, PlannedStep, SimResult};
 use fimrh_core::team::{self, Coordination};
-use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
-use std::time::Instant;
 
 /// One distinct run setup of the sweep (a run may serve several budgets: one agent takes the
 /// same steps under both).
@@ -210,35 +208,25 @@ pub fn run(
     let pairs: Vec<(usize, usize)> = (0..s.variants.len())
         .flat_map(|v| (0..config.realizations).map(move |r| (v, r)))
         .collect();
-    let bar = progress_bar(pairs.len())?;
-    let pool = thread_pool(jobs)?;
-    let t0 = Instant::now();
-    let results: Vec<Result<Run>> = pool.install(|| {
-        pairs
-            .par_iter()
-            .map(|&(variant, realization)| {
-                let v = &s.variants[variant];
-                let run =
-                    run_one(config, &s.variants, variant, realization).with_context(|| {
-                        format!(
-                            "realization {realization}, {} agent(s), {}, {} steps, {}",
-                            v.agents,
-                            v.scheme(),
-                            v.steps,
-                            v.criterion.name()
-                        )
-                    })?;
-                bar.inc(1);
-                Ok(run)
-            })
-            .collect()
-    });
-    bar.finish_and_clear();
-    let wall = t0.elapsed().as_secs_f64();
-    let runs: Vec<Run> = results.into_iter().collect::<Result<_>>()?;
+    let Finished {
+        runs,
+        wall,
+        threads,
+    } = run_all(&pairs, jobs, |&(variant, realization)| {
+        let v = &s.variants[variant];
+        run_one(config, &s.variants, variant, realization).with_context(|| {
+            format!(
+                "realization {realization}, {} agent(s), {}, {} steps, {}",
+                v.agents,
+                v.scheme(),
+                v.steps,
+                v.criterion.name()
+            )
+        })
+    })?;
     write_tables(out, &s, &runs)?;
     write_figures(out, &s, &runs)?;
-    let report = report(config, &s, &runs, wall, pool.current_num_threads());
+    let report = report(config, &s, &runs, wall, threads);
     write_file(out, "report.md", &report)?;
     eprintln!(
         "{} runs of {} variants in {wall:.1} s; wrote {}",
