@@ -16,7 +16,9 @@ use fimrh_core::model::{NodeParams, Sensor};
 use fimrh_core::nalgebra::Vector3;
 use fimrh_core::plan::SearchStats;
 use fimrh_core::sim::{self, SimResult, TrajectoryPoint};
-use fimrh_ipc::{cleanup_dead_nodes, node, open_node, NoWorkers, RunContext, WaitMode};
+use fimrh_ipc::{
+    cleanup_dead_nodes, node, open_node, NoWorkers, RunContext, WaitMode, MAX_WORKERS,
+};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -212,6 +214,7 @@ pub fn service(role: Role) -> Result<(), CliError> {
             }
         }
         Role::Coordinator { args, workers } => {
+            at_most_workers("--workers", workers)?;
             let ctx = context(&args.process, &args.run_id)?;
             let r = fimrh_planner::run_coordinator(&ctx, workers).map_err(fail)?;
             if r.rejected > 0 {
@@ -246,12 +249,29 @@ pub fn service(role: Role) -> Result<(), CliError> {
             if threads == 0 {
                 return Err(user(anyhow!("--threads must be at least 1")));
             }
+            if index >= MAX_WORKERS {
+                return Err(user(anyhow!(
+                    "--index must be below {MAX_WORKERS} (the most workers a run can have), \
+                     got {index}"
+                )));
+            }
             if let Some(c) = cpu {
                 allowed_cpu("--cpu", c)?;
             }
             let ctx = context(&args.process, &args.run_id)?;
             fimrh_planner::run_worker(&ctx, index, threads, cpu).map_err(fail)?;
         }
+    }
+    Ok(())
+}
+
+/// `flag` (a number of workers) is at most [`MAX_WORKERS`], which the services are sized for.
+fn at_most_workers(flag: &str, workers: usize) -> Result<(), CliError> {
+    if workers > MAX_WORKERS {
+        return Err(user(anyhow!(
+            "{flag} must be at most {MAX_WORKERS} (the services of a run are sized for that \
+             many workers), got {workers}"
+        )));
     }
     Ok(())
 }
@@ -268,6 +288,7 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
     if a.worker_threads == 0 {
         return Err(user(anyhow!("--worker-threads must be at least 1")));
     }
+    at_most_workers("--workers", a.workers)?;
     let ctx = context(&a.process, &run_id)?;
     let out = &a.process.run.out;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;

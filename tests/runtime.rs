@@ -113,6 +113,61 @@ fn several_agents_run_matches_sim() {
     }
 }
 
+/// The most workers a run may have (fimrh_ipc::MAX_WORKERS, over iceoryx2's default of 20
+/// nodes per service) still give `fimrh sim`'s output; one more is refused up front.
+#[test]
+fn a_run_with_the_most_workers_matches_sim() {
+    let _lock = runtime_lock();
+    let dir = scratch("most-workers");
+    let cfg = quick_config(&dir, |t| t.replace("steps = 30", "steps = 12"));
+    let cfg = cfg.to_str().expect("utf-8");
+    let sim = dir.join("sim");
+    run_ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
+    let most = fimrh_ipc::MAX_WORKERS.to_string();
+    let out = dir.join("run");
+    let o = out.to_str().expect("utf-8");
+    run_ok(&["run", cfg, "--out", o, "--workers", &most]);
+    for f in ["trajectory.csv", "estimates.csv"] {
+        assert_eq!(
+            read(&sim.join(f)),
+            read(&out.join(f)),
+            "{f} of `run --workers {most}` differs from `sim`"
+        );
+    }
+    let more = (fimrh_ipc::MAX_WORKERS + 1).to_string();
+    for args in [
+        vec!["run", cfg, "--out", o, "--workers", &more],
+        vec![
+            "service",
+            "coordinator",
+            cfg,
+            "--out",
+            o,
+            "--run-id",
+            "x",
+            "--workers",
+            &more,
+        ],
+    ] {
+        let r = fimrh(&args);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {}", stderr(&r));
+        assert!(
+            stderr(&r).contains(&format!("--workers must be at most {most}")),
+            "{args:?}: {}",
+            stderr(&r)
+        );
+    }
+    let r = fimrh(&[
+        "service", "worker", cfg, "--out", o, "--run-id", "x", "--index", &most,
+    ]);
+    assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
+    assert!(
+        stderr(&r).contains("--index must be below"),
+        "{}",
+        stderr(&r)
+    );
+}
+
 #[test]
 fn run_rejects_bad_options_with_code_2() {
     let dir = scratch("run-bad");

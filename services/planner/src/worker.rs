@@ -51,6 +51,9 @@ pub fn run(
 ) -> Result<WorkerReport, ServiceError> {
     let names = ctx.names();
     let node = open_node(&node::worker(index))?;
+    // First: the coordinator starts once every worker's channels are open, and a run that ends
+    // before this worker listens for its end would leave it waiting (it was, with 16 workers).
+    let control = Control::open(&node, &names.control())?;
     // Only the newest problem is kept: one that replaced another while this worker was not
     // reading (stopped, hung) ended that problem's search.
     let problems = Receiver::<Problem>::open_with(&node, &names.problems(), Backlog::Newest)?;
@@ -58,7 +61,6 @@ pub fn run(
     // during a search) and blocks between searches, off the cores of the closed loop.
     let jobs = Receiver::<Job>::open(&node, &names.jobs(index))?.with_polling(Polling::WhenNudged);
     let results = Sender::<JobResult>::open(&node, &names.results())?;
-    let control = Control::open(&node, &names.control())?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
         .build()

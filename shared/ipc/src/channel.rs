@@ -71,6 +71,10 @@ const BUFFER: usize = 1024;
 const MAX_PUBLISHERS: usize = 80;
 /// Most subscribers (and listeners) per service.
 const MAX_SUBSCRIBERS: usize = 80;
+/// Most nodes per service. Every process of a run opens the control event; a process that was
+/// killed keeps its place until its resources are cleaned up, so there is room for restarts
+/// beyond the [`crate::MAX_WORKERS`] workers and the three stages (iceoryx2's default is 20).
+const MAX_NODES: usize = 80;
 
 /// Failures of the IPC layer; each names the service or node.
 #[derive(Debug, thiserror::Error)]
@@ -214,6 +218,7 @@ fn open_pair<T: Debug + ZeroCopySend + 'static>(
         .publish_subscribe::<T>()
         .max_publishers(MAX_PUBLISHERS)
         .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
         .subscriber_max_buffer_size(buffer)
         .history_size(0)
         .enable_safe_overflow(overflow)
@@ -228,6 +233,7 @@ fn open_event(node: &Node<ipc::Service>, name: &str) -> Result<EventService, Ipc
         .event()
         .max_notifiers(MAX_PUBLISHERS)
         .max_listeners(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
         .open_or_create()
         .map_err(|e| open_err(name, e))
 }

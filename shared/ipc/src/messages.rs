@@ -5,6 +5,8 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Most sensors a message can carry (= `fimrh_core::config::MAX_SENSORS`).
 pub const MAX_SENSORS: usize = fimrh_core::config::MAX_SENSORS;
+/// Most planner workers in a run: the services are sized for them, with room for restarts.
+pub const MAX_WORKERS: usize = 32;
 /// Most agents a message can carry (= `fimrh_core::config::MAX_AGENTS`).
 pub const MAX_AGENTS: usize = fimrh_core::config::MAX_AGENTS;
 /// Longest plan a message can carry (= `fimrh_core::plan::MAX_HORIZON`).
