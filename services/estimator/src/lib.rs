@@ -39,6 +39,7 @@ pub struct EstimatorReport {
 pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
     let config = &ctx.config;
     let names = ctx.names();
+    ctx.start_pool();
     ctx.pin_pipeline()?;
     let node = open_node(node::ESTIMATOR)?;
     let (agents, sensors) = (config.agents.len(), config.world.sensors);

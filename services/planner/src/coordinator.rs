@@ -57,6 +57,7 @@ struct Pool {
 pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, ServiceError> {
     let config = &ctx.config;
     let names = ctx.names();
+    ctx.start_pool();
     ctx.pin_pipeline()?;
     let node = open_node(node::COORDINATOR)?;
     // With spin, the coordinator polls for an estimate only once the world has nudged it, after

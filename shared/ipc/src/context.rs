@@ -25,6 +25,8 @@ pub struct RunContext {
     /// The CPU the main threads of the world, the estimator and the coordinator run on (the
     /// closed loop's critical path), if any; see [`pin_main_thread`].
     pub pipeline_cpu: Option<usize>,
+    /// Run thread k of the global thread pool on the k-th allowed CPU ([`RunContext::start_pool`]).
+    pub pin_pool: bool,
 }
 
 /// What the planner coordinator does when no worker is alive in the middle of a search.
@@ -63,6 +65,14 @@ impl RunContext {
         ServiceNames::new(&self.run_id)
     }
 
+    /// Start the global thread pool of a service that computes with it (the estimator's fits,
+    /// the coordinator's searches in place), before [`RunContext::pin_pipeline`]. With
+    /// [`RunContext::pin_pool`], thread k runs on the k-th CPU this process may use. A pool
+    /// started already (by a program that embeds the service) is kept as it is.
+    pub fn start_pool(&self) {
+        let _ = pool_builder(self.pin_pool).build_global();
+    }
+
     /// Pin the calling thread to [`RunContext::pipeline_cpu`], if one is set (call it from the
     /// main thread of a pipeline service, after any thread pool of its own is started).
     ///
@@ -90,6 +100,19 @@ pub fn allowed_cpus() -> Vec<usize> {
             .collect(),
         Err(_) => Vec::new(),
     }
+}
+
+/// A thread pool builder: with `pin`, thread k runs on the k-th CPU this process may use (a
+/// thread that cannot be pinned runs unpinned). The number of threads is rayon's default.
+fn pool_builder(pin: bool) -> rayon::ThreadPoolBuilder {
+    let builder = rayon::ThreadPoolBuilder::new();
+    let cpus = allowed_cpus();
+    if !pin || cpus.is_empty() {
+        return builder;
+    }
+    builder.start_handler(move |k| {
+        let _ = pin_main_thread(cpus[k % cpus.len()]);
+    })
 }
 
 /// Run the calling thread on CPU `cpu` only. Threads it starts afterwards inherit that; threads
@@ -161,6 +184,7 @@ mod tests {
             timeout: Duration::from_secs(1),
             on_no_workers: NoWorkers::Search,
             pipeline_cpu: all.first().copied(),
+            pin_pool: false,
         };
         let pinned = std::thread::spawn(move || {
             ctx.pin_pipeline().expect("pin");
@@ -174,6 +198,26 @@ mod tests {
         assert!(!pinned.1.is_empty());
         for cpus in pinned.1 {
             assert_eq!(cpus, all, "a thread of the pool");
+        }
+    }
+
+    /// A pinned pool runs thread k on the k-th allowed CPU only; an unpinned one leaves every
+    /// thread on every CPU.
+    #[test]
+    fn a_pinned_pool_runs_one_thread_per_cpu() {
+        let all = allowed_cpus();
+        let pool = pool_builder(true)
+            .num_threads(2 * all.len())
+            .build()
+            .expect("pool");
+        let cpus = pool.broadcast(|c| (c.index(), allowed_cpus()));
+        assert_eq!(cpus.len(), 2 * all.len());
+        for (k, cpus) in cpus {
+            assert_eq!(cpus, [all[k % all.len()]], "thread {k}");
+        }
+        let pool = pool_builder(false).num_threads(2).build().expect("pool");
+        for cpus in pool.broadcast(|_| allowed_cpus()) {
+            assert_eq!(cpus, all);
         }
     }
 }
