@@ -45,10 +45,10 @@ pub struct ProcessOptions {
     /// `--wait event`, none with `--wait spin`). Workers and planner threads are never pinned.
     #[arg(long, default_value = "auto", value_name = "CPU|auto|none")]
     pub pipeline_cpu: String,
-    /// With `--wait spin`, run thread k of the estimator's and the coordinator's thread pools
-    /// on the k-th CPU this process may use. Spinning receivers are always runnable, so the
-    /// kernel counts them as load and could otherwise put both of the estimator's threads on
-    /// one core (measured: now and then an estimator step 1.5 times as long).
+    /// Run thread k of the estimator's and the coordinator's thread pools on the k-th CPU this
+    /// process may use. Unpinned, the estimator's fits were slower with either wait mode
+    /// (measured: with `spin` now and then 1.5 times as long, as the kernel put both threads on
+    /// one core beside the always-runnable spinners; with `event` 25% longer at the median).
     #[arg(long, default_value_t = true, num_args = 0..=1, default_missing_value = "true",
           action = clap::ArgAction::Set, value_name = "BOOL")]
     pub pin_pool: bool,
@@ -164,7 +164,7 @@ fn context(p: &ProcessOptions, run_id: &str) -> Result<RunContext, CliError> {
         timeout: Duration::from_secs_f64(p.timeout_s),
         on_no_workers: p.on_no_workers,
         pipeline_cpu,
-        pin_pool: p.pin_pool && p.wait == WaitMode::Spin,
+        pin_pool: p.pin_pool,
     })
 }
 
