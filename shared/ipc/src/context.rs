@@ -76,13 +76,14 @@ impl RunContext {
     /// Pin the calling thread to [`RunContext::pipeline_cpu`], if one is set (call it from the
     /// main thread of a pipeline service, after any thread pool of its own is started).
     ///
-    /// The global rayon pool (the estimator's fits, the planner's searches) is started first,
-    /// so that its threads keep every CPU: started later by the pinned thread, they would
-    /// inherit its pin and share its one CPU (the estimator's step took 3.6 ms instead of 2.4).
+    /// The global rayon pool (the estimator's fits, the planner's searches) is started first
+    /// ([`RunContext::start_pool`], if the service has not), so that its threads keep every CPU:
+    /// started later by the pinned thread, they would inherit its pin and share its one CPU
+    /// (the estimator's step took 3.6 ms instead of 2.4).
     pub fn pin_pipeline(&self) -> Result<(), ServiceError> {
         match self.pipeline_cpu {
             Some(cpu) => {
-                let _ = rayon::current_num_threads();
+                self.start_pool();
                 pin_main_thread(cpu)
             }
             None => Ok(()),
