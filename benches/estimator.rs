@@ -6,13 +6,13 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use fimrh_core::config::Config;
 use fimrh_core::estimate::Estimator;
 use fimrh_core::scenario::World;
-use fimrh_core::sim;
+use fimrh_core::settings;
 
 fn bench_estimate(c: &mut Criterion) {
     let config = Config::paper();
     let mut world = World::new(&config, 0);
     let noise: Vec<f64> = world.sensors().iter().map(|s| s.noise_var).collect();
-    let mut est = Estimator::new(sim::estimator_settings(&config), noise, true);
+    let mut est = Estimator::new(settings::estimator_settings(&config), noise, true);
     for i in 0..30 {
         let y = world.measure(0);
         est.add(world.agents()[0], &y);

@@ -9,7 +9,7 @@ use fimrh_core::config::Config;
 use fimrh_core::estimate::Estimator;
 use fimrh_core::plan::{self, Method, PlanProblem};
 use fimrh_core::scenario::World;
-use fimrh_core::sim;
+use fimrh_core::settings;
 use rand::SeedableRng;
 use std::time::Duration;
 
@@ -20,7 +20,7 @@ fn problem(method: Method, horizon: usize, branch_and_bound: bool) -> PlanProble
     config.planner.branch_and_bound = branch_and_bound;
     let mut world = World::new(&config, 0);
     let noise: Vec<f64> = world.sensors().iter().map(|s| s.noise_var).collect();
-    let mut est = Estimator::new(sim::estimator_settings(&config), noise.clone(), true);
+    let mut est = Estimator::new(settings::estimator_settings(&config), noise.clone(), true);
     for i in 0..12 {
         let y = world.measure(0);
         est.add(world.agents()[0], &y);
@@ -28,7 +28,7 @@ fn problem(method: Method, horizon: usize, branch_and_bound: bool) -> PlanProble
     }
     let truth: Vec<_> = world.sensors().iter().map(|s| s.params).collect();
     let info = est.information_at(&truth);
-    sim::plan_problem(
+    settings::plan_problem(
         &config,
         method,
         12,

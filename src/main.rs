@@ -1,18 +1,8 @@
-//! `fimrh`: the one command-line binary. `main` only parses arguments and maps errors to exit
-//! codes; the work lives in the modules.
+//! `fimrh`: the one command-line binary. It parses the command line, runs the verb, and maps its
+//! error to an exit code; the work lives in the libraries.
 
-mod bench;
 mod cli;
-mod experiment;
-mod figures;
-mod output;
-mod problem;
-mod runtime;
-mod supervisor;
-mod team_experiment;
 
-use std::process::ExitCode;
-
-fn main() -> ExitCode {
+fn main() -> std::process::ExitCode {
     cli::main()
 }

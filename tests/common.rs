@@ -1,5 +1,6 @@
 //! Helpers shared by the integration tests.
 
+use fimrh_core::config::{AgentConfig, Config};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -35,12 +36,30 @@ pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-/// A config file with `quick.toml`'s content changed by `edit`, written into `dir`.
-pub fn quick_config(dir: &Path, edit: impl Fn(String) -> String) -> PathBuf {
-    let text = edit(read(&root().join("config/quick.toml")));
-    let p = dir.join("config.toml");
-    std::fs::write(&p, text).expect("write config");
+/// config/quick.toml, parsed.
+pub fn quick() -> Config {
+    Config::from_toml(&read(&root().join("config/quick.toml"))).expect("config/quick.toml")
+}
+
+/// A config file of `quick.toml` changed by `edit`, validated and written into `dir` (as
+/// `config.toml`).
+pub fn quick_config(dir: &Path, edit: impl FnOnce(&mut Config)) -> PathBuf {
+    let mut c = quick();
+    edit(&mut c);
+    write_config(dir, "config.toml", &c)
+}
+
+/// Write `config` (validated) into `dir` as `name`.
+pub fn write_config(dir: &Path, name: &str, config: &Config) -> PathBuf {
+    config.validate().expect("a valid test config");
+    let p = dir.join(name);
+    std::fs::write(&p, toml::to_string(config).expect("encode config")).expect("write config");
     p
+}
+
+/// An agent starting at `start`.
+pub fn agent(start: [f64; 3]) -> AgentConfig {
+    AgentConfig { start }
 }
 
 /// Tests that start iceoryx2 nodes hold this lock: creating a node removes the resources of

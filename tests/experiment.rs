@@ -4,7 +4,10 @@
 //! measurements, the optimality of the joint search, the ½ guarantee of sequential planning
 //! under −log det).
 
-use crate::common::{fimrh, quick_config, read, scratch, stderr};
+use crate::common::{agent, fimrh, quick_config, read, scratch, stderr};
+use fimrh_core::config::{Budget, TeamExperimentConfig};
+use fimrh_core::fisher::Criterion;
+use fimrh_core::team::Coordination;
 use std::collections::HashMap;
 
 #[test]
@@ -70,15 +73,21 @@ fn quick_experiment_writes_everything_and_rh_beats_random() {
 /// A config/quick.toml with three agents, T = 2, `steps` steps, 2 realizations and a
 /// `[team_experiment]` section over every team size, scheme, budget and two criteria.
 fn team_config(dir: &std::path::Path, steps: usize) -> std::path::PathBuf {
-    quick_config(dir, |t| {
-        t.replace("steps = 30", &format!("steps = {steps}"))
-            .replace("realizations = 6", "realizations = 2")
-            .replace("horizon = 3", "horizon = 2")
-            .replace(
-                "[[agents]]\nstart = [100.0, -100.0, 50.0]\n",
-                "[[agents]]\nstart = [100.0, -100.0, 50.0]\n\n[[agents]]\nstart = [-100.0, 100.0, 50.0]\n\n[[agents]]\nstart = [-100.0, -100.0, 50.0]\n",
-            )
-            + "\n[team_experiment]\nagents = [3, 1, 2]\ncoordination = [\"independent\", \"sequential\", \"rounds\", \"joint\"]\nbudget = [\"steps\", \"measurements\"]\ncriterion = [\"a_optimal\", \"d_optimal\"]\n"
+    quick_config(dir, |c| {
+        c.steps = steps;
+        c.realizations = 2;
+        c.planner.horizon = 2;
+        c.agents = vec![
+            agent([100.0, -100.0, 50.0]),
+            agent([-100.0, 100.0, 50.0]),
+            agent([-100.0, -100.0, 50.0]),
+        ];
+        c.team_experiment = Some(TeamExperimentConfig {
+            agents: vec![3, 1, 2],
+            coordination: Coordination::ALL.to_vec(),
+            budget: vec![Budget::Steps, Budget::Measurements],
+            criterion: vec![Criterion::AOptimal, Criterion::DOptimal],
+        });
     })
 }
 

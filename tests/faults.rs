@@ -1,8 +1,10 @@
 //! Faults: processes of a run killed while it goes on. Each test compares the run's
 //! trajectory.csv and estimates.csv with the unfaulted in-process `fimrh sim` of the same
-//! config, which is the reference (design.md §2: they must be byte-identical).
+//! config, which is the reference (the determinism contract: they must be byte-identical).
 
-use crate::common::{fimrh, quick_config, read, root, runtime_lock, scratch, stderr};
+use crate::common::{
+    fimrh, quick, quick_config, read, root, runtime_lock, scratch, stderr, write_config,
+};
 use nix::sys::signal::{kill, killpg, Signal};
 use nix::unistd::Pid;
 use std::path::{Path, PathBuf};
@@ -13,9 +15,9 @@ const PATIENCE: Duration = Duration::from_secs(60);
 
 /// A config from quick.toml with `steps` and `horizon`, and its `fimrh sim` output.
 fn reference(dir: &Path, steps: usize, horizon: usize) -> (PathBuf, PathBuf) {
-    let cfg = quick_config(dir, |t| {
-        t.replace("steps = 30", &format!("steps = {steps}"))
-            .replace("horizon = 3", &format!("horizon = {horizon}"))
+    let cfg = quick_config(dir, |c| {
+        c.steps = steps;
+        c.planner.horizon = horizon;
     });
     let sim = dir.join("sim");
     let o = fimrh(&[
@@ -293,11 +295,10 @@ fn a_run_starts_cleanly_after_the_whole_group_was_killed() {
     let _lock = runtime_lock();
     let dir = scratch("fault-group");
     let (cfg, sim) = reference(&dir, 6, 3);
-    let long_cfg = dir.join("long.toml");
-    let text = read(&root().join("config/quick.toml"))
-        .replace("steps = 30", "steps = 100000")
-        .replace("horizon = 3", "horizon = 4");
-    std::fs::write(&long_cfg, text).expect("write config");
+    let mut long = quick();
+    long.steps = 100_000;
+    long.planner.horizon = 4;
+    let long_cfg = write_config(&dir, "long.toml", &long);
     let run_id = format!("test-group-{}", std::process::id());
     let first = dir.join("first");
     let mut child = start_run(

@@ -1,8 +1,9 @@
-//! The multi-process runtime: the determinism contract of design.md §2 (`fimrh run` with 1, 2
+//! The multi-process runtime: the determinism contract (docs/architecture.md) (`fimrh run` with 1, 2
 //! or 4 workers writes byte-identical trajectory.csv and estimates.csv to `fimrh sim`), and a
 //! clean stop.
 
-use crate::common::{fimrh, quick_config, read, runtime_lock, scratch, stderr};
+use crate::common::{agent, fimrh, quick_config, read, runtime_lock, scratch, stderr};
+use fimrh_core::team::Coordination;
 
 fn run_ok(args: &[&str]) {
     let o = fimrh(args);
@@ -22,9 +23,9 @@ fn run_matches_sim_byte_for_byte_with_any_pool_size() {
         ("prune", 3, 6),
         ("random", 3, 6),
     ] {
-        let cfg = quick_config(&dir, |t| {
-            t.replace("steps = 30", &format!("steps = {steps}"))
-                .replace("horizon = 3", &format!("horizon = {horizon}"))
+        let cfg = quick_config(&dir, |c| {
+            c.steps = steps;
+            c.planner.horizon = horizon;
         });
         let cfg = cfg.to_str().expect("utf-8");
         let sim = dir.join(format!("sim-{method}-{horizon}"));
@@ -73,20 +74,16 @@ fn run_matches_sim_byte_for_byte_with_any_pool_size() {
 fn several_agents_run_matches_sim() {
     let _lock = runtime_lock();
     let dir = scratch("determinism-agents");
-    for coordination in ["independent", "sequential", "rounds", "joint"] {
-        let horizon = if coordination == "joint" {
-            "horizon = 2"
-        } else {
-            "horizon = 3"
-        };
-        let cfg = quick_config(&dir, |t| {
-            t.replace("steps = 30", "steps = 6")
-                .replace("horizon = 3", horizon)
-                .replace(
-                    "[[agents]]\nstart = [100.0, -100.0, 50.0]\n",
-                    "[[agents]]\nstart = [100.0, -100.0, 50.0]\n\n[[agents]]\nstart = [-100.0, 100.0, 40.0]\n",
-                )
-                .replace("beta = 1.02", &format!("beta = 1.02\ncoordination = \"{coordination}\""))
+    for coordination in Coordination::ALL {
+        let cfg = quick_config(&dir, |c| {
+            c.steps = 6;
+            c.planner.horizon = if coordination == Coordination::Joint {
+                2
+            } else {
+                3
+            };
+            c.agents = vec![agent([100.0, -100.0, 50.0]), agent([-100.0, 100.0, 40.0])];
+            c.planner.coordination = coordination;
         });
         let cfg = cfg.to_str().expect("utf-8");
         let sim = dir.join(format!("sim-{coordination}"));
@@ -119,7 +116,7 @@ fn several_agents_run_matches_sim() {
 fn a_run_with_the_most_workers_matches_sim() {
     let _lock = runtime_lock();
     let dir = scratch("most-workers");
-    let cfg = quick_config(&dir, |t| t.replace("steps = 30", "steps = 12"));
+    let cfg = quick_config(&dir, |c| c.steps = 12);
     let cfg = cfg.to_str().expect("utf-8");
     let sim = dir.join("sim");
     run_ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
@@ -203,7 +200,7 @@ fn estimator_rejects_bad_measurements() {
     };
     use std::time::Duration;
     let dir = scratch("estimator-bad");
-    let cfg = quick_config(&dir, |t| t.replace("steps = 30", "steps = 2"));
+    let cfg = quick_config(&dir, |c| c.steps = 2);
     let run_id = format!("test-bad-{}", std::process::id());
     let names = ServiceNames::new(&run_id);
     let node = open_node("fimrh-test-feeder").expect("node");
@@ -275,9 +272,9 @@ fn estimator_rejects_bad_measurements() {
 fn interrupt_stops_everything_and_cleans_up() {
     let _lock = runtime_lock();
     let dir = scratch("interrupt");
-    let cfg = quick_config(&dir, |t| {
-        t.replace("steps = 30", "steps = 100000")
-            .replace("horizon = 3", "horizon = 4")
+    let cfg = quick_config(&dir, |c| {
+        c.steps = 100_000;
+        c.planner.horizon = 4;
     });
     let run_id = format!("test-interrupt-{}", std::process::id());
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_fimrh"))
@@ -361,9 +358,10 @@ fn start_estimator(
 fn estimator_catches_up_with_a_log_that_lags_the_sends() {
     let _lock = runtime_lock();
     use fimrh_ipc::{
-        open_node, Control, Estimate, Measurement, MeasurementLog, Receiver, Sender, ServiceNames,
-        WaitMode, MAX_SENSORS,
+        open_node, Control, Estimate, Measurement, Receiver, Sender, ServiceNames, WaitMode,
+        MAX_SENSORS,
     };
+    use fimrh_run::dir::measurements::MeasurementLog;
     use std::time::Duration;
     let wait = Duration::from_secs(20);
     let m = |step: u64| {
@@ -384,7 +382,7 @@ fn estimator_catches_up_with_a_log_that_lags_the_sends() {
     let node = open_node("fimrh-test-feeder").expect("node");
     let run = |name: &str, feed: &Feed<'_>| {
         let dir = scratch(name);
-        let cfg = quick_config(&dir, |t| t.replace("steps = 30", "steps = 4"));
+        let cfg = quick_config(&dir, |c| c.steps = 4);
         let run_id = format!("test-{name}-{}", std::process::id());
         let names = ServiceNames::new(&run_id);
         let tx = Sender::<Measurement>::open(&node, &names.measurements()).expect("measurements");
@@ -418,7 +416,7 @@ fn estimator_catches_up_with_a_log_that_lags_the_sends() {
     let lagging = run("catch-up-lag", &|dir, tx, rx| {
         let mut log = std::fs::OpenOptions::new()
             .append(true)
-            .open(dir.join(fimrh_ipc::measurement_log::LOG_FILE))
+            .open(dir.join(fimrh_run::dir::measurements::LOG_FILE))
             .expect("log");
         let line = |s: u64| {
             let v = m(s);

@@ -5,7 +5,7 @@ use crate::common::{fimrh, quick_config, read, scratch, stderr};
 #[test]
 fn sim_writes_its_four_files_deterministically() {
     let dir = scratch("sim");
-    let cfg = quick_config(&dir, |t| t.replace("steps = 30", "steps = 10"));
+    let cfg = quick_config(&dir, |c| c.steps = 10);
     let cfg = cfg.to_str().expect("utf-8");
     let mut outputs = Vec::new();
     for run in ["a", "b"] {
@@ -57,7 +57,7 @@ fn sim_writes_its_four_files_deterministically() {
 #[test]
 fn seed_changes_the_world() {
     let dir = scratch("seed");
-    let cfg = quick_config(&dir, |t| t.replace("steps = 30", "steps = 2"));
+    let cfg = quick_config(&dir, |c| c.steps = 2);
     let cfg = cfg.to_str().expect("utf-8");
     let (a, b) = (dir.join("a"), dir.join("b"));
     for (out, seed) in [(&a, "1"), (&b, "2")] {

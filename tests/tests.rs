@@ -1,9 +1,12 @@
-//! Integration tests: one binary, one module per area. They run the real `fimrh` binary.
+//! Integration tests: one binary, one module per area. Most run the real `fimrh` binary;
+//! `in_process` runs the services as threads.
 
 mod common;
 mod config_rejection;
 mod experiment;
 mod faults;
+mod garbage;
+mod in_process;
 mod plan_cli;
 mod runtime;
 mod sim_cli;

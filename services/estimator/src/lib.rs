@@ -5,18 +5,18 @@
 //! continues with exactly the state an unfaulted one would have, and re-sends its last estimate
 //! in case the planner is waiting for it.
 
+use fimrh_core::closed_loop::EstimatorRole;
 use fimrh_core::config::Config;
-use fimrh_core::estimate::Estimator;
 use fimrh_core::fisher;
 use fimrh_core::model::NodeParams;
 use fimrh_core::nalgebra::Vector3;
-use fimrh_core::sim;
-use fimrh_ipc::measurement_log::read_steps;
+use fimrh_ipc::wire;
 use fimrh_ipc::{
-    clock_ns, csv_opt, latency_s, node, open_node, wait_until, write_out, Control, Estimate,
-    IpcError, Measurement, Receiver, RunContext, Sender, ServiceError, MAX_AGENTS,
+    clock_ns, latency_s, node, open_node, wait_until, Control, Estimate, IpcError, Measurement,
+    Receiver, Sender, MAX_AGENTS,
 };
-use std::fmt::Write as _;
+use fimrh_run::dir::{self, measurements::read_steps, EstimateRow, EstimatorRow};
+use fimrh_run::{RunContext, ServiceError};
 use std::time::{Duration, Instant};
 
 /// What the estimator did.
@@ -51,7 +51,7 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
     wait_until(
         &node,
         "the planner to subscribe to estimates",
-        ctx.timeout,
+        ctx.timeout(),
         || estimates.subscribers() >= 1,
     )?;
 
@@ -67,7 +67,7 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
         trace: f64::NAN,
         seconds: 0.0,
         history: Vec::with_capacity(config.steps),
-        log: String::from("step,cost,seconds,measurement_latency\n"),
+        log: Vec::with_capacity(config.steps),
     };
     estimates.prepare(1)?;
     // Recovery: the subscriber exists now, so whatever the world sends from now on arrives
@@ -104,10 +104,10 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
         }
         // Until the world is heard from, a step it sent before this process subscribed may
         // still be on its way into the log: look again whenever it is silent.
-        let slice = if heard { ctx.timeout } else { LOG_RECHECK };
-        let m = match inbox.recv(&node, ctx.wait, slice) {
+        let slice = if heard { ctx.timeout() } else { LOG_RECHECK };
+        let m = match inbox.recv(&node, ctx.wait(), slice) {
             Ok(m) => m,
-            Err(IpcError::Timeout { .. }) if !heard && started.elapsed() < ctx.timeout => {
+            Err(IpcError::Timeout { .. }) if !heard && started.elapsed() < ctx.timeout() => {
                 catch_up(ctx, &mut state, &mut step, &mut report, &estimates)?;
                 continue;
             }
@@ -148,7 +148,7 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
         }
         got[a] = Some(m);
     }
-    control.wait_shutdown(&node, ctx.timeout.max(Duration::from_secs(1)))?;
+    control.wait_shutdown(&node, ctx.timeout().max(Duration::from_secs(1)))?;
     Ok(report)
 }
 
@@ -194,7 +194,7 @@ fn catch_up(
 
 /// The estimator's state across steps.
 struct State {
-    estimator: Option<Estimator>,
+    estimator: Option<EstimatorRole>,
     /// Where each agent measured at the last step.
     positions: [[f64; 3]; MAX_AGENTS],
     /// Agents of the last step.
@@ -208,18 +208,15 @@ struct State {
     /// θ̂ after each step.
     history: Vec<Vec<NodeParams>>,
     /// estimator.csv.
-    log: String,
+    log: Vec<EstimatorRow>,
 }
 
 impl State {
     /// Write estimates.csv and estimator.csv.
     fn write(&self, ctx: &RunContext) -> Result<(), ServiceError> {
-        write_out(
-            &ctx.out,
-            "estimates.csv",
-            &sim::estimates_csv(&self.history),
-        )?;
-        write_out(&ctx.out, "estimator.csv", &self.log)
+        dir::write_table(&ctx.out, dir::ESTIMATES, &EstimateRow::of(&self.history))?;
+        dir::write_table(&ctx.out, dir::ESTIMATOR_LOG, &self.log)?;
+        Ok(())
     }
 
     /// Add one step's measurements (in agent order, as the in-process loop does) and
@@ -236,27 +233,24 @@ impl State {
             .filter_map(|m| latency_s(m.sent_ns))
             .reduce(f64::min);
         let t0 = Instant::now();
+        let first = ms
+            .first()
+            .ok_or_else(|| ServiceError::Protocol("no measurement arrived".into()))?;
+        let role = self
+            .estimator
+            .get_or_insert_with(|| EstimatorRole::new(config, first.noise_var[..sensors].to_vec()));
         for (a, m) in ms.iter().enumerate() {
-            let est = self.estimator.get_or_insert_with(|| {
-                Estimator::new(
-                    sim::estimator_settings(config),
-                    m.noise_var[..sensors].to_vec(),
-                    config.estimator.prior,
-                )
-            });
-            est.add(Vector3::from(m.position), &m.rss[..sensors]);
             self.positions[a] = m.position;
         }
         self.agents = ms.len();
-        let est = self
-            .estimator
-            .as_mut()
-            .ok_or_else(|| ServiceError::Protocol("no measurement arrived".into()))?;
-        est.update();
-        self.information = est.information();
-        self.trace = fisher::a_optimal(&self.information);
+        let e = role.step(
+            ms.iter()
+                .map(|m| (Vector3::from(m.position), &m.rss[..sensors])),
+        );
+        self.information = e.information;
+        self.trace = e.cost;
         self.seconds = t0.elapsed().as_secs_f64();
-        self.history.push(est.estimate().to_vec());
+        self.history.push(e.params);
         Ok(latency)
     }
 
@@ -272,13 +266,7 @@ impl State {
             msg.sensors = theta.len() as u32;
             let rows = theta.iter().zip(&self.information).zip(est.noise_var());
             for (j, ((p, f), nv)) in rows.enumerate() {
-                msg.params[j].copy_from_slice(p.to_vector().as_slice());
-                msg.noise_var[j] = *nv;
-                for a in 0..5 {
-                    for b in 0..5 {
-                        msg.information[j][5 * a + b] = f[(a, b)];
-                    }
-                }
+                wire::fill_node(msg, j, p, *nv, f);
             }
         }
         msg.sent_ns = clock_ns();
@@ -286,12 +274,11 @@ impl State {
 
     /// The estimator.csv row of the last update, as step `step`.
     fn log_step(&mut self, step: usize, latency: Option<f64>) {
-        let _ = writeln!(
-            self.log,
-            "{step},{},{},{}",
-            self.trace,
-            self.seconds,
-            csv_opt(latency)
-        );
+        self.log.push(EstimatorRow {
+            step,
+            cost: self.trace,
+            seconds: self.seconds,
+            measurement_latency: latency,
+        });
     }
 }

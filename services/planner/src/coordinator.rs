@@ -1,21 +1,21 @@
 //! The planner coordinator.
 
-use crate::{nodes_from_wire, problem_message, JOBS_IN_FLIGHT};
+use crate::JOBS_IN_FLIGHT;
+use fimrh_core::closed_loop::PlannerRole;
+use fimrh_core::config::NoWorkers;
 use fimrh_core::fisher::Block;
 use fimrh_core::model::NodeParams;
 use fimrh_core::nalgebra::Vector3;
 use fimrh_core::plan::{self, better, Best, Method, Plan, PlanProblem, SearchStats, SearchTree};
-use fimrh_core::scenario::{self, Stream};
-use fimrh_core::sim;
-use fimrh_core::team;
+use fimrh_ipc::wire::nodes_from_wire;
 use fimrh_ipc::{
-    cleanup_dead_nodes, clock_ns, csv_opt, latency_s, node, open_node, wait_until, write_out,
-    Backlog, Control, Estimate, IpcError, Job, JobResult, LiveNodes, Move, NoWorkers, Polling,
-    Problem, Receiver, RunContext, Sender, ServiceError, UniqueNodeId, WirePlan, MAX_AGENTS,
-    MAX_HORIZON, MAX_SENSORS,
+    cleanup_dead_nodes, clock_ns, latency_s, node, open_node, wait_until, Backlog, Control,
+    Estimate, IpcError, Job, JobResult, LiveNodes, Move, Polling, Problem, Receiver, Sender,
+    UniqueNodeId, WirePlan, MAX_AGENTS, MAX_HORIZON, MAX_SENSORS,
 };
+use fimrh_run::dir::{self, PlannerRow};
+use fimrh_run::{RunContext, ServiceError};
 use std::collections::VecDeque;
-use std::fmt::Write as _;
 use std::time::{Duration, Instant};
 
 /// What the coordinator did.
@@ -53,9 +53,11 @@ struct Pool {
     results: Receiver<JobResult>,
 }
 
-/// Run the coordinator of `ctx` with a pool of `workers` worker processes (0: plan in place).
-pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, ServiceError> {
+/// Run the coordinator of `ctx` with a pool of `runtime.workers` worker processes (0: plan in
+/// place).
+pub fn run(ctx: &RunContext) -> Result<CoordinatorReport, ServiceError> {
     let config = &ctx.config;
+    let workers = config.runtime.workers;
     let names = ctx.names();
     ctx.start_pool();
     ctx.pin_pipeline()?;
@@ -77,7 +79,7 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
     wait_until(
         &node,
         "the world and every worker to connect",
-        ctx.timeout,
+        ctx.timeout(),
         || {
             moves.subscribers() >= 1
                 && pool.problems.subscribers() >= workers
@@ -87,11 +89,9 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
     )?;
 
     let mut report = CoordinatorReport::default();
-    let mut rng = scenario::rng(config.seed, ctx.realization, Stream::Planner);
+    let mut planner = PlannerRole::new(config, config.planner.method, ctx.realization);
     let mut seq = 0u64;
-    let mut log = String::from(
-        "step,agent,seconds,cost,leaves,leaves_skipped,subtrees_pruned,estimate_latency\n",
-    );
+    let mut log: Vec<PlannerRow> = Vec::with_capacity(config.steps * config.agents.len());
     let agents = config.agents.len();
     let mut step = 0usize;
     let mut pool_workers = Workers {
@@ -101,7 +101,7 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
     let mut waiting_since = Instant::now();
     moves.prepare(agents)?;
     while step < config.steps {
-        let e = estimates.recv_map(&node, ctx.wait, ctx.timeout, Received::of)?;
+        let e = estimates.recv_map(&node, ctx.wait(), ctx.timeout(), Received::of)?;
         let latency = latency_s(e.sent_ns);
         if e.step < step as u64 {
             // Re-sent by a restarted estimator.
@@ -124,48 +124,35 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
             break;
         }
         let t0 = Instant::now();
-        let problems: Vec<PlanProblem> = (0..agents)
-            .map(|a| {
-                sim::plan_problem(
-                    config,
-                    config.planner.method,
-                    step + 1,
-                    Vector3::from(e.positions[a]),
-                    &e.params,
-                    &e.noise_var,
-                    &e.info,
-                )
-            })
+        let positions: Vec<Vector3<f64>> = e.positions[..agents]
+            .iter()
+            .map(|&x| Vector3::from(x))
             .collect();
+        let problems = planner.problems(step + 1, &positions, &e.params, &e.noise_var, &e.info);
         let mut agent_of = 0usize;
-        let plans = team::plan_team(
-            &problems,
-            config.planner.coordination,
-            config.planner.rounds,
-            |problem| {
-                let pooled = matches!(problem.settings.method, Method::Dp | Method::DpS)
-                    && workers > 0
-                    && problem.settings.deadline.is_none()
-                    && !plan::split_prefixes(problem.settings.horizon).is_empty();
-                let agent = agent_of % agents;
-                agent_of += 1;
-                if pooled {
-                    seq += 1;
-                    distributed(
-                        ctx,
-                        &node,
-                        &pool,
-                        &mut pool_workers,
-                        problem,
-                        seq,
-                        agent,
-                        &mut report,
-                    )
-                } else {
-                    plan::plan(problem, &mut rng).map_err(ServiceError::from)
-                }
-            },
-        )?;
+        let plans = planner.plan(&problems, |problem, rng| {
+            let pooled = matches!(problem.settings.method, Method::Dp | Method::DpS)
+                && workers > 0
+                && problem.settings.deadline.is_none()
+                && !plan::split_prefixes(problem.settings.horizon).is_empty();
+            let agent = agent_of % agents;
+            agent_of += 1;
+            if pooled {
+                seq += 1;
+                distributed(
+                    ctx,
+                    &node,
+                    &pool,
+                    &mut pool_workers,
+                    problem,
+                    seq,
+                    agent,
+                    &mut report,
+                )
+            } else {
+                plan::plan(problem, rng).map_err(ServiceError::from)
+            }
+        })?;
         let seconds = t0.elapsed().as_secs_f64();
         for (agent, p) in plans.iter().enumerate() {
             let index = p.moves[0];
@@ -194,20 +181,21 @@ pub fn run(ctx: &RunContext, workers: usize) -> Result<CoordinatorReport, Servic
             } else {
                 (0.0, None)
             };
-            let _ = writeln!(
-                log,
-                "{step},{agent},{secs},{},{},{},{},{}",
-                p.cost,
-                st.leaves,
-                st.leaves_skipped,
-                st.subtrees_pruned,
-                csv_opt(latency)
-            );
+            log.push(PlannerRow {
+                step,
+                agent,
+                seconds: secs,
+                cost: p.cost,
+                leaves: st.leaves,
+                leaves_skipped: st.leaves_skipped,
+                subtrees_pruned: st.subtrees_pruned,
+                estimate_latency: latency,
+            });
         }
         step += 1;
         waiting_since = Instant::now();
     }
-    write_out(&ctx.out, "planner.csv", &log)?;
+    dir::write_table(&ctx.out, dir::PLANNER_LOG, &log)?;
     control.shutdown()?;
     Ok(report)
 }
@@ -306,7 +294,7 @@ fn distributed(
     report: &mut CoordinatorReport,
 ) -> Result<Plan, ServiceError> {
     let prefixes = plan::split_prefixes(problem.settings.horizon);
-    let message = problem_message(seq, agent, problem);
+    let message = Problem::of(seq, agent, problem);
     for slot in workers.slots.iter_mut() {
         slot.has_problem = None;
         slot.in_flight.clear();
@@ -400,7 +388,7 @@ fn distributed(
             break;
         }
         if !pending.is_empty() && !slots.iter().any(Slot::answering) {
-            match ctx.on_no_workers {
+            match ctx.on_no_workers() {
                 NoWorkers::Stop => {
                     return Err(ServiceError::Protocol(format!(
                         "no planner worker is alive and answering (of {}) with {} of {} \
@@ -438,14 +426,14 @@ fn distributed(
                 }
             }
         }
-        let r = match pool.results.recv(node, ctx.wait, SCAN_EVERY) {
+        let r = match pool.results.recv(node, ctx.wait(), SCAN_EVERY) {
             Ok(r) => r,
             Err(IpcError::Timeout { .. }) => {
                 silent = true;
-                if last_progress.elapsed() > ctx.timeout {
+                if last_progress.elapsed() > ctx.timeout() {
                     return Err(IpcError::Timeout {
                         service: pool.results.name().to_string(),
-                        timeout: ctx.timeout,
+                        timeout: ctx.timeout(),
                     }
                     .into());
                 }

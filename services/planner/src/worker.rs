@@ -1,12 +1,11 @@
 //! A planner worker: searches the subtrees the coordinator hands it.
 
-use crate::plan_problem_of;
 use fimrh_core::plan::{better, exact_incumbent, Best, SearchStats, SearchTree, N_MOVES};
 use fimrh_ipc::{
-    node, open_node, Backlog, IpcError, Job, JobResult, Problem, Receiver, RunContext, Sender,
-    ServiceError, WirePlan,
+    node, open_node, Backlog, Control, IpcError, Job, JobResult, Polling, Problem, Receiver,
+    Sender, WirePlan,
 };
-use fimrh_ipc::{pin_main_thread, Control, Polling};
+use fimrh_run::{pin_main_thread, RunContext, ServiceError};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -20,7 +19,7 @@ struct Prepared {
 
 impl Prepared {
     fn new(ctx: &RunContext, p: &Problem) -> Result<Self, ServiceError> {
-        let problem = plan_problem_of(&ctx.config, p);
+        let problem = p.plan_problem(&ctx.config);
         let tree = SearchTree::new(&problem, problem.settings.horizon)?;
         let incumbent = exact_incumbent(&tree, &problem.settings)?;
         Ok(Self {
@@ -39,17 +38,17 @@ pub struct WorkerReport {
 }
 
 /// Run worker `index` of `ctx` until the coordinator announces the end of the run. With
-/// `threads` > 1 each job's subtree is split once more over a thread pool.
+/// `runtime.worker_threads` > 1 each job's subtree is split once more over a thread pool.
 ///
 /// With `cpu`, the main thread runs on that CPU only (the thread pool is started before and is
 /// not pinned).
 pub fn run(
     ctx: &RunContext,
     index: usize,
-    threads: usize,
     cpu: Option<usize>,
 ) -> Result<WorkerReport, ServiceError> {
     let names = ctx.names();
+    let threads = ctx.config.runtime.worker_threads;
     let node = open_node(&node::worker(index))?;
     // First: the coordinator starts once every worker's channels are open, and a run that ends
     // before this worker listens for its end would leave it waiting (it was, with 16 workers).
@@ -64,7 +63,7 @@ pub fn run(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
         .build()
-        .map_err(|e| ServiceError::Protocol(format!("cannot start the worker's threads: {e}")))?;
+        .map_err(|e| ServiceError::ThreadPool(e.to_string()))?;
     if let Some(c) = cpu {
         pin_main_thread(c)?;
     }
@@ -77,16 +76,16 @@ pub fn run(
             return Ok(report);
         }
         // A new problem is made ready as soon as it is seen (it comes just before its jobs).
-        let woken = jobs.wait(&node, ctx.wait, Duration::from_millis(100), || {
+        let woken = jobs.wait(&node, ctx.wait(), Duration::from_millis(100), || {
             Ok(jobs.pending()? || problems.pending()?)
         });
         match woken {
             Ok(()) => {}
             Err(IpcError::Timeout { .. }) => {
-                if idle.elapsed() > ctx.timeout {
+                if idle.elapsed() > ctx.timeout() {
                     return Err(IpcError::Timeout {
                         service: jobs.name().to_string(),
-                        timeout: ctx.timeout,
+                        timeout: ctx.timeout(),
                     }
                     .into());
                 }
@@ -115,7 +114,7 @@ pub fn run(
             while latest.is_none_or(|p| p.seq < job.seq) {
                 match problems.try_recv()? {
                     Some(p) => latest = Some(p),
-                    None if start.elapsed() > ctx.timeout => {
+                    None if start.elapsed() > ctx.timeout() => {
                         return Err(ServiceError::Protocol(format!(
                             "problem {} never arrived",
                             job.seq

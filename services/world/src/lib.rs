@@ -4,14 +4,14 @@
 //! measurement, flushed right after it is sent and before the next step, from which a restarted
 //! estimator recovers).
 
+use fimrh_core::closed_loop::TrajectoryPoint;
 use fimrh_core::scenario::World;
-use fimrh_core::sim::{self, TrajectoryPoint};
 use fimrh_ipc::{
-    clock_ns, csv_opt, latency_s, node, open_node, wait_until, write_out, Control, Measurement,
-    MeasurementLog, Move, Nudger, Receiver, RunContext, Sender, ServiceError, WaitMode,
-    MAX_SENSORS,
+    clock_ns, latency_s, node, open_node, wait_until, Control, Measurement, Move, Nudger, Receiver,
+    Sender, WaitMode, MAX_SENSORS,
 };
-use std::fmt::Write as _;
+use fimrh_run::dir::{self, measurements::MeasurementLog, TruthRow, WorldRow};
+use fimrh_run::{RunContext, ServiceError};
 use std::time::Duration;
 
 /// What the world did.
@@ -35,7 +35,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
     // overhead per step was 2–4 µs higher here.) It nudges the coordinator
     // once its measurements are out, so that the coordinator polls for the next estimate.
     let moves = Receiver::<Move>::open(&node, &names.moves())?;
-    let nudge_planner = match ctx.wait {
+    let nudge_planner = match ctx.wait() {
         WaitMode::Spin => Some(Nudger::open(&node, &names.estimates())?),
         WaitMode::Event => None,
     };
@@ -43,7 +43,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
     wait_until(
         &node,
         "the estimator and the planner to connect",
-        ctx.timeout,
+        ctx.timeout(),
         || measurements.subscribers() >= 1 && moves.publishers() >= 1,
     )?;
 
@@ -61,7 +61,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
     }
     // Per step: seconds from the first measurement sent to the last move received. Minus the
     // estimator's and the planner's compute time, this is what running as processes costs.
-    let mut log = String::from("step,seconds,move_latency\n");
+    let mut log: Vec<WorldRow> = Vec::with_capacity(config.steps);
     for step in 0..config.steps {
         let t0 = std::time::Instant::now();
         sent.clear();
@@ -96,7 +96,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
             n.nudge()?;
         }
         // Logged after the send, while the estimator computes, and before anything of the next
-        // step is sent (see fimrh_ipc::measurement_log for why that is enough for recovery).
+        // step is sent (see fimrh_run::dir::measurements for why that is enough for recovery).
         // The yield first lets an estimator that shares this CPU take its measurements at once.
         std::thread::yield_now();
         measurement_log.append_step(&sent)?;
@@ -107,7 +107,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
         let mut chosen: Vec<Option<usize>> = vec![None; agents];
         let mut latency = None;
         while chosen.iter().any(Option::is_none) {
-            let mv = moves.recv(&node, ctx.wait, ctx.timeout)?;
+            let mv = moves.recv(&node, ctx.wait(), ctx.timeout())?;
             let a = mv.agent as usize;
             let valid = mv.step == step as u64
                 && a < agents
@@ -126,26 +126,21 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
             chosen[a] = Some(mv.index as usize);
             latency = latency_s(mv.sent_ns);
         }
-        let _ = writeln!(
-            log,
-            "{step},{},{}",
-            t0.elapsed().as_secs_f64(),
-            csv_opt(latency)
-        );
+        log.push(WorldRow {
+            step,
+            seconds: t0.elapsed().as_secs_f64(),
+            move_latency: latency,
+        });
         for (agent, m) in chosen.into_iter().enumerate() {
             if let Some(m) = m {
                 world.apply(agent, m);
             }
         }
     }
-    write_out(
-        &ctx.out,
-        "trajectory.csv",
-        &sim::trajectory_csv(&trajectory),
-    )?;
-    write_out(&ctx.out, "truth.csv", &sim::truth_csv(world.sensors()))?;
-    write_out(&ctx.out, "world.csv", &log)?;
+    dir::write_table(&ctx.out, dir::TRAJECTORY, &trajectory)?;
+    dir::write_table(&ctx.out, dir::TRUTH, &TruthRow::of(world.sensors()))?;
+    dir::write_table(&ctx.out, dir::WORLD_LOG, &log)?;
     // Stay until the run is over, so that the last measurement outlives its publisher.
-    control.wait_shutdown(&node, ctx.timeout.max(Duration::from_secs(1)))?;
+    control.wait_shutdown(&node, ctx.timeout().max(Duration::from_secs(1)))?;
     Ok(report)
 }

@@ -1,4 +1,4 @@
-//! Fisher information blocks, the prior, and the costs of design.md §1.
+//! Fisher information blocks, the prior, and the costs of docs/architecture.md.
 //!
 //! The information matrix of all M nodes is block diagonal with one 5×5 block per node, so every
 //! cost here is computed block by block. A block that is not positive definite has no inverse:
@@ -40,6 +40,27 @@ impl Criterion {
 pub fn measurement_information(p: &NodeParams, noise_var: f64, x: &Vector3<f64>) -> Block {
     let g = p.gradient(x);
     g * g.transpose() / noise_var
+}
+
+/// The accumulated information of every node at parameters `params`: the prior (if any) plus one
+/// measurement from each of `positions`, summed in order.
+pub fn accumulated_information(
+    prior: Option<Block>,
+    positions: &[Vector3<f64>],
+    params: &[NodeParams],
+    noise_var: &[f64],
+) -> Vec<Block> {
+    params
+        .iter()
+        .zip(noise_var)
+        .map(|(p, &v)| {
+            let mut b = prior.unwrap_or_else(Block::zeros);
+            for x in positions {
+                b += measurement_information(p, v, x);
+            }
+            b
+        })
+        .collect()
 }
 
 /// The default prior block diag(1/v), v = (b − a)²/12 the variance of the uniform range each

@@ -2,6 +2,7 @@
 //! costs, the maximum-likelihood estimator, the receding-horizon planners, random scenarios and
 //! the in-process closed loop. No IPC and no logging backend live here.
 
+pub mod closed_loop;
 pub mod config;
 pub mod estimate;
 pub mod fisher;
@@ -10,6 +11,7 @@ pub mod packed;
 pub mod plan;
 pub mod problem_file;
 pub mod scenario;
-pub mod sim;
+pub mod settings;
+pub mod stats;
 pub mod team;
 pub use nalgebra;

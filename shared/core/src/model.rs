@@ -1,4 +1,4 @@
-//! The log-distance path-loss model and its gradient (design.md §1).
+//! The log-distance path-loss model and its gradient (docs/architecture.md).
 //!
 //! A node j with parameters θ_j = [γ_j, K_j, s_jx, s_jy, s_jz] is heard by an agent at x with mean
 //! received signal strength μ_j(x) = K_j − γ_j · log10 ‖x − s_j‖ (dB) and Gaussian noise of

@@ -16,21 +16,16 @@
 //! writes and publishes.
 
 mod channel;
-mod context;
-pub mod measurement_log;
 mod messages;
 mod names;
+pub mod wire;
 
 pub use channel::{
     cleanup_dead_nodes, dead_nodes, open_node, wait_until, Backlog, Control, IpcError, LiveNodes,
     Nudger, Polling, Receiver, Sender, WaitMode, BURST_GAP, SPIN_WINDOW,
 };
-pub use context::{
-    allowed_cpus, csv_opt, pin_main_thread, write_out, NoWorkers, RunContext, ServiceError,
-};
 pub use iceoryx2::identifiers::UniqueNodeId;
 pub use iceoryx2::prelude::ZeroCopySend;
-pub use measurement_log::MeasurementLog;
 pub use messages::*;
 pub use names::{node, services_of_run, ServiceNames, SHUTDOWN_EVENT};
 

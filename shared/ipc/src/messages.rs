@@ -1,12 +1,12 @@
 //! The wire types.
 
-use fimrh_core::model::NodeParams;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Most sensors a message can carry (= `fimrh_core::config::MAX_SENSORS`).
 pub const MAX_SENSORS: usize = fimrh_core::config::MAX_SENSORS;
-/// Most planner workers in a run: the services are sized for them, with room for restarts.
-pub const MAX_WORKERS: usize = 32;
+/// Most planner workers in a run: the services are sized for them, with room for restarts
+/// (= `fimrh_core::config::MAX_WORKERS`).
+pub const MAX_WORKERS: usize = fimrh_core::config::MAX_WORKERS;
 /// Most agents a message can carry (= `fimrh_core::config::MAX_AGENTS`).
 pub const MAX_AGENTS: usize = fimrh_core::config::MAX_AGENTS;
 /// Longest plan a message can carry (= `fimrh_core::plan::MAX_HORIZON`).
@@ -124,18 +124,6 @@ impl Default for Estimate {
     }
 }
 
-impl Estimate {
-    /// θ̂ of sensor `j`.
-    pub fn node(&self, j: usize) -> NodeParams {
-        let p = &self.params[j];
-        NodeParams::from_vector(&nalgebra_vector(p))
-    }
-}
-
-fn nalgebra_vector(p: &[f64; 5]) -> fimrh_core::nalgebra::Vector5<f64> {
-    fimrh_core::nalgebra::Vector5::from_column_slice(p)
-}
-
 /// One agent's next move (planner → world).
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[repr(C)]
@@ -198,27 +186,6 @@ impl WirePlan {
         moves: [0; MAX_HORIZON],
         len: 0,
     };
-
-    /// From the planner's type.
-    pub fn from_best(b: Option<fimrh_core::plan::Best>) -> Self {
-        match b {
-            Some(b) => WirePlan {
-                cost: b.cost,
-                moves: b.moves,
-                len: b.len as u32,
-            },
-            None => WirePlan::NONE,
-        }
-    }
-
-    /// To the planner's type.
-    pub fn to_best(&self) -> Option<fimrh_core::plan::Best> {
-        (self.len > 0 && self.len as usize <= MAX_HORIZON).then_some(fimrh_core::plan::Best {
-            cost: self.cost,
-            moves: self.moves,
-            len: self.len as usize,
-        })
-    }
 }
 
 /// One subtree to search: the best leaf under `prefix` (coordinator → one worker).

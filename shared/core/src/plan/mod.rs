@@ -1,4 +1,4 @@
-//! Receding-horizon planners (design.md §1): the move set, `random`, `greedy`, `prune` (beam
+//! Receding-horizon planners (docs/architecture.md): the move set, `random`, `greedy`, `prune` (beam
 //! search), `dp` (exact search over all 24^T sequences) and `dp_s` (exact, penalised cost).
 //!
 //! All planners share one [`SearchTree`]: the per-step cache of the scaled gradient outer products
@@ -228,7 +228,7 @@ impl Best {
         &self.moves[..self.len]
     }
 
-    /// True if `self` beats `other` under design.md's rule: lower cost, then the
+    /// True if `self` beats `other` under the tie-break rule: lower cost, then the
     /// lexicographically smaller sequence.
     pub fn beats(&self, other: &Best) -> bool {
         self.cost < other.cost || (self.cost == other.cost && self.moves() < other.moves())

@@ -1,0 +1,696 @@
+//! `fimrh experiment` with a `[team_experiment]` section: team sizes × coordination schemes ×
+//! budgets (× planner criteria) over every realization, with the gap of every scheme's plan to
+//! the exact joint optimum measured at each planning step where the joint search is feasible.
+
+use crate::figures::{self, CostSeries};
+use crate::paper::{figure, stats3};
+use crate::sweep::{run_all, Finished};
+use crate::LabError;
+use fimrh_core::closed_loop::{self, PlannedStep, SimResult};
+use fimrh_core::config::{Budget, Config, TeamExperimentConfig};
+use fimrh_core::fisher::Criterion;
+use fimrh_core::plan::PlanError;
+use fimrh_core::stats::{max, mean, median, min, quantile};
+use fimrh_core::team::{self, Coordination};
+use fimrh_run::dir::write_atomic;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// One distinct run setup of the sweep (a run may serve several budgets: one agent takes the
+/// same steps under both).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Variant {
+    agents: usize,
+    /// `None` for one agent, where every scheme is the single-agent planner.
+    coordination: Option<Coordination>,
+    steps: usize,
+    criterion: Criterion,
+}
+
+impl Variant {
+    fn scheme(&self) -> &'static str {
+        self.coordination.map_or("single", |c| c.name())
+    }
+
+    fn label(&self) -> String {
+        match self.coordination {
+            None => format!("{} agent", self.agents),
+            Some(c) => format!("{}×{c}", self.agents),
+        }
+    }
+
+    fn measurements(&self) -> usize {
+        self.agents * self.steps
+    }
+
+    /// The config this variant runs: the first n agents, its steps, scheme and criterion.
+    fn config(&self, base: &Config) -> Config {
+        let mut c = base.clone();
+        c.agents.truncate(self.agents);
+        c.steps = self.steps;
+        c.planner.coordination = self.coordination.unwrap_or_default();
+        c.planner.criterion = self.criterion;
+        c.team_experiment = None;
+        c
+    }
+
+    /// Whether the gap to the joint optimum is measured in this variant's runs.
+    fn measures_gap(&self, horizon: usize) -> bool {
+        self.agents > 1
+            && self.coordination != Some(Coordination::Joint)
+            && team::joint_feasible(self.agents, horizon)
+    }
+}
+
+/// A variant as one row of a comparison under a budget and criterion.
+#[derive(Debug, Clone, Copy)]
+struct Cell {
+    budget: Budget,
+    criterion: Criterion,
+    variant: usize,
+}
+
+#[derive(Debug, Default)]
+struct Sweep {
+    variants: Vec<Variant>,
+    cells: Vec<Cell>,
+    /// Team sizes for which `joint` was not run: agents × horizon is too large.
+    skipped: Vec<usize>,
+    budgets: Vec<Budget>,
+    criteria: Vec<Criterion>,
+}
+
+fn sweep(config: &Config, t: &TeamExperimentConfig) -> Sweep {
+    let mut agents = t.agents.clone();
+    agents.sort_unstable();
+    let schemes: Vec<Coordination> = Coordination::ALL
+        .into_iter()
+        .filter(|c| t.coordination.contains(c))
+        .collect();
+    let budgets: Vec<Budget> = [Budget::Steps, Budget::Measurements]
+        .into_iter()
+        .filter(|b| t.budget.contains(b))
+        .collect();
+    let mut s = Sweep {
+        budgets: budgets.clone(),
+        criteria: config.team_criteria(),
+        ..Sweep::default()
+    };
+    for criterion in s.criteria.clone() {
+        for &budget in &budgets {
+            for &n in &agents {
+                let options: Vec<Option<Coordination>> = if n == 1 {
+                    vec![None]
+                } else {
+                    schemes.iter().map(|&c| Some(c)).collect()
+                };
+                for coordination in options {
+                    if coordination == Some(Coordination::Joint)
+                        && !team::joint_feasible(n, config.planner.horizon)
+                    {
+                        if !s.skipped.contains(&n) {
+                            s.skipped.push(n);
+                        }
+                        continue;
+                    }
+                    let v = Variant {
+                        agents: n,
+                        coordination,
+                        steps: budget.steps(config.steps, n),
+                        criterion,
+                    };
+                    let variant = match s.variants.iter().position(|x| *x == v) {
+                        Some(i) => i,
+                        None => {
+                            s.variants.push(v);
+                            s.variants.len() - 1
+                        }
+                    };
+                    s.cells.push(Cell {
+                        budget,
+                        criterion,
+                        variant,
+                    });
+                }
+            }
+        }
+    }
+    s
+}
+
+/// The team's costs at one planning step, under the run's criterion.
+#[derive(Debug, Clone, Copy)]
+struct StepCost {
+    /// Cost of the shared information before the plans.
+    base: f64,
+    /// Cost of the shared information plus what the scheme's plans add.
+    planned: f64,
+    /// The exact joint optimum at the same state, where measured.
+    joint: Option<f64>,
+}
+
+/// One finished run.
+struct Run {
+    variant: usize,
+    realization: usize,
+    result: SimResult,
+    /// One entry per planning step (after steps 1 ..= steps − 1).
+    planned: Vec<StepCost>,
+}
+
+fn run_one(
+    config: &Config,
+    variants: &[Variant],
+    variant: usize,
+    realization: usize,
+) -> Result<Run, PlanError> {
+    let v = &variants[variant];
+    let cfg = v.config(config);
+    let gap = v.measures_gap(cfg.planner.horizon);
+    let mut planned = Vec::with_capacity(cfg.steps);
+    let result = closed_loop::simulate_observed(
+        &cfg,
+        cfg.planner.method,
+        realization,
+        |p: &PlannedStep<'_>| {
+            let joint = if gap {
+                Some(team::joint_cost(
+                    p.problems,
+                    &team::joint_search(p.problems)?,
+                ))
+            } else {
+                None
+            };
+            planned.push(StepCost {
+                base: team::base_cost(p.problems),
+                planned: team::joint_cost(p.problems, p.plans),
+                joint,
+            });
+            Ok::<(), PlanError>(())
+        },
+    )?;
+    Ok(Run {
+        variant,
+        realization,
+        result,
+        planned,
+    })
+}
+
+/// Run the sweep and write everything into `out`.
+pub fn run(
+    config: &Config,
+    t: &TeamExperimentConfig,
+    out: &Path,
+    jobs: Option<usize>,
+) -> Result<String, LabError> {
+    let s = sweep(config, t);
+    let pairs: Vec<(usize, usize)> = (0..s.variants.len())
+        .flat_map(|v| (0..config.realizations).map(move |r| (v, r)))
+        .collect();
+    let Finished {
+        runs,
+        wall,
+        threads,
+    } = run_all(&pairs, jobs, |&(variant, realization)| {
+        let v = &s.variants[variant];
+        run_one(config, &s.variants, variant, realization).map_err(|source| LabError::Run {
+            run: format!(
+                "realization {realization}, {} agent(s), {}, {} steps, {}",
+                v.agents,
+                v.scheme(),
+                v.steps,
+                v.criterion.name()
+            ),
+            source,
+        })
+    })?;
+    write_tables(out, &s, &runs)?;
+    write_figures(out, &s, &runs)?;
+    let report = report(config, &s, &runs, wall, threads);
+    write_atomic(out, "report.md", &report)?;
+    Ok(format!(
+        "{} runs of {} variants in {wall:.1} s; wrote {}",
+        runs.len(),
+        s.variants.len(),
+        out.join("report.md").display()
+    ))
+}
+
+fn of_variant(runs: &[Run], v: usize) -> impl Iterator<Item = &Run> + '_ {
+    runs.iter().filter(move |r| r.variant == v)
+}
+
+fn opt(x: Option<f64>) -> String {
+    x.map_or(String::new(), |v| v.to_string())
+}
+
+fn write_tables(out: &Path, s: &Sweep, runs: &[Run]) -> Result<(), LabError> {
+    let mut rows = String::from(
+        "realization,agents,coordination,steps,measurements,criterion,sensor,loc_error,gamma_error,k_error\n",
+    );
+    let mut costs = String::from(
+        "realization,agents,coordination,steps,criterion,step,measurements,cost,plan_seconds,base_cost,planned_cost,joint_cost\n",
+    );
+    for r in runs {
+        let v = &s.variants[r.variant];
+        let key = format!("{},{},{}", v.agents, v.scheme(), v.steps);
+        for (j, e) in r.result.errors().iter().enumerate() {
+            let _ = writeln!(
+                rows,
+                "{},{key},{},{},{j},{},{},{}",
+                r.realization,
+                v.measurements(),
+                v.criterion.name(),
+                e.0,
+                e.1,
+                e.2
+            );
+        }
+        for (step, c) in r.result.costs.iter().enumerate() {
+            let p = r.planned.get(step);
+            let _ = writeln!(
+                costs,
+                "{},{key},{},{step},{},{c},{},{},{},{}",
+                r.realization,
+                v.criterion.name(),
+                v.agents * (step + 1),
+                opt(r.result.plan_seconds.get(step).copied()),
+                opt(p.map(|p| p.base)),
+                opt(p.map(|p| p.planned)),
+                opt(p.and_then(|p| p.joint)),
+            );
+        }
+    }
+    let mut per_step =
+        String::from("criterion,budget,agents,coordination,step,measurements,median,q1,q3\n");
+    for c in &s.cells {
+        let v = &s.variants[c.variant];
+        for step in 0..v.steps {
+            let at: Vec<f64> = of_variant(runs, c.variant)
+                .filter_map(|r| r.result.costs.get(step).copied())
+                .collect();
+            let _ = writeln!(
+                per_step,
+                "{},{},{},{},{step},{},{},{},{}",
+                c.criterion.name(),
+                c.budget,
+                v.agents,
+                v.scheme(),
+                v.agents * (step + 1),
+                median(&at),
+                quantile(&at, 0.25),
+                quantile(&at, 0.75)
+            );
+        }
+    }
+    write_atomic(out, "runs.csv", &rows)?;
+    write_atomic(out, "costs.csv", &costs)?;
+    write_atomic(out, "cost_per_step.csv", &per_step)?;
+    Ok(())
+}
+
+/// Per-sensor final errors of a variant over all realizations: (location, γ).
+fn errors(runs: &[Run], v: usize) -> (Vec<f64>, Vec<f64>) {
+    of_variant(runs, v)
+        .flat_map(|r| r.result.errors())
+        .map(|e| (e.0, e.1))
+        .unzip()
+}
+
+fn figure_stem(what: &str, budget: Budget, criterion: Criterion) -> String {
+    format!("{what}_{budget}_{}", criterion.name())
+}
+
+fn budget_words(budget: Budget) -> &'static str {
+    match budget {
+        Budget::Steps => "equal steps",
+        Budget::Measurements => "equal measurements",
+    }
+}
+
+fn cells_of(s: &Sweep, budget: Budget, criterion: Criterion) -> impl Iterator<Item = &Cell> + '_ {
+    s.cells
+        .iter()
+        .filter(move |c| c.budget == budget && c.criterion == criterion)
+}
+
+fn write_figures(out: &Path, s: &Sweep, runs: &[Run]) -> Result<(), LabError> {
+    for &criterion in &s.criteria {
+        for &budget in &s.budgets {
+            let cells: Vec<&Cell> = cells_of(s, budget, criterion).collect();
+            let label = |c: &Cell| s.variants[c.variant].label();
+            let (loc, gamma): (Vec<_>, Vec<_>) = cells
+                .iter()
+                .map(|c| {
+                    let (l, g) = errors(runs, c.variant);
+                    ((label(c), l), (label(c), g))
+                })
+                .unzip();
+            let words = format!("{}, {}", budget_words(budget), criterion.name());
+            let stem = figure_stem("location_error", budget, criterion);
+            let title = format!("Location error ‖ŝ − s‖ ({words})");
+            figures::boxplots(out, &stem, &title, "m", &loc, true).map_err(figure(&stem))?;
+            let stem = figure_stem("gamma_error", budget, criterion);
+            let title = format!("γ error |estimate − truth| ({words})");
+            figures::boxplots(out, &stem, &title, "", &gamma, true).map_err(figure(&stem))?;
+            let series: Vec<CostSeries> = cells
+                .iter()
+                .map(|c| {
+                    let v = &s.variants[c.variant];
+                    let per_step = |q: f64| {
+                        (0..v.steps)
+                            .map(|step| {
+                                quantile(
+                                    &of_variant(runs, c.variant)
+                                        .filter_map(|r| r.result.costs.get(step).copied())
+                                        .collect::<Vec<_>>(),
+                                    q,
+                                )
+                            })
+                            .collect()
+                    };
+                    CostSeries {
+                        method: v.label(),
+                        median: per_step(0.5),
+                        q1: per_step(0.25),
+                        q3: per_step(0.75),
+                    }
+                })
+                .collect();
+            let stem = figure_stem("costs", budget, criterion);
+            figures::cost_curves(out, &stem, &series).map_err(figure(&stem))?;
+        }
+    }
+    Ok(())
+}
+
+/// The gap of a scheme's plans to the joint optimum over all measured planning steps.
+#[derive(Debug, Default)]
+struct Gaps {
+    /// (J_scheme − J_joint) / J_joint, or J_scheme − J_joint for `d_optimal` (−log det F can
+    /// have either sign, so only the difference, in nats, is meaningful).
+    gap: Vec<f64>,
+    /// (J_base − J_scheme) / (J_base − J_joint): the scheme's share of the joint optimum's cost
+    /// reduction (the information gain for `d_optimal`).
+    share: Vec<f64>,
+    /// Planning steps at which the scheme's plan costs the joint optimum (within 1e-9).
+    at_optimum: usize,
+}
+
+fn gaps(runs: &[Run], v: usize, criterion: Criterion) -> Gaps {
+    let mut g = Gaps::default();
+    for r in of_variant(runs, v) {
+        for p in &r.planned {
+            let Some(joint) = p.joint else { continue };
+            let gap = match criterion {
+                Criterion::DOptimal => p.planned - joint,
+                _ => (p.planned - joint) / joint,
+            };
+            if gap <= 1e-9 {
+                g.at_optimum += 1;
+            }
+            g.gap.push(gap);
+            let reduction = p.base - joint;
+            if reduction > 0.0 {
+                g.share.push((p.base - p.planned) / reduction);
+            }
+        }
+    }
+    g
+}
+
+/// The steps after which the cost table shows the median: 1, a quarter, half, three quarters
+/// and all of the one-agent steps.
+fn checkpoints(steps: usize) -> Vec<usize> {
+    let mut v: Vec<usize> = [
+        1,
+        steps.div_ceil(4),
+        steps.div_ceil(2),
+        (3 * steps).div_ceil(4),
+    ]
+    .into_iter()
+    .chain([steps])
+    .filter(|&k| k >= 1)
+    .collect();
+    v.dedup();
+    v
+}
+
+fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -> String {
+    let mut out = String::new();
+    let p = &config.planner;
+    let team_sizes: Vec<usize> = {
+        let mut a: Vec<usize> = s.variants.iter().map(|v| v.agents).collect();
+        a.sort_unstable();
+        a.dedup();
+        a
+    };
+    let _ = writeln!(out, "# fimrh team experiment\n");
+    let _ = writeln!(
+        out,
+        "{} realizations of {} sensors; teams of {} agent(s) (the first n `[[agents]]` starts); planner `{}`, T = {}, λ = {}, beam = {}, seed = {}, criterion {}; one agent takes S = {} steps.",
+        config.realizations,
+        config.world.sensors,
+        team_sizes
+            .iter()
+            .map(|n| n.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        p.method,
+        p.horizon,
+        p.discount,
+        p.beam,
+        config.seed,
+        s.criteria
+            .iter()
+            .map(|c| format!("`{}`", c.name()))
+            .collect::<Vec<_>>()
+            .join(", "),
+        config.steps
+    );
+    let _ = writeln!(out);
+    for &b in &s.budgets {
+        let per: Vec<String> = team_sizes
+            .iter()
+            .map(|&n| {
+                let k = b.steps(config.steps, n);
+                format!("{n} agent(s) {k} steps = {} measurements", n * k)
+            })
+            .collect();
+        let rule = match b {
+            Budget::Steps => "every team takes S steps, one measurement per agent per step",
+            Budget::Measurements => {
+                "n agents take ⌊S/n + ½⌋ steps (at least 1), so n × steps is the one-agent measurement count when n divides S"
+            }
+        };
+        let _ = writeln!(out, "- {}: {rule}: {}.", budget_words(b), per.join("; "));
+    }
+    let _ = writeln!(
+        out,
+        "\n{} runs ({} distinct variants × {} realizations) in {wall:.1} s wall time with {threads} worker thread(s).\n",
+        runs.len(),
+        s.variants.len(),
+        config.realizations
+    );
+    for &n in &s.skipped {
+        let _ = writeln!(
+            out,
+            "`joint` was skipped for {n} agents: agents × T = {n} × {} = {} > {} (it enumerates 24^(agents × T) team plans).\n",
+            p.horizon,
+            n * p.horizon,
+            team::MAX_JOINT_MOVES
+        );
+    }
+    for &criterion in &s.criteria {
+        let _ = writeln!(out, "## Criterion `{}`\n", criterion.name());
+        let _ = writeln!(
+            out,
+            "### Final error per sensor (median [first quartile, third quartile] over sensors × realizations)\n"
+        );
+        let _ = writeln!(
+            out,
+            "| budget | agents | scheme | steps | measurements | location error (m) | γ error | final tr F⁻¹ at the truth | planning per step (ms, mean) |"
+        );
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
+        for &budget in &s.budgets {
+            for c in cells_of(s, budget, criterion) {
+                let v = &s.variants[c.variant];
+                let (l, g) = errors(runs, c.variant);
+                let crlb: Vec<f64> = of_variant(runs, c.variant)
+                    .map(|r| r.result.trace_crlb_at_truth)
+                    .collect();
+                let plan_ms: Vec<f64> = of_variant(runs, c.variant)
+                    .flat_map(|r| r.result.plan_seconds.iter().map(|x| x * 1e3))
+                    .collect();
+                let _ = writeln!(
+                    out,
+                    "| {budget} | {} | {} | {} | {} | {} | {} | {:.1} | {:.2} |",
+                    v.agents,
+                    v.scheme(),
+                    v.steps,
+                    v.measurements(),
+                    stats3(&l),
+                    stats3(&g),
+                    median(&crlb),
+                    mean(&plan_ms)
+                );
+            }
+        }
+        let marks = checkpoints(config.steps);
+        let _ = writeln!(
+            out,
+            "\n### Median tr F⁻¹ at the estimate after step k (all budgets; `cost_per_step.csv` has every step and the quartiles)\n"
+        );
+        let head: Vec<String> = marks.iter().map(|k| format!("k = {k}")).collect();
+        let _ = writeln!(out, "| budget | agents | scheme | {} |", head.join(" | "));
+        let _ = writeln!(out, "|---|---|---|{}", "---|".repeat(marks.len()));
+        for &budget in &s.budgets {
+            for c in cells_of(s, budget, criterion) {
+                let v = &s.variants[c.variant];
+                let vals: Vec<String> = marks
+                    .iter()
+                    .map(|&k| {
+                        if k > v.steps {
+                            "–".to_string()
+                        } else {
+                            let at: Vec<f64> = of_variant(runs, c.variant)
+                                .filter_map(|r| r.result.costs.get(k - 1).copied())
+                                .collect();
+                            format!("{:.1}", median(&at))
+                        }
+                    })
+                    .collect();
+                let _ = writeln!(
+                    out,
+                    "| {budget} | {} | {} | {} |",
+                    v.agents,
+                    v.scheme(),
+                    vals.join(" | ")
+                );
+            }
+        }
+        let measured: Vec<&Cell> = s
+            .budgets
+            .iter()
+            .flat_map(|&b| cells_of(s, b, criterion))
+            .filter(|c| s.variants[c.variant].measures_gap(p.horizon))
+            .collect();
+        let _ = writeln!(out, "\n### Gap to the joint optimum\n");
+        if measured.is_empty() {
+            let _ = writeln!(
+                out,
+                "Not measured: no team of two or more agents has agents × T ≤ {}.",
+                team::MAX_JOINT_MOVES
+            );
+            continue;
+        }
+        let (gap_words, gap_unit) = match criterion {
+            Criterion::DOptimal => (
+                "J_scheme − J_joint in nats (J = −log det F, whose sign carries no meaning, so the gap is a difference: log det F_joint − log det F_scheme)",
+                "",
+            ),
+            _ => ("(J_scheme − J_joint) / J_joint", " %"),
+        };
+        let _ = writeln!(
+            out,
+            "At every planning step of every run of these schemes, the exact joint search ran on the same state (the same estimate, information and positions). J is the team planner's cost of the shared information plus everything the team's T-step plans add. Gap = {gap_words}; it is ≥ 0 because the joint search is exact. Share = (J_base − J_scheme) / (J_base − J_joint), J_base the cost before the plans: the part of the joint optimum's cost reduction the scheme achieves.\n"
+        );
+        if criterion == Criterion::DOptimal {
+            let _ = writeln!(
+                out,
+                "For −log det the reduction is the information gain log det(F + Σ plans) − log det F, a monotone submodular function of the planned measurements; planning in turn with an exact planner is the locally greedy rule over one sequence per agent, which keeps at least ½ of the optimal gain (Fisher, Nemhauser & Wolsey 1978). So the share of `sequential`, and of `rounds`, which starts from it and never raises the cost, must be ≥ 0.5.\n"
+            );
+        }
+        let _ = writeln!(
+            out,
+            "| budget | agents | scheme | planning steps | at the joint optimum | mean gap | median gap | max gap | min gap | median share | min share |"
+        );
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|");
+        let scale = if criterion == Criterion::DOptimal {
+            1.0
+        } else {
+            100.0
+        };
+        for c in &measured {
+            let v = &s.variants[c.variant];
+            let g = gaps(runs, c.variant, criterion);
+            let _ = writeln!(
+                out,
+                "| {} | {} | {} | {} | {:.1} % | {:.4}{gap_unit} | {:.4}{gap_unit} | {:.4}{gap_unit} | {:.3e} | {:.4} | {:.4} |",
+                c.budget,
+                v.agents,
+                v.scheme(),
+                g.gap.len(),
+                100.0 * g.at_optimum as f64 / g.gap.len().max(1) as f64,
+                mean(&g.gap) * scale,
+                median(&g.gap) * scale,
+                max(&g.gap) * scale,
+                min(&g.gap),
+                median(&g.share),
+                min(&g.share)
+            );
+        }
+        let _ = writeln!(
+            out,
+            "\n\"At the joint optimum\": the planning steps whose gap is at most 1e-9. The min gap column is the raw smallest gap (relative, or nats), printed in full so that rounding below zero would show. Each scheme is measured along its own trajectory, so the rows are different sets of states."
+        );
+        if criterion == Criterion::DOptimal {
+            let worst = measured
+                .iter()
+                .filter(|c| {
+                    matches!(
+                        s.variants[c.variant].coordination,
+                        Some(Coordination::Sequential | Coordination::Rounds)
+                    )
+                })
+                .map(|c| min(&gaps(runs, c.variant, criterion).share))
+                .fold(f64::INFINITY, f64::min);
+            if worst.is_finite() {
+                let verdict = if worst >= 0.5 - 1e-9 {
+                    "holds"
+                } else {
+                    "does NOT hold"
+                };
+                let _ = writeln!(
+                    out,
+                    "\nThe ½ guarantee {verdict} here: the smallest share of `sequential` and `rounds` is {worst:.4}."
+                );
+            }
+        }
+        let _ = writeln!(out);
+    }
+    let _ = writeln!(out, "## Files\n");
+    let _ = writeln!(
+        out,
+        "- `runs.csv`: final per-sensor errors of every run; `costs.csv`: per run and step, tr F⁻¹ at the estimate, the planning time, and the planning step's base, planned and joint costs; `cost_per_step.csv`: median and quartiles of tr F⁻¹ per step, per budget, team and scheme."
+    );
+    for &criterion in &s.criteria {
+        for &budget in &s.budgets {
+            let stems: Vec<String> = ["location_error", "gamma_error", "costs"]
+                .iter()
+                .map(|w| format!("`{}`", figure_stem(w, budget, criterion)))
+                .collect();
+            let _ = writeln!(
+                out,
+                "- {}, `{}`: {} (.svg and .png).",
+                budget_words(budget),
+                criterion.name(),
+                stems.join(", ")
+            );
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checkpoints_cover_the_run() {
+        assert_eq!(checkpoints(30), vec![1, 8, 15, 23, 30]);
+        assert_eq!(checkpoints(2), vec![1, 2]);
+        assert_eq!(checkpoints(1), vec![1]);
+    }
+}

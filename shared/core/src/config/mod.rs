@@ -1,0 +1,598 @@
+//! Run configuration: the TOML schema, its defaults and its validation.
+//!
+//! Parsing is strict (`deny_unknown_fields`), and [`Config::validate`] names the offending key
+//! and the allowed range, so a config is either accepted whole or rejected with a message a user
+//! can act on.
+
+use crate::estimate::Solver;
+use crate::fisher::Criterion;
+use crate::plan::{Method, MAX_HORIZON};
+use serde::{Deserialize, Serialize};
+
+mod runtime;
+
+pub use runtime::{
+    NoWorkers, PipelineCpu, RuntimeConfig, Wait, MAX_TIMEOUT_S, MAX_WORKERS, MAX_WORKER_THREADS,
+};
+
+/// The paper's §V setup, embedded so that `fimrh` runs with no config file.
+pub const PAPER_TOML: &str = include_str!("../../paper.toml");
+
+/// Most sensor nodes a run may have (the runtime's messages are sized for this many).
+pub const MAX_SENSORS: usize = 64;
+/// Most agents a run may have.
+pub const MAX_AGENTS: usize = 8;
+/// Most steps a run may have.
+pub const MAX_STEPS: usize = 1_000_000;
+
+/// A whole run configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Master seed; realization r of an experiment derives its own streams from it.
+    pub seed: u64,
+    /// Measurements per agent in one realization.
+    pub steps: usize,
+    /// Realizations in an experiment.
+    pub realizations: usize,
+    /// How worlds are drawn.
+    pub world: WorldConfig,
+    /// The agents (one or more).
+    pub agents: Vec<AgentConfig>,
+    /// The move set.
+    pub moves: MovesConfig,
+    /// The planner.
+    pub planner: PlannerConfig,
+    /// The estimator.
+    pub estimator: EstimatorConfig,
+    /// `fimrh experiment` over team sizes and coordination schemes instead of over methods.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub team_experiment: Option<TeamExperimentConfig>,
+    /// How `fimrh run` runs its processes.
+    #[serde(default)]
+    pub runtime: RuntimeConfig,
+}
+
+/// `[team_experiment]`: compare team sizes and coordination schemes at equal steps and/or equal
+/// measurements. With n agents the first n `[[agents]]` starts are used; every run plans with
+/// `planner.method` at `planner.horizon`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeamExperimentConfig {
+    /// Team sizes compared.
+    pub agents: Vec<usize>,
+    /// Coordination schemes compared (for teams of two or more; one agent has no scheme).
+    pub coordination: Vec<crate::team::Coordination>,
+    /// Budgets: the same steps per agent, the same total measurements, or both. Written as
+    /// `"steps"`, `"measurements"`, `"both"`, or a list of the first two.
+    #[serde(deserialize_with = "budgets")]
+    pub budget: Vec<Budget>,
+    /// Planner criteria compared; `[planner.criterion]` when absent.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub criterion: Vec<Criterion>,
+}
+
+/// What teams of different sizes are given the same of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Budget {
+    /// The same steps: every team takes `steps` steps, n agents take n × `steps` measurements.
+    Steps,
+    /// The same measurements: n agents take round(`steps` / n) steps (at least 1).
+    Measurements,
+}
+
+impl Budget {
+    /// Name as written in configs and files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Budget::Steps => "steps",
+            Budget::Measurements => "measurements",
+        }
+    }
+
+    /// Steps per agent for a team of `agents` when one agent takes `steps`: `steps` for equal
+    /// steps; for equal measurements ⌊steps / agents + ½⌋ (half rounds up), at least 1, so
+    /// that agents × steps is the one-agent count whenever `agents` divides it.
+    pub fn steps(self, steps: usize, agents: usize) -> usize {
+        match self {
+            Budget::Steps => steps,
+            Budget::Measurements => ((2 * steps + agents) / (2 * agents.max(1))).max(1),
+        }
+    }
+}
+
+/// `budget = "steps" | "measurements" | "both"`, or a list of budgets.
+fn budgets<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<Budget>, D::Error> {
+    struct Budgets;
+    impl<'de> serde::de::Visitor<'de> for Budgets {
+        type Value = Vec<Budget>;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str(
+                r#""steps", "measurements", "both", or a list of "steps" and "measurements""#,
+            )
+        }
+
+        fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Self::Value, E> {
+            match v {
+                "steps" => Ok(vec![Budget::Steps]),
+                "measurements" => Ok(vec![Budget::Measurements]),
+                "both" => Ok(vec![Budget::Steps, Budget::Measurements]),
+                _ => Err(E::invalid_value(serde::de::Unexpected::Str(v), &self)),
+            }
+        }
+
+        fn visit_seq<A: serde::de::SeqAccess<'de>>(
+            self,
+            mut seq: A,
+        ) -> Result<Self::Value, A::Error> {
+            let mut out = Vec::new();
+            while let Some(b) = seq.next_element::<Budget>()? {
+                out.push(b);
+            }
+            Ok(out)
+        }
+    }
+    d.deserialize_any(Budgets)
+}
+
+impl std::fmt::Display for Budget {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Ranges the scenario draws sensors from, uniformly.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldConfig {
+    /// Number of sensor nodes M.
+    pub sensors: usize,
+    /// Range of s_x (m).
+    pub x: [f64; 2],
+    /// Range of s_y (m).
+    pub y: [f64; 2],
+    /// Range of s_z (m).
+    pub z: [f64; 2],
+    /// Range of the path-loss exponent γ.
+    pub gamma: [f64; 2],
+    /// Range of K (dB).
+    pub k: [f64; 2],
+    /// Range of the noise variance σ² (dB²).
+    pub noise_var: [f64; 2],
+}
+
+/// One agent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentConfig {
+    /// Start position [x, y, z] (m).
+    pub start: [f64; 3],
+}
+
+/// The move set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MovesConfig {
+    /// Horizontal move length r (m).
+    pub step_length: f64,
+    /// Vertical move h (m).
+    pub climb: f64,
+}
+
+/// Planner keys.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Method of `fimrh sim` and `fimrh run`.
+    pub method: Method,
+    /// Methods compared by `fimrh experiment`.
+    pub methods: Vec<Method>,
+    /// Horizon T.
+    pub horizon: usize,
+    /// Discount λ ∈ (0, 1].
+    pub discount: f64,
+    /// Beam width of `prune`.
+    pub beam: usize,
+    /// β > 1 of `dp_s`.
+    pub beta: f64,
+    /// Cost criterion of greedy, prune and dp.
+    #[serde(default)]
+    pub criterion: Criterion,
+    /// Exact branch and bound in dp and dp_s.
+    #[serde(default = "yes")]
+    pub branch_and_bound: bool,
+    /// How several agents' plans are coordinated.
+    #[serde(default)]
+    pub coordination: crate::team::Coordination,
+    /// Most coordinate-descent rounds of `coordination = "rounds"`.
+    #[serde(default = "ten")]
+    pub rounds: usize,
+    /// Anytime mode: stop `dp`/`dp_s` after this many milliseconds per planning step and use
+    /// the best plan found (runs are then not reproducible).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deadline_ms: Option<u64>,
+}
+
+/// Estimator keys.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatorConfig {
+    /// The solver (`lm`).
+    pub method: Solver,
+    /// Starts per node and step (the warm start included).
+    pub starts: usize,
+    /// Start the information at the uniform prior (false: at zero, singular blocks handled).
+    #[serde(default = "yes")]
+    pub prior: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn ten() -> usize {
+    10
+}
+
+/// A config that failed to parse or validate.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// TOML syntax, an unknown key, or a wrong type.
+    #[error("{0}")]
+    Parse(String),
+    /// A value outside its allowed range.
+    #[error("{key}: {message}")]
+    Invalid {
+        /// Dotted key, e.g. `planner.horizon`.
+        key: String,
+        /// What is allowed and what was given.
+        message: String,
+    },
+}
+
+fn invalid(key: &str, message: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        key: key.to_string(),
+        message: message.into(),
+    }
+}
+
+impl Config {
+    /// The embedded paper configuration.
+    pub fn paper() -> Self {
+        // The embedded file is validated by a unit test, so this cannot fail at run time.
+        Self::from_toml(PAPER_TOML).unwrap_or_else(|e| panic!("embedded config/paper.toml: {e}"))
+    }
+
+    /// Parse and validate.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let c: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Check every value against its allowed range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.steps == 0 || self.steps > MAX_STEPS {
+            return Err(invalid(
+                "steps",
+                format!("must be in 1..={MAX_STEPS}, got {}", self.steps),
+            ));
+        }
+        if self.realizations == 0 {
+            return Err(invalid("realizations", "must be at least 1, got 0"));
+        }
+        let w = &self.world;
+        if w.sensors == 0 || w.sensors > MAX_SENSORS {
+            return Err(invalid(
+                "world.sensors",
+                format!("must be in 1..={MAX_SENSORS}, got {}", w.sensors),
+            ));
+        }
+        for (key, r) in [
+            ("world.x", w.x),
+            ("world.y", w.y),
+            ("world.z", w.z),
+            ("world.gamma", w.gamma),
+            ("world.k", w.k),
+            ("world.noise_var", w.noise_var),
+        ] {
+            if !r[0].is_finite() || !r[1].is_finite() {
+                return Err(invalid(
+                    key,
+                    format!("must be two finite numbers, got {r:?}"),
+                ));
+            }
+            if r[0] > r[1] {
+                return Err(invalid(
+                    key,
+                    format!("min must not exceed max, got [{}, {}]", r[0], r[1]),
+                ));
+            }
+        }
+        if w.gamma[0] <= 0.0 {
+            return Err(invalid(
+                "world.gamma",
+                format!("must be positive, got [{}, {}]", w.gamma[0], w.gamma[1]),
+            ));
+        }
+        if w.noise_var[0] <= 0.0 {
+            return Err(invalid(
+                "world.noise_var",
+                format!(
+                    "must be positive, got [{}, {}]",
+                    w.noise_var[0], w.noise_var[1]
+                ),
+            ));
+        }
+        if self.agents.is_empty() || self.agents.len() > MAX_AGENTS {
+            return Err(invalid(
+                "agents",
+                format!(
+                    "need 1..={MAX_AGENTS} [[agents]] tables, got {}",
+                    self.agents.len()
+                ),
+            ));
+        }
+        for (i, a) in self.agents.iter().enumerate() {
+            if a.start.iter().any(|v| !v.is_finite()) {
+                return Err(invalid(
+                    &format!("agents[{i}].start"),
+                    format!("must be three finite numbers, got {:?}", a.start),
+                ));
+            }
+        }
+        let m = &self.moves;
+        if !(m.step_length.is_finite() && m.step_length > 0.0) {
+            return Err(invalid(
+                "moves.step_length",
+                format!("must be a positive finite number, got {}", m.step_length),
+            ));
+        }
+        if !(m.climb.is_finite() && m.climb >= 0.0) {
+            return Err(invalid(
+                "moves.climb",
+                format!("must be a finite number ≥ 0, got {}", m.climb),
+            ));
+        }
+        let p = &self.planner;
+        if p.horizon == 0 || p.horizon > MAX_HORIZON {
+            return Err(invalid(
+                "planner.horizon",
+                format!("must be in 1..={MAX_HORIZON}, got {}", p.horizon),
+            ));
+        }
+        if !(p.discount > 0.0 && p.discount <= 1.0) {
+            return Err(invalid(
+                "planner.discount",
+                format!("must be in (0, 1], got {}", p.discount),
+            ));
+        }
+        if p.beam == 0 {
+            return Err(invalid("planner.beam", "must be at least 1, got 0"));
+        }
+        if p.coordination == crate::team::Coordination::Joint
+            && self.agents.len() > 1
+            && self.agents.len() * p.horizon > crate::team::MAX_JOINT_MOVES
+        {
+            return Err(invalid(
+                "planner.coordination",
+                format!(
+                    "`joint` searches 24^(agents × horizon) plans and needs agents × horizon ≤ {}, got {} × {}",
+                    crate::team::MAX_JOINT_MOVES,
+                    self.agents.len(),
+                    p.horizon
+                ),
+            ));
+        }
+        if p.rounds == 0 {
+            return Err(invalid("planner.rounds", "must be at least 1, got 0"));
+        }
+        if p.deadline_ms == Some(0) {
+            return Err(invalid(
+                "planner.deadline_ms",
+                "must be at least 1 (or absent), got 0",
+            ));
+        }
+        if p.methods.is_empty() {
+            return Err(invalid("planner.methods", "must list at least one method"));
+        }
+        for (i, a) in p.methods.iter().enumerate() {
+            if p.methods[..i].contains(a) {
+                return Err(invalid("planner.methods", format!("lists `{a}` twice")));
+            }
+        }
+        let uses_dp_s = p.method == Method::DpS || p.methods.contains(&Method::DpS);
+        if uses_dp_s && !(p.beta.is_finite() && p.beta > 1.0) {
+            return Err(invalid(
+                "planner.beta",
+                format!("must be a finite number > 1 for dp_s, got {}", p.beta),
+            ));
+        }
+        if !p.beta.is_finite() || p.beta <= 0.0 {
+            return Err(invalid(
+                "planner.beta",
+                format!("must be a positive finite number, got {}", p.beta),
+            ));
+        }
+        let e = &self.estimator;
+        if e.starts == 0 || e.starts > 64 {
+            return Err(invalid(
+                "estimator.starts",
+                format!("must be in 1..=64, got {}", e.starts),
+            ));
+        }
+        if let Some(t) = &self.team_experiment {
+            self.validate_team_experiment(t)?;
+        }
+        self.runtime.validate()
+    }
+
+    fn validate_team_experiment(&self, t: &TeamExperimentConfig) -> Result<(), ConfigError> {
+        if t.agents.is_empty() {
+            return Err(invalid(
+                "team_experiment.agents",
+                "must list at least one team size",
+            ));
+        }
+        for (i, &n) in t.agents.iter().enumerate() {
+            if n == 0 || n > self.agents.len() {
+                return Err(invalid(
+                    "team_experiment.agents",
+                    format!(
+                        "team sizes must be in 1..={} (the number of [[agents]] starts), got {n}",
+                        self.agents.len()
+                    ),
+                ));
+            }
+            if t.agents[..i].contains(&n) {
+                return Err(invalid(
+                    "team_experiment.agents",
+                    format!("lists {n} twice"),
+                ));
+            }
+        }
+        if t.coordination.is_empty() {
+            return Err(invalid(
+                "team_experiment.coordination",
+                "must list at least one scheme",
+            ));
+        }
+        if let Some(c) = first_repeat(&t.coordination) {
+            return Err(invalid(
+                "team_experiment.coordination",
+                format!("lists `{c}` twice"),
+            ));
+        }
+        if t.budget.is_empty() {
+            return Err(invalid(
+                "team_experiment.budget",
+                "must list `steps`, `measurements` or both",
+            ));
+        }
+        if let Some(b) = first_repeat(&t.budget) {
+            return Err(invalid(
+                "team_experiment.budget",
+                format!("lists `{b}` twice"),
+            ));
+        }
+        if let Some(c) = first_repeat(&t.criterion) {
+            return Err(invalid(
+                "team_experiment.criterion",
+                format!("lists `{}` twice", c.name()),
+            ));
+        }
+        let m = self.planner.method;
+        if !t.criterion.is_empty() && matches!(m, Method::Random | Method::DpS) {
+            return Err(invalid(
+                "team_experiment.criterion",
+                format!("planner.method = `{m}` ignores the criterion; leave the key out or plan with greedy, prune or dp"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The criteria a team experiment compares: `team_experiment.criterion`, else the planner's.
+    pub fn team_criteria(&self) -> Vec<Criterion> {
+        match &self.team_experiment {
+            Some(t) if !t.criterion.is_empty() => t.criterion.clone(),
+            _ => vec![self.planner.criterion],
+        }
+    }
+
+    /// The parameter box [γ, K, s_x, s_y, s_z] as (low, high).
+    pub fn ranges(&self) -> [(f64, f64); 5] {
+        let w = &self.world;
+        [
+            (w.gamma[0], w.gamma[1]),
+            (w.k[0], w.k[1]),
+            (w.x[0], w.x[1]),
+            (w.y[0], w.y[1]),
+            (w.z[0], w.z[1]),
+        ]
+    }
+}
+
+fn first_repeat<T: PartialEq + Copy>(v: &[T]) -> Option<T> {
+    v.iter()
+        .enumerate()
+        .find(|(i, x)| v[..*i].contains(x))
+        .map(|(_, &x)| x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_paper_config_is_valid_and_matches_the_paper() {
+        let c = Config::from_toml(PAPER_TOML).expect("paper.toml");
+        assert_eq!(c.world.sensors, 5);
+        assert_eq!(c.agents[0].start, [100.0, -100.0, 50.0]);
+        assert_eq!(c.steps, 30);
+        assert_eq!(c.realizations, 50);
+        assert_eq!(c.planner.horizon, 5);
+        assert_eq!(c.planner.beam, 24);
+        assert_eq!(c.planner.methods, Method::ALL.to_vec());
+        assert_eq!((c.moves.step_length, c.moves.climb), (10.0, 3.0));
+    }
+
+    #[test]
+    fn messages_name_the_key() {
+        let bad = PAPER_TOML.replace("horizon = 5", "horizon = 0");
+        let e = Config::from_toml(&bad).expect_err("horizon 0");
+        assert!(e.to_string().starts_with("planner.horizon:"), "{e}");
+        let bad = PAPER_TOML.replace("seed = 7", "seed = 7\nsede = 3");
+        let e = Config::from_toml(&bad).expect_err("unknown key");
+        assert!(e.to_string().contains("sede"), "{e}");
+    }
+
+    #[test]
+    fn equal_measurements_round_the_one_agent_steps_over_the_team() {
+        assert_eq!(Budget::Steps.steps(30, 3), 30);
+        assert_eq!(Budget::Measurements.steps(30, 1), 30);
+        assert_eq!(Budget::Measurements.steps(30, 2), 15);
+        assert_eq!(Budget::Measurements.steps(30, 3), 10);
+        // 30 / 4 = 7.5 rounds up, 30 / 7 = 4.29 down, and a team never gets zero steps.
+        assert_eq!(Budget::Measurements.steps(30, 4), 8);
+        assert_eq!(Budget::Measurements.steps(30, 7), 4);
+        assert_eq!(Budget::Measurements.steps(1, 3), 1);
+    }
+
+    #[test]
+    fn a_team_experiment_section_is_checked() {
+        let with = |section: &str| {
+            let three = "[[agents]]\nstart = [0.0, 0.0, 30.0]\n\n[[agents]]\nstart = [0.0, 0.0, 40.0]\n\n[moves]";
+            let text = format!(
+                "{}\n[team_experiment]\n{section}\n",
+                PAPER_TOML.replace("[moves]", three)
+            );
+            Config::from_toml(&text)
+        };
+        let ok = with(
+            "agents = [1, 3]\ncoordination = [\"sequential\"]\nbudget = [\"measurements\", \"steps\"]\ncriterion = [\"d_optimal\"]",
+        )
+        .expect("valid section");
+        assert_eq!(ok.team_criteria(), vec![Criterion::DOptimal]);
+        for (text, budgets) in [
+            ("\"both\"", vec![Budget::Steps, Budget::Measurements]),
+            ("\"measurements\"", vec![Budget::Measurements]),
+            ("[\"steps\"]", vec![Budget::Steps]),
+        ] {
+            let c = with(&format!(
+                "agents = [2]\ncoordination = [\"joint\"]\nbudget = {text}"
+            ))
+            .expect("valid budget");
+            assert_eq!(c.team_experiment.expect("section").budget, budgets);
+        }
+        let e = with("agents = [4]\ncoordination = [\"joint\"]\nbudget = [\"steps\"]")
+            .expect_err("4 of 3 agents");
+        assert!(e.to_string().starts_with("team_experiment.agents:"), "{e}");
+        let e =
+            with("agents = [1]\ncoordination = [\"joint\"]\nbudget = []").expect_err("no budget");
+        assert!(e.to_string().starts_with("team_experiment.budget:"), "{e}");
+    }
+}

@@ -1,0 +1,69 @@
+//! A config's settings for each part of the closed loop: the planner's, the estimator's, the move
+//! set, and the planning problem of one agent.
+
+use crate::config::Config;
+use crate::estimate::{Bounds, EstimatorSettings};
+use crate::fisher::Block;
+use crate::model::NodeParams;
+use crate::plan::{Method, MoveSet, PlanNode, PlanProblem, PlannerSettings};
+use nalgebra::Vector3;
+
+/// Planner settings of a config for `method`.
+pub fn planner_settings(config: &Config, method: Method) -> PlannerSettings {
+    let p = &config.planner;
+    PlannerSettings {
+        method,
+        horizon: p.horizon,
+        discount: p.discount,
+        beam: p.beam,
+        beta: p.beta,
+        criterion: p.criterion,
+        branch_and_bound: p.branch_and_bound,
+        deadline: p.deadline_ms.map(std::time::Duration::from_millis),
+    }
+}
+
+/// Estimator settings of a config.
+pub fn estimator_settings(config: &Config) -> EstimatorSettings {
+    EstimatorSettings {
+        solver: config.estimator.method,
+        starts: config.estimator.starts,
+        bounds: Bounds::from_ranges(&config.ranges()),
+    }
+}
+
+/// The move set of a config.
+pub fn move_set(config: &Config) -> MoveSet {
+    MoveSet {
+        step_length: config.moves.step_length,
+        climb: config.moves.climb,
+    }
+}
+
+/// The planning problem of one agent: current estimate and information, after `taken` steps.
+pub fn plan_problem(
+    config: &Config,
+    method: Method,
+    taken: usize,
+    position: Vector3<f64>,
+    estimate: &[NodeParams],
+    noise_var: &[f64],
+    information: &[Block],
+) -> PlanProblem {
+    PlanProblem {
+        step: taken,
+        position,
+        nodes: estimate
+            .iter()
+            .zip(noise_var)
+            .zip(information)
+            .map(|((p, &v), f)| PlanNode {
+                params: *p,
+                noise_var: v,
+                information: *f,
+            })
+            .collect(),
+        moves: move_set(config),
+        settings: planner_settings(config, method),
+    }
+}

@@ -1,0 +1,144 @@
+//! What every service of a run shares: the run's identity, its config (with the runtime
+//! settings), and how its processes fail.
+
+use crate::affinity::{allowed_cpus, pin_main_thread, pool_builder};
+use crate::dir::DirError;
+use fimrh_core::config::{Config, NoWorkers, Wait};
+use fimrh_ipc::{IpcError, ServiceNames, WaitMode};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// The context a service runs in: the same for every process of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunContext {
+    /// The run id (service names start with `fimrh/<run id>/`).
+    pub run_id: String,
+    /// The validated config, overrides applied; `config.runtime` says how the processes run.
+    pub config: Config,
+    /// Which realization of the seed.
+    pub realization: usize,
+    /// The run folder.
+    pub out: PathBuf,
+}
+
+impl RunContext {
+    /// The run's service names.
+    pub fn names(&self) -> ServiceNames {
+        ServiceNames::new(&self.run_id)
+    }
+
+    /// How receivers wait.
+    pub fn wait(&self) -> WaitMode {
+        match self.config.runtime.wait {
+            Wait::Spin => WaitMode::Spin,
+            Wait::Event => WaitMode::Event,
+        }
+    }
+
+    /// Longest silence from a peer before a service gives up.
+    pub fn timeout(&self) -> Duration {
+        self.config.runtime.timeout()
+    }
+
+    /// What the coordinator does when no worker is alive in the middle of a search.
+    pub fn on_no_workers(&self) -> NoWorkers {
+        self.config.runtime.on_no_workers
+    }
+
+    /// The CPU the main threads of the world, the estimator and the coordinator run on (the
+    /// closed loop's critical path), if any.
+    pub fn pipeline_cpu(&self) -> Option<usize> {
+        let r = &self.config.runtime;
+        r.pipeline_cpu.resolve(r.wait, &allowed_cpus())
+    }
+
+    /// Start the global thread pool of a service that computes with it (the estimator's fits,
+    /// the coordinator's searches in place), before [`RunContext::pin_pipeline`]. With
+    /// `runtime.pin_pool`, thread k runs on the k-th CPU this process may use. A pool started
+    /// already (by a program that embeds the service) is kept as it is.
+    pub fn start_pool(&self) {
+        let _ = pool_builder(self.config.runtime.pin_pool).build_global();
+    }
+
+    /// Pin the calling thread to the pipeline CPU, if one is set (call it from the main thread
+    /// of a pipeline service).
+    ///
+    /// The global rayon pool is started first ([`RunContext::start_pool`], if the service has
+    /// not), so that its threads keep every CPU: started later by the pinned thread, they would
+    /// inherit its pin and share its one CPU.
+    pub fn pin_pipeline(&self) -> Result<(), ServiceError> {
+        match self.pipeline_cpu() {
+            Some(cpu) => {
+                self.start_pool();
+                pin_main_thread(cpu)
+            }
+            None => Ok(()),
+        }
+    }
+}
+
+/// Failures of a service.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ServiceError {
+    /// IPC failed (including a termination signal).
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// A file of the run folder could not be written or read.
+    #[error(transparent)]
+    Dir(#[from] DirError),
+    /// A peer broke the protocol.
+    #[error("{0}")]
+    Protocol(String),
+    /// The planner rejected its problem.
+    #[error(transparent)]
+    Plan(#[from] fimrh_core::plan::PlanError),
+    /// A thread could not be pinned to its CPU.
+    #[error("cannot run on CPU {cpu}: {source}")]
+    Affinity {
+        /// The CPU.
+        cpu: usize,
+        /// Why.
+        source: nix::Error,
+    },
+    /// A thread pool could not be started.
+    #[error("cannot start a thread pool: {0}")]
+    ThreadPool(String),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fimrh_core::config::PipelineCpu;
+
+    /// Pinning a pipeline thread leaves the global thread pool on every CPU the process may use,
+    /// even when the pool is first used after the pin.
+    #[test]
+    fn pinning_the_pipeline_leaves_the_thread_pool_on_every_cpu() {
+        let all = allowed_cpus();
+        let mut config = Config::paper();
+        config.runtime.wait = Wait::Event;
+        config.runtime.pin_pool = false;
+        config.runtime.pipeline_cpu = PipelineCpu::Auto;
+        let ctx = RunContext {
+            run_id: "pin-test".into(),
+            config,
+            realization: 0,
+            out: PathBuf::from("unused"),
+        };
+        assert_eq!(ctx.pipeline_cpu(), all.first().copied());
+        let pinned = std::thread::spawn(move || {
+            ctx.pin_pipeline().expect("pin");
+            let mine = allowed_cpus();
+            let pool: Vec<Vec<usize>> = rayon::broadcast(|_| allowed_cpus());
+            (mine, pool)
+        })
+        .join()
+        .expect("the pinned thread");
+        assert_eq!(pinned.0, all[..1], "the pinned thread");
+        assert!(!pinned.1.is_empty());
+        for cpus in pinned.1 {
+            assert_eq!(cpus, all, "a thread of the pool");
+        }
+    }
+}

@@ -1,0 +1,162 @@
+//! The run folder: every file a run writes, its name, its row type, its one writer and its one
+//! reader.
+//!
+//! | file | written by | rows |
+//! |---|---|---|
+//! | `config.toml` | the launcher, before any process starts | the config with `[runtime]` resolved |
+//! | `trajectory.csv` | `sim`, the world | [`TrajectoryPoint`](fimrh_core::closed_loop::TrajectoryPoint) |
+//! | `estimates.csv` | `sim`, the estimator | [`EstimateRow`] |
+//! | `truth.csv` | `sim`, the world | [`TruthRow`] |
+//! | `summary.json` | `sim`, the launcher | [`Summary`] |
+//! | `world.csv` | the world | [`WorldRow`] |
+//! | `estimator.csv` | the estimator | [`EstimatorRow`] |
+//! | `planner.csv` | the coordinator | [`PlannerRow`] |
+//! | `measurements.csv` | the world, as it goes | [`measurements`] |
+//! | `events.csv` | the launcher, as it goes | [`EventRow`] |
+//! | `resources.csv` | the launcher, as it goes | [`ResourceRow`] |
+//!
+//! Final files are written whole to a temporary name and renamed, so a run that fails leaves no
+//! final file that looks complete. The logs that grow during a run are appended line by line and
+//! flushed ([`LiveTable`]), so a long run can be watched.
+
+mod load;
+pub mod measurements;
+mod rows;
+mod summary;
+mod table;
+
+pub use load::load;
+pub use rows::{EstimateRow, EstimatorRow, EventRow, PlannerRow, ResourceRow, TruthRow, WorldRow};
+pub use summary::{write_sim, Summary};
+pub use table::{header, line, parse, read, table, Fields, Record, Row};
+
+use std::fs::File;
+use std::io::{BufWriter, Write as _};
+use std::marker::PhantomData;
+use std::path::{Path, PathBuf};
+
+/// `config.toml`: the config the run used, `[runtime]` included.
+pub const CONFIG: &str = "config.toml";
+/// `trajectory.csv`: where each measurement was taken.
+pub const TRAJECTORY: &str = "trajectory.csv";
+/// `estimates.csv`: the estimate after each step.
+pub const ESTIMATES: &str = "estimates.csv";
+/// `truth.csv`: the true sensors.
+pub const TRUTH: &str = "truth.csv";
+/// `summary.json`: final errors, tr F⁻¹, timings, search counts.
+pub const SUMMARY: &str = "summary.json";
+/// `world.csv`: the world's step times.
+pub const WORLD_LOG: &str = "world.csv";
+/// `estimator.csv`: the estimator's step times and costs.
+pub const ESTIMATOR_LOG: &str = "estimator.csv";
+/// `planner.csv`: the coordinator's planning steps.
+pub const PLANNER_LOG: &str = "planner.csv";
+/// `events.csv`: processes started, exited, restarted.
+pub const EVENTS: &str = "events.csv";
+/// `resources.csv`: every process's memory and CPU time, each second.
+pub const RESOURCES: &str = "resources.csv";
+
+/// A run folder file that cannot be written or read.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum DirError {
+    /// Reading or writing failed.
+    #[error("cannot access {}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A file does not hold what its writer writes.
+    #[error("{file} line {line}: {what}")]
+    Parse {
+        /// The file's name in the run folder.
+        file: String,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        what: String,
+    },
+    /// Encoding a file failed.
+    #[error("cannot encode {file}: {what}")]
+    Encode {
+        /// The file's name.
+        file: String,
+        /// Why.
+        what: String,
+    },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DirError + '_ {
+    move |source| DirError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Write `contents` to `dir/name` atomically: to a temporary name in `dir` first, then renamed,
+/// so `dir/name` is either absent, the old file, or the whole new one. Creates `dir`.
+pub fn write_atomic(dir: &Path, name: &str, contents: &str) -> Result<(), DirError> {
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let path = dir.join(name);
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let written = File::create(&tmp).and_then(|mut f| f.write_all(contents.as_bytes()));
+    if let Err(e) = written.and_then(|()| std::fs::rename(&tmp, &path)) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(DirError::Io { path, source: e });
+    }
+    Ok(())
+}
+
+/// Write the table of `rows` to `dir/name` atomically.
+pub fn write_table<'a, R: Row + 'a>(
+    dir: &Path,
+    name: &str,
+    rows: impl IntoIterator<Item = &'a R>,
+) -> Result<(), DirError> {
+    write_atomic(dir, name, &table(rows))
+}
+
+/// A table that grows while the run goes on: the header at creation, then one flushed line per
+/// row. Writing is best effort: the run's results do not depend on these files, so the first
+/// failure is reported once and the file is given up.
+#[derive(Debug)]
+pub struct LiveTable<R: Row> {
+    name: &'static str,
+    file: Option<BufWriter<File>>,
+    line: String,
+    rows: PhantomData<R>,
+}
+
+impl<R: Row> LiveTable<R> {
+    /// Create (or replace) `dir/name` with its header.
+    pub fn create(dir: &Path, name: &'static str) -> Result<Self, DirError> {
+        let path = dir.join(name);
+        let mut file = BufWriter::new(File::create(&path).map_err(io(&path))?);
+        writeln!(file, "{}", header::<R>())
+            .and_then(|()| file.flush())
+            .map_err(io(&path))?;
+        Ok(Self {
+            name,
+            file: Some(file),
+            line: String::new(),
+            rows: PhantomData,
+        })
+    }
+
+    /// Append a row. `Err` with a message the first time writing fails (the file is then given
+    /// up and later rows are dropped).
+    pub fn push(&mut self, row: &R) -> Result<(), String> {
+        let Some(f) = &mut self.file else {
+            return Ok(());
+        };
+        self.line.clear();
+        line(row, &mut self.line);
+        if let Err(e) = f.write_all(self.line.as_bytes()).and_then(|()| f.flush()) {
+            self.file = None;
+            return Err(format!("cannot write {}: {e}; giving it up", self.name));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,10 @@
+//! fimrh-run: what the processes of a run share — the run context with its runtime settings,
+//! CPU affinity, and the run folder, whose every file has one writer type and one reader here
+//! ([`dir`]).
+
+mod affinity;
+mod context;
+pub mod dir;
+
+pub use affinity::{allowed_cpus, pin_main_thread, pool_builder};
+pub use context::{RunContext, ServiceError};

@@ -1,0 +1,164 @@
+//! The command line: one file per verb, each with its arguments and its `execute`.
+
+mod args;
+mod bench;
+mod error;
+mod experiment;
+mod plan;
+mod run;
+mod service;
+mod sim;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Fisher-information receding-horizon estimation of signal-strength models.
+#[derive(Debug, Parser)]
+#[command(name = "fimrh", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// One realization in process; writes trajectory.csv, estimates.csv, truth.csv, summary.json.
+    Sim(sim::SimArgs),
+    /// Every method over every realization; writes runs.csv, costs.csv, timing.csv, figures
+    /// and report.md. A config with [team_experiment] sweeps team sizes, coordination schemes
+    /// and budgets instead.
+    Experiment(experiment::ExperimentArgs),
+    /// One planning step from a JSON problem file; prints {"cost": …, "moves": […]}.
+    Plan(plan::PlanArgs),
+    /// The multi-process runtime: world, estimator, planner coordinator and N workers over
+    /// iceoryx2; writes the same files as `sim`.
+    Run(run::RunArgs),
+    /// One process of the runtime (started by `run`, or by hand in its own terminal).
+    Service {
+        #[command(subcommand)]
+        role: service::Role,
+    },
+    /// Measure the runtime: `ipc` latency, `runtime` step overhead and pool speedup.
+    Bench {
+        #[command(subcommand)]
+        bench: bench::Bench,
+    },
+    /// Print the embedded default configuration (config/paper.toml).
+    Config,
+}
+
+/// Parse, run, and turn the outcome into an exit code.
+pub fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .init();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            // clap prints help/version to stdout (exit 0) and usage errors to stderr (exit 2).
+            let _ = e.print();
+            return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+        }
+    };
+    let outcome = match cli.command {
+        Command::Sim(a) => a.execute(),
+        Command::Experiment(a) => a.execute(),
+        Command::Plan(a) => a.execute(),
+        Command::Run(a) => a.execute(),
+        Command::Service { role } => role.execute(),
+        Command::Bench { bench } => bench.execute(),
+        Command::Config => {
+            print!("{}", fimrh_core::config::PAPER_TOML);
+            Ok(())
+        }
+    };
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.code())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fimrh_core::config::{Config, NoWorkers, PipelineCpu, Wait};
+    use fimrh_launch::{child_args, Role};
+    use fimrh_run::RunContext;
+
+    /// The context a child process builds from the arguments the launcher gives it.
+    fn parsed(args: &[String]) -> (service::Role, RunContext) {
+        let cli = Cli::try_parse_from(std::iter::once("fimrh".to_string()).chain(args.to_vec()))
+            .unwrap_or_else(|e| panic!("{args:?}: {e}"));
+        let Command::Service { role } = cli.command else {
+            panic!("not a service: {args:?}");
+        };
+        let ctx = match &role {
+            service::Role::World(a) | service::Role::Estimator(a) => a.process.context(&a.run_id),
+            service::Role::Coordinator { args, .. } | service::Role::Worker { args, .. } => {
+                args.process.context(&args.run_id)
+            }
+            service::Role::Echo { .. } => panic!("echo"),
+        };
+        (role, ctx.expect("context"))
+    }
+
+    /// Every process the launcher starts rebuilds the launcher's own context from the run
+    /// folder's config.toml and its few arguments: the same config (`[runtime]` included), run
+    /// id and folder, and the realization where the role uses it.
+    #[test]
+    fn child_arguments_round_trip_to_the_launchers_context() {
+        let dir = std::env::temp_dir().join(format!("fimrh-cli-args-{}", std::process::id()));
+        let mut config = Config::paper();
+        config.realizations = 5;
+        config.seed = 99;
+        config.steps = 17;
+        let r = &mut config.runtime;
+        r.wait = Wait::Event;
+        r.timeout_s = 12.5;
+        r.workers = 3;
+        r.worker_threads = 2;
+        r.on_no_workers = NoWorkers::Stop;
+        r.pipeline_cpu = PipelineCpu::None;
+        r.pin_pool = false;
+        r.restart_workers = false;
+        let ctx = RunContext {
+            run_id: "round-trip".into(),
+            config,
+            realization: 4,
+            out: dir.clone(),
+        };
+        // What the launcher writes before it starts anything.
+        let text = toml::to_string(&ctx.config).expect("encode");
+        fimrh_run::dir::write_atomic(&dir, fimrh_run::dir::CONFIG, &text).expect("write");
+        for role in Role::all(3) {
+            let (parsed_role, got) = parsed(&child_args(role, &ctx, Some(0)));
+            assert_eq!(got.config, ctx.config, "{role}: config");
+            assert_eq!((&got.run_id, &got.out), (&ctx.run_id, &ctx.out), "{role}");
+            match (role, parsed_role) {
+                (Role::World, service::Role::World(_))
+                | (Role::Coordinator, service::Role::Coordinator { workers: None, .. }) => {
+                    assert_eq!(got.realization, ctx.realization, "{role}: realization");
+                }
+                (Role::Estimator, service::Role::Estimator(_)) => {}
+                (
+                    Role::Worker(k),
+                    service::Role::Worker {
+                        index,
+                        threads: None,
+                        cpu,
+                        ..
+                    },
+                ) => assert_eq!((index, cpu), (k, Some(0)), "{role}"),
+                (role, other) => panic!("{role} parsed as {other:?}"),
+            }
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -1,0 +1,87 @@
+//! `fimrh run`: the multi-process runtime (the launcher is the fimrh-launch crate).
+
+use super::args::{at_most_workers, ProcessOptions};
+use super::error::{user, CliError};
+use clap::Args;
+use fimrh_core::config::MAX_WORKER_THREADS;
+
+/// `fimrh run` arguments: the process options, and what only the launcher uses. Each flag
+/// overrides its key of the config's `[runtime]`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub process: ProcessOptions,
+    /// Planner worker processes (0: the coordinator plans in place) [default: runtime.workers,
+    /// 2].
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Threads inside each worker [default: runtime.worker_threads, 1].
+    #[arg(long)]
+    pub worker_threads: Option<usize>,
+    /// Run id (service names start with `fimrh/<run id>/`); a fresh one by default.
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Restart a planner worker that dies (its unanswered jobs are dealt to the others
+    /// meanwhile) [default: runtime.restart_workers, true].
+    #[arg(long, num_args = 0..=1, default_missing_value = "true",
+          action = clap::ArgAction::Set, value_name = "BOOL")]
+    pub restart_workers: Option<bool>,
+    /// With `--wait spin`, run worker k on the k-th CPU this process may use (modulo their
+    /// number): spinning receivers are always runnable, so the kernel counts them as load and
+    /// could otherwise put two workers on one core. Never with `--wait event` [default:
+    /// runtime.pin_workers, true].
+    #[arg(long, num_args = 0..=1, default_missing_value = "true",
+          action = clap::ArgAction::Set, value_name = "BOOL")]
+    pub pin_workers: Option<bool>,
+    /// Restart the estimator if it dies (it recovers from the run's measurement log)
+    /// [default: runtime.restart_estimator, true].
+    #[arg(long, num_args = 0..=1, default_missing_value = "true",
+          action = clap::ArgAction::Set, value_name = "BOOL")]
+    pub restart_estimator: Option<bool>,
+}
+
+impl RunArgs {
+    /// Start every process, wait, stop them, write the run's files.
+    pub fn execute(self) -> Result<(), CliError> {
+        let run_id = self.run_id.clone().unwrap_or_else(fresh_run_id);
+        if let Some(t) = self.worker_threads {
+            if t == 0 {
+                return Err(user("--worker-threads must be at least 1"));
+            }
+            if t > MAX_WORKER_THREADS {
+                return Err(user(format!(
+                    "--worker-threads must be at most {MAX_WORKER_THREADS}, got {t}"
+                )));
+            }
+        }
+        if let Some(w) = self.workers {
+            at_most_workers("--workers", w)?;
+        }
+        let mut ctx = self.process.context(&run_id)?;
+        let r = &mut ctx.config.runtime;
+        r.workers = self.workers.unwrap_or(r.workers);
+        r.worker_threads = self.worker_threads.unwrap_or(r.worker_threads);
+        r.restart_workers = self.restart_workers.unwrap_or(r.restart_workers);
+        r.restart_estimator = self.restart_estimator.unwrap_or(r.restart_estimator);
+        r.pin_workers = self.pin_workers.unwrap_or(r.pin_workers);
+        ctx.config.validate()?;
+        let done = fimrh_launch::launch(&ctx)?;
+        eprintln!(
+            "{}: {} steps with {} worker(s) in {:.2} s; wrote {}",
+            ctx.config.planner.method,
+            ctx.config.steps,
+            ctx.config.runtime.workers,
+            done.wall,
+            ctx.out.display()
+        );
+        Ok(())
+    }
+}
+
+/// A run id no other run on this host has: this process's id and the clock.
+fn fresh_run_id() -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    format!("{}-{nanos}", std::process::id())
+}

@@ -1,0 +1,43 @@
+//! `fimrh sim`: one realization in process.
+
+use super::args::{check_realization, load_config, RunOptions};
+use super::error::CliError;
+use clap::Args;
+use fimrh_core::closed_loop;
+use fimrh_core::stats::median;
+
+/// `fimrh sim` arguments.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    #[command(flatten)]
+    run: RunOptions,
+    /// Which realization of the seed to run (0-based).
+    #[arg(long, default_value_t = 0)]
+    realization: usize,
+}
+
+impl SimArgs {
+    /// Run one realization with the config's method and write its files.
+    pub fn execute(self) -> Result<(), CliError> {
+        let config = load_config(
+            self.run.config.as_deref(),
+            self.run.seed,
+            self.run.method.as_deref(),
+        )?;
+        check_realization(&config, self.realization)?;
+        let result = closed_loop::simulate(&config, config.planner.method, self.realization)
+            .map_err(|e| CliError::User(anyhow::Error::new(e).context("cannot plan")))?;
+        let out = &self.run.out;
+        fimrh_run::dir::write_sim(out, &config, self.realization, &result)?;
+        let loc: Vec<f64> = result.errors().iter().map(|e| e.0).collect();
+        eprintln!(
+            "{}: {} steps, median location error {:.2} m, tr(F⁻¹) at the truth {:.3}; wrote {}",
+            result.method,
+            config.steps,
+            median(&loc),
+            result.trace_crlb_at_truth,
+            out.display()
+        );
+        Ok(())
+    }
+}
