@@ -1,0 +1,104 @@
+//! The iceoryx2 nodes of this host: creating a role's node, termination signals, which nodes
+//! are alive or dead, cleaning up after dead ones, and waiting on a condition.
+
+use super::IpcError;
+use iceoryx2::identifiers::UniqueNodeId;
+use iceoryx2::node::{NodeState, NodeView, NodeWaitFailure};
+use iceoryx2::prelude::*;
+use std::collections::HashSet;
+use std::time::{Duration, Instant};
+
+/// Create the node of a role (stale resources of dead nodes are removed by iceoryx2 on
+/// creation).
+pub fn open_node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    quiet_defaults();
+    let node_name = NodeName::new(name).map_err(|e| IpcError::Node {
+        name: name.to_string(),
+        reason: format!("{e:?}"),
+    })?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .create::<ipc::Service>()
+        .map_err(|e| IpcError::Node {
+            name: name.to_string(),
+            reason: format!("{e:?}"),
+        })
+}
+
+/// iceoryx2 warns that it runs on its default config, which is intended here (its own tools see
+/// the runtime with the same defaults); keep its log to errors unless IOX2_LOG_LEVEL says
+/// otherwise.
+fn quiet_defaults() {
+    set_log_level_from_env_or(LogLevel::Error);
+}
+
+/// Err(Terminated) if a termination signal arrived.
+pub(super) fn check_signal(node: &Node<ipc::Service>) -> Result<(), IpcError> {
+    match node.wait(Duration::ZERO) {
+        Ok(()) => Ok(()),
+        Err(NodeWaitFailure::Interrupt | NodeWaitFailure::TerminationRequest) => {
+            Err(IpcError::Terminated)
+        }
+    }
+}
+
+/// The nodes on this host whose processes are alive, at one moment.
+#[derive(Debug, Clone, Default)]
+pub struct LiveNodes(pub(super) HashSet<UniqueNodeId>);
+
+impl LiveNodes {
+    /// Look at every node on this host.
+    pub fn scan() -> Self {
+        let mut ids = HashSet::new();
+        for_each_node(|state| {
+            if let NodeState::Alive(view) = state {
+                ids.insert(*view.id());
+            }
+        });
+        Self(ids)
+    }
+}
+
+/// How many nodes on this host are dead (their processes ended without cleaning up).
+pub fn dead_nodes() -> usize {
+    let mut n = 0;
+    for_each_node(|state| n += usize::from(matches!(state, NodeState::Dead(_))));
+    n
+}
+
+/// Call `f` with the state of every node on this host (cost: one directory listing and one
+/// liveness check per node).
+fn for_each_node(mut f: impl FnMut(NodeState<ipc::Service>)) {
+    quiet_defaults();
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        f(state);
+        CallbackProgression::Continue
+    });
+}
+
+/// Remove the resources of every dead node on this host (what iceoryx2 also does when a node
+/// is created); returns how many were removed.
+pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> u64 {
+    node.try_cleanup_dead_nodes().cleanups
+}
+
+/// Wait until `ready()` holds, checking every millisecond, for at most `timeout`.
+pub fn wait_until(
+    node: &Node<ipc::Service>,
+    what: &str,
+    timeout: Duration,
+    mut ready: impl FnMut() -> bool,
+) -> Result<(), IpcError> {
+    let start = Instant::now();
+    while !ready() {
+        if start.elapsed() > timeout {
+            return Err(IpcError::Timeout {
+                service: what.to_string(),
+                timeout,
+            });
+        }
+        check_signal(node)?;
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    Ok(())
+}
