@@ -3,7 +3,7 @@
 
 use crate::affinity::{allowed_cpus, pin_main_thread, pool_builder};
 use crate::dir::DirError;
-use fimrh_core::config::{Config, NoWorkers, Wait};
+use fimrh_core::config::{Config, NoWorkers};
 use fimrh_ipc::{IpcError, ServiceNames, WaitMode};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -29,10 +29,7 @@ impl RunContext {
 
     /// How receivers wait.
     pub fn wait(&self) -> WaitMode {
-        match self.config.runtime.wait {
-            Wait::Spin => WaitMode::Spin,
-            Wait::Event => WaitMode::Event,
-        }
+        self.config.runtime.wait
     }
 
     /// Longest silence from a peer before a service gives up.
@@ -109,7 +106,7 @@ pub enum ServiceError {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use fimrh_core::config::PipelineCpu;
+    use fimrh_core::config::{PipelineCpu, Wait};
 
     /// Pinning a pipeline thread leaves the global thread pool on every CPU the process may use,
     /// even when the pool is first used after the pin.

@@ -1,4 +1,4 @@
-//! Maximum-likelihood estimation of every node's parameters (design.md §1).
+//! Maximum-likelihood estimation of every node's parameters (docs/architecture.md).
 //!
 //! With Gaussian noise the likelihood of node j's measurements is maximised by the weighted
 //! nonlinear least-squares fit  min_θ ½ Σ_i (y_ij − μ_j(x_i; θ))² / σ_j², θ in the scenario's box.

@@ -92,7 +92,7 @@ impl Control {
                 .timed_wait(|a| seen |= a.id == crate::SHUTDOWN_EVENT, SIGNAL_CHECK)
                 .map_err(|e| IpcError::Receive {
                     service: self.name.clone(),
-                    reason: format!("{e:?}"),
+                    source: Box::new(e),
                 })?;
             if seen {
                 return Ok(());

@@ -15,45 +15,19 @@ use iceoryx2::prelude::*;
 use std::fmt::Debug;
 use std::time::Duration;
 
-/// How a receiver waits for its next message.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum WaitMode {
-    /// Poll the subscriber, yielding the CPU between polls (lowest latency: on a free core a
-    /// message is seen within microseconds, and a process that computes on the same core gets
-    /// the CPU back at once, so spinning never starves it); after [`SPIN_WINDOW`] of silence,
-    /// block on the event like [`WaitMode::Event`].
-    Spin,
-    /// Block on the paired event service: no CPU while idle.
-    Event,
-}
-
-impl WaitMode {
-    /// The name on the command line (`spin`, `event`).
-    pub fn name(self) -> &'static str {
-        match self {
-            WaitMode::Spin => "spin",
-            WaitMode::Event => "event",
-        }
-    }
-}
-
-impl std::str::FromStr for WaitMode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        [WaitMode::Spin, WaitMode::Event]
-            .into_iter()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| format!("unknown wait mode `{s}`, expected `spin` or `event`"))
-    }
-}
+/// How a receiver waits for its next message (`runtime.wait`): [`WaitMode::Spin`] polls the
+/// subscriber, yielding the CPU between polls, so that a process computing on the same core gets
+/// it back at once, and blocks like [`WaitMode::Event`] after [`SPIN_WINDOW`] of silence;
+/// [`WaitMode::Event`] blocks on the paired event service and uses no CPU while idle.
+pub use fimrh_core::config::Wait as WaitMode;
 
 /// Silence after which a spinning receiver stops polling and blocks. Longer than a planning
-/// step of the usual configs (dp at T = 5 takes about 50 ms here), so a closed loop keeps
-/// polling from step to step, while an idle process stops using the CPU after this long.
+/// step of the usual configs, so a closed loop keeps polling from step to step, while an idle
+/// process stops using the CPU after this long.
 ///
-/// A receiver never busy-waits without yielding: on a machine with more processes than cores
-/// (2 cores here), a pure spin right after a send kept the receiver of that send off the core
-/// for the whole spin (50 µs per hop, measured).
+/// A receiver never busy-waits without yielding: on a machine with more processes than cores, a
+/// pure spin right after a send would keep the receiver of that send off the core for the whole
+/// spin.
 pub const SPIN_WINDOW: Duration = Duration::from_millis(200);
 /// A receiver that polls only when nudged ([`Polling::WhenNudged`]) still polls this long after
 /// each wait begins: the next job of a search, or the next move of a team, follows at once.
@@ -82,36 +56,36 @@ const MAX_NODES: usize = 80;
 #[non_exhaustive]
 pub enum IpcError {
     /// The node could not be created.
-    #[error("cannot create node `{name}`: {reason}")]
+    #[error("cannot create node `{name}`: {source}")]
     Node {
         /// Node name.
         name: String,
-        /// Why.
-        reason: String,
+        /// Why (iceoryx2's error).
+        source: Cause,
     },
     /// A service or port could not be opened.
-    #[error("cannot open service `{service}`: {reason}")]
+    #[error("cannot open service `{service}`: {source}")]
     Open {
         /// Service name.
         service: String,
-        /// Why.
-        reason: String,
+        /// Why (iceoryx2's error).
+        source: Cause,
     },
     /// Sending failed.
-    #[error("cannot send on `{service}`: {reason}")]
+    #[error("cannot send on `{service}`: {source}")]
     Send {
         /// Service name.
         service: String,
-        /// Why.
-        reason: String,
+        /// Why (iceoryx2's error).
+        source: Cause,
     },
     /// Receiving failed.
-    #[error("cannot receive on `{service}`: {reason}")]
+    #[error("cannot receive on `{service}`: {source}")]
     Receive {
         /// Service name.
         service: String,
-        /// Why.
-        reason: String,
+        /// Why (iceoryx2's error).
+        source: Cause,
     },
     /// Nothing arrived in time.
     #[error("nothing arrived on `{service}` within {timeout:?}")]
@@ -126,17 +100,20 @@ pub enum IpcError {
     Terminated,
 }
 
-fn open_err(service: &str, e: impl Debug) -> IpcError {
+/// The iceoryx2 error behind an [`IpcError`].
+pub type Cause = Box<dyn std::error::Error + Send + Sync>;
+
+fn open_err(service: &str, e: impl std::error::Error + Send + Sync + 'static) -> IpcError {
     IpcError::Open {
         service: service.to_string(),
-        reason: format!("{e:?}"),
+        source: Box::new(e),
     }
 }
 
-fn send_err(service: &str, e: impl Debug) -> IpcError {
+fn send_err(service: &str, e: impl std::error::Error + Send + Sync + 'static) -> IpcError {
     IpcError::Send {
         service: service.to_string(),
-        reason: format!("{e:?}"),
+        source: Box::new(e),
     }
 }
 

@@ -14,14 +14,14 @@ pub fn open_node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
     quiet_defaults();
     let node_name = NodeName::new(name).map_err(|e| IpcError::Node {
         name: name.to_string(),
-        reason: format!("{e:?}"),
+        source: Box::new(e),
     })?;
     NodeBuilder::new()
         .name(&node_name)
         .create::<ipc::Service>()
         .map_err(|e| IpcError::Node {
             name: name.to_string(),
-            reason: format!("{e:?}"),
+            source: Box::new(e),
         })
 }
 

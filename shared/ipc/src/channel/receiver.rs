@@ -102,7 +102,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
             // Whether the signal asks to terminate is for `check_signal` to say: a SIGCONT,
             // for one, interrupts a wait too.
             Err(ListenerWaitError::InterruptSignal) => 0,
-            Err(e) => return Err(self.receive_error(format!("{e:?}"))),
+            Err(e) => return Err(self.receive_error(e)),
         };
         if nudge {
             self.nudged.set(Some(Instant::now()));
@@ -110,10 +110,10 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
         Ok(n)
     }
 
-    fn receive_error(&self, reason: String) -> IpcError {
+    fn receive_error(&self, cause: impl Into<super::Cause>) -> IpcError {
         IpcError::Receive {
             service: self.name.clone(),
-            reason,
+            source: cause.into(),
         }
     }
 
@@ -127,7 +127,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
         self.subscriber
             .receive()
             .map(|s| s.map(|s| f(&s)))
-            .map_err(|e| self.receive_error(format!("{e:?}")))
+            .map_err(|e| self.receive_error(e))
     }
 
     /// Wait for the next message for at most `timeout`, and return what `f` makes of it, read in
@@ -144,14 +144,14 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
             got = self.try_recv_map(&mut f)?;
             Ok(got.is_some())
         })?;
-        got.ok_or_else(|| self.receive_error("woken without a message".into()))
+        got.ok_or_else(|| self.receive_error("woken without a message"))
     }
 
     /// True if a message is waiting.
     pub fn pending(&self) -> Result<bool, IpcError> {
         self.subscriber
             .has_samples()
-            .map_err(|e| self.receive_error(format!("{e:?}")))
+            .map_err(|e| self.receive_error(e))
     }
 
     /// Wait for the next message for at most `timeout`.

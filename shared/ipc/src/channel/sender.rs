@@ -71,7 +71,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
         })
     }
 
-    fn send_error(&self, e: impl Debug) -> IpcError {
+    fn send_error(&self, e: impl std::error::Error + Send + Sync + 'static) -> IpcError {
         send_err(&self.name, e)
     }
 
