@@ -16,7 +16,9 @@ fn bench_estimate(c: &mut Criterion) {
     for i in 0..30 {
         let y = world.measure(0);
         est.add(world.agents()[0], &y);
-        world.apply(0, [4, 10, 12, 19][i % 4]);
+        world
+            .apply(&[[4, 10, 12, 19][i % 4]])
+            .expect("a move inside the envelope");
         if i == 28 {
             est.update();
         }

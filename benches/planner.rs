@@ -7,9 +7,11 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use fimrh_core::config::Config;
 use fimrh_core::estimate::Estimator;
+use fimrh_core::nalgebra::Vector3;
 use fimrh_core::plan::{self, Method, PlanProblem};
 use fimrh_core::scenario::World;
 use fimrh_core::settings;
+use fimrh_core::team;
 use rand::SeedableRng;
 use std::time::Duration;
 
@@ -24,7 +26,9 @@ fn problem(method: Method, horizon: usize, branch_and_bound: bool) -> PlanProble
     for i in 0..12 {
         let y = world.measure(0);
         est.add(world.agents()[0], &y);
-        world.apply(0, [4, 10, 12][i % 3]);
+        world
+            .apply(&[[4, 10, 12][i % 3]])
+            .expect("a move inside the envelope");
     }
     let truth: Vec<_> = world.sensors().iter().map(|s| s.params).collect();
     let info = est.information_at(&truth);
@@ -83,6 +87,47 @@ fn bench_dp(c: &mut Criterion) {
     g.finish();
 }
 
+/// A team of `agents` on the paper's world at its mid-run problem: agent 0 where the single-agent
+/// problem is, the others at the world's other corners, each planning `horizon` moves.
+fn team(agents: usize, horizon: usize) -> Vec<PlanProblem> {
+    let one = problem(Method::Dp, horizon, true);
+    let corners = [
+        one.position,
+        Vector3::new(-100.0, 100.0, 50.0),
+        Vector3::new(-100.0, -100.0, 50.0),
+    ];
+    corners[..agents]
+        .iter()
+        .map(|&x| PlanProblem {
+            position: x,
+            ..one.clone()
+        })
+        .collect()
+}
+
+fn bench_joint(c: &mut Criterion) {
+    let mut g = c.benchmark_group("joint_step_one_thread");
+    g.sample_size(10).measurement_time(Duration::from_secs(8));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool");
+    for (agents, t) in [(2usize, 2usize), (2, 3), (3, 2)] {
+        let problems = team(agents, t);
+        let once = pool.install(|| team::joint_search(&problems).expect("joint"));
+        eprintln!(
+            "joint {agents} agents × T {t}: {} leaves evaluated, {} skipped",
+            once[0].stats.leaves, once[0].stats.leaves_skipped
+        );
+        g.throughput(Throughput::Elements(24u64.pow((agents * t) as u32)));
+        let id = BenchmarkId::new("joint", format!("{agents}x{t}"));
+        g.bench_with_input(id, &problems, |b, p| {
+            b.iter(|| pool.install(|| team::joint_search(p).expect("joint")))
+        });
+    }
+    g.finish();
+}
+
 fn bench_prune(c: &mut Criterion) {
     let mut g = c.benchmark_group("prune_step");
     for t in [3usize, 5] {
@@ -94,5 +139,5 @@ fn bench_prune(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_dp, bench_prune);
+criterion_group!(benches, bench_dp, bench_joint, bench_prune);
 criterion_main!(benches);

@@ -70,13 +70,14 @@ fn quick_experiment_writes_everything_and_rh_beats_random() {
     assert!(report.contains("| dp |") && report.contains("relative to dp"));
 }
 
-/// A config/quick.toml with three agents, T = 2, `steps` steps, 2 realizations and a
-/// `[team_experiment]` section over every team size, scheme, budget and two criteria.
+/// A config/quick.toml with three agents, T = 1, `steps` steps, 2 realizations and a
+/// `[team_experiment]` section over every team size, scheme, budget and two criteria. T = 1
+/// keeps the joint searches of 3 agents (24³ team plans) short.
 fn team_config(dir: &std::path::Path, steps: usize) -> std::path::PathBuf {
     quick_config(dir, |c| {
         c.steps = steps;
         c.realizations = 2;
-        c.planner.horizon = 2;
+        c.planner.horizon = 1;
         c.agents = vec![
             agent([100.0, -100.0, 50.0]),
             agent([-100.0, 100.0, 50.0]),
@@ -144,15 +145,11 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
     }
 
     // The runs: one agent once (both budgets give it 6 steps); 2 agents every scheme at 6
-    // steps and at round(6 / 2) = 3; 3 agents at 6 and round(6 / 3) = 2 steps, without `joint`
-    // (3 agents × T = 2 is above the joint search's limit of 4).
+    // steps and at round(6 / 2) = 3; 3 agents every scheme at 6 and round(6 / 3) = 2 steps.
     let mut expected: Vec<(String, String, String)> =
         vec![("1".into(), "single".into(), "6".into())];
     for (n, short) in [("2", "3"), ("3", "2")] {
         for scheme in ["independent", "sequential", "rounds", "joint"] {
-            if n == "3" && scheme == "joint" {
-                continue;
-            }
             for s in ["6", short] {
                 expected.push((n.into(), scheme.into(), s.into()));
             }
@@ -184,14 +181,15 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
         assert_eq!(r["measurements"], (n * s).to_string());
     }
 
-    // Costs: one row per step; the joint optimum, measured for the 2-agent schemes other than
+    // Costs: one row per step; the joint optimum, measured for the team schemes other than
     // `joint` at every planning step (all but the last step), is never beaten; under −log det,
     // planning in turn keeps at least half of the joint information gain.
     let costs = csv_rows(&read(&out.join("costs.csv")));
     let num = |r: &HashMap<String, String>, k: &str| -> f64 { r[k].parse().expect(k) };
     let mut measured = 0;
-    let mut first_step_joint: HashMap<(String, String, String), f64> = HashMap::new();
-    let mut first_step_planned: HashMap<(String, String, String, String), f64> = HashMap::new();
+    let mut first_step_joint: HashMap<(usize, String, String, String), f64> = HashMap::new();
+    let mut first_step_planned: HashMap<(usize, String, String, String, String), f64> =
+        HashMap::new();
     for r in &costs {
         let n: usize = r["agents"].parse().expect("agents");
         let s: usize = r["steps"].parse().expect("steps");
@@ -201,19 +199,21 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
         let last = step + 1 == s;
         assert_eq!(r["planned_cost"].is_empty(), last, "{r:?}");
         let scheme = r["coordination"].as_str();
-        let gap_expected = n == 2 && scheme != "joint" && !last;
+        let gap_expected = n >= 2 && scheme != "joint" && !last;
         assert_eq!(!r["joint_cost"].is_empty(), gap_expected, "{r:?}");
         let key = (
+            n,
             r["realization"].clone(),
             r["criterion"].clone(),
             r["steps"].clone(),
         );
-        if n == 2 && step == 0 {
+        if n >= 2 && step == 0 {
             first_step_planned.insert(
                 (
-                    key.0.clone(),
+                    n,
                     key.1.clone(),
                     key.2.clone(),
+                    key.3.clone(),
                     scheme.to_string(),
                 ),
                 num(r, "planned_cost"),
@@ -245,13 +245,14 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
             first_step_joint.insert(key, joint);
         }
     }
-    // 2 realizations × 2 criteria × 3 schemes × (5 + 2) planning steps.
-    assert_eq!(measured, 2 * 2 * 3 * 7);
-    // At the first planning step every 2-agent run is in the same state (same starts, same
-    // first measurements), so the `joint` runs' own plan costs what the joint search found in
-    // the others' runs, and no scheme's plan costs less.
-    for ((real, criterion, s, scheme), planned) in &first_step_planned {
-        let joint = first_step_joint[&(real.clone(), criterion.clone(), s.clone())];
+    // 2 realizations × 2 criteria × 3 schemes × (2 agents: 5 + 2, 3 agents: 5 + 1 planning
+    // steps).
+    assert_eq!(measured, 2 * 2 * 3 * (7 + 6));
+    // At the first planning step every run of one team size is in the same state (same starts,
+    // same first measurements), so the `joint` runs' own plan costs what the joint search found
+    // in the others' runs, and no scheme's plan costs less.
+    for ((n, real, criterion, s, scheme), planned) in &first_step_planned {
+        let joint = first_step_joint[&(*n, real.clone(), criterion.clone(), s.clone())];
         if scheme == "joint" {
             assert!(
                 (planned - joint).abs() <= 1e-9 * joint.abs(),
@@ -262,13 +263,10 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
         }
     }
 
-    // The report: the skipped joint search is named, and every gap in its tables is ≥ 0 within
-    // 1e-9 (the min gap column is printed in full).
+    // The report: no joint search was skipped, and every gap in its tables is ≥ 0 within 1e-9
+    // (the min gap column is printed in full).
     let report = read(&out.join("report.md"));
-    assert!(
-        report.contains("`joint` was skipped for 3 agents"),
-        "{report}"
-    );
+    assert!(!report.contains("`joint` was skipped"), "{report}");
     let mut gap_rows = 0;
     let mut in_gap_table = false;
     for line in report.lines() {
@@ -278,13 +276,13 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
         let cells: Vec<&str> = line.split('|').map(str::trim).collect();
         // | budget | agents | scheme | planning steps | at optimum | mean | median | max | min gap | … |
         if in_gap_table && cells.len() == 13 && cells[4].parse::<usize>().is_ok() {
-            assert_eq!(cells[2], "2", "{line}");
+            assert!(cells[2] == "2" || cells[2] == "3", "{line}");
             let min_gap: f64 = cells[9].parse().expect("min gap");
             assert!(min_gap >= -1e-9, "{line}");
             gap_rows += 1;
         }
     }
-    assert_eq!(gap_rows, 2 * 2 * 3, "gap rows:\n{report}");
+    assert_eq!(gap_rows, 2 * 2 * 3 * 2, "gap rows:\n{report}");
     assert!(report.contains("The ½ guarantee holds"), "{report}");
 
     // Deterministic per seed: one thread gives the same results as the default pool.

@@ -87,3 +87,41 @@ fn invalid_problems_exit_with_code_2_and_say_why() {
         assert!(!err.contains("panicked"), "{}", f.display());
     }
 }
+
+/// A problem file may carry a flight envelope: every planned position stays inside it, and the
+/// plan differs from the unconstrained one where that one leaves it.
+#[test]
+fn a_problem_with_an_envelope_plans_inside_it() {
+    let text = read(&root().join("tests/fixtures/problem-dp-t3.json"));
+    let mut file: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let start = file["position"].as_array().expect("position").clone();
+    let z0 = start[2].as_f64().expect("z");
+    let dir = crate::common::scratch("plan-envelope");
+    let free = answer(&["plan", "--problem", "tests/fixtures/problem-dp-t3.json"]);
+    // No descent at all, and no climb above one step.
+    file["envelope"] = serde_json::json!({"floor": z0 - 1.0, "ceiling": z0 + 4.0});
+    let p = dir.join("envelope.json");
+    std::fs::write(&p, file.to_string()).expect("write");
+    let got = answer(&["plan", "--problem", p.to_str().expect("utf-8")]);
+    let mut z = z0;
+    for m in got["moves"].as_array().expect("moves") {
+        z += m[2].as_f64().expect("dz");
+        assert!((z0 - 1.0..=z0 + 4.0).contains(&z), "z = {z} outside: {got}");
+    }
+    let free_z: Vec<f64> = free["moves"]
+        .as_array()
+        .expect("moves")
+        .iter()
+        .scan(z0, |z, m| {
+            *z += m[2].as_f64().expect("dz");
+            Some(*z)
+        })
+        .collect();
+    if free_z.iter().any(|z| !(z0 - 1.0..=z0 + 4.0).contains(z)) {
+        assert_ne!(got["moves"], free["moves"]);
+        assert!(
+            got["cost"].as_f64() >= free["cost"].as_f64(),
+            "{got} vs {free}"
+        );
+    }
+}

@@ -6,15 +6,20 @@ use fimrh_core::config::NoWorkers;
 use fimrh_core::fisher::Block;
 use fimrh_core::model::NodeParams;
 use fimrh_core::nalgebra::Vector3;
-use fimrh_core::plan::{self, better, Best, Method, Plan, PlanProblem, SearchStats, SearchTree};
+use fimrh_core::plan::{
+    self, better, Best, Method, Plan, PlanError, PlanProblem, PlannerSettings, SearchStats,
+    SearchTree,
+};
+use fimrh_core::team::{self, TeamSolver};
 use fimrh_ipc::wire::nodes_from_wire;
 use fimrh_ipc::{
     cleanup_dead_nodes, clock_ns, latency_s, node, open_node, wait_until, Backlog, Control,
     Estimate, IpcError, Job, JobResult, LiveNodes, Move, Polling, Problem, Receiver, Sender,
-    UniqueNodeId, WirePlan, MAX_AGENTS, MAX_HORIZON, MAX_SENSORS,
+    UniqueNodeId, WirePlan, MAX_AGENTS, MAX_DEPTH, MAX_SENSORS,
 };
 use fimrh_run::dir::{self, PlannerRow};
 use fimrh_run::{RunContext, ServiceError};
+use rand_chacha::ChaCha8Rng;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
@@ -129,30 +134,19 @@ pub fn run(ctx: &RunContext) -> Result<CoordinatorReport, ServiceError> {
             .map(|&x| Vector3::from(x))
             .collect();
         let problems = planner.problems(step + 1, &positions, &e.params, &e.noise_var, &e.info);
-        let mut agent_of = 0usize;
-        let plans = planner.plan(&problems, |problem, rng| {
-            let pooled = matches!(problem.settings.method, Method::Dp | Method::DpS)
-                && workers > 0
-                && problem.settings.deadline.is_none()
-                && !plan::split_prefixes(problem.settings.horizon).is_empty();
-            let agent = agent_of % agents;
-            agent_of += 1;
-            if pooled {
-                seq += 1;
-                distributed(
-                    ctx,
-                    &node,
-                    &pool,
-                    &mut pool_workers,
-                    problem,
-                    seq,
-                    agent,
-                    &mut report,
-                )
-            } else {
-                plan::plan(problem, rng).map_err(ServiceError::from)
-            }
-        })?;
+        let plans = planner.plan(
+            &problems,
+            &mut PoolSolver {
+                ctx,
+                node: &node,
+                pool: &pool,
+                workers: &mut pool_workers,
+                report: &mut report,
+                seq: &mut seq,
+                agent_of: 0,
+                agents,
+            },
+        )?;
         let seconds = t0.elapsed().as_secs_f64();
         for (agent, p) in plans.iter().enumerate() {
             let index = p.moves[0];
@@ -198,6 +192,75 @@ pub fn run(ctx: &RunContext) -> Result<CoordinatorReport, ServiceError> {
     dir::write_table(&ctx.out, dir::PLANNER_LOG, &log)?;
     control.shutdown()?;
     Ok(report)
+}
+
+/// The coordinator's planners: the exact searches over the worker pool, the rest in place.
+struct PoolSolver<'a> {
+    ctx: &'a RunContext,
+    node: &'a fimrh_ipc::Node,
+    pool: &'a Pool,
+    workers: &'a mut Workers,
+    report: &'a mut CoordinatorReport,
+    seq: &'a mut u64,
+    /// Problems planned so far in this step (the agent of the next one, modulo `agents`).
+    agent_of: usize,
+    agents: usize,
+}
+
+impl PoolSolver<'_> {
+    /// True if the pool searches a tree of depth `depth` with these settings: exact methods,
+    /// workers, no deadline, and a tree deep enough to split.
+    fn pooled(&self, settings: &PlannerSettings, depth: usize) -> bool {
+        matches!(settings.method, Method::Dp | Method::DpS)
+            && !self.workers.slots.is_empty()
+            && settings.deadline.is_none()
+            && !plan::split_prefixes(depth).is_empty()
+    }
+}
+
+impl TeamSolver for PoolSolver<'_> {
+    type Error = ServiceError;
+
+    fn plan(&mut self, problem: &PlanProblem, rng: &mut ChaCha8Rng) -> Result<Plan, ServiceError> {
+        let agent = self.agent_of % self.agents.max(1);
+        self.agent_of += 1;
+        if !self.pooled(&problem.settings, problem.settings.horizon) {
+            return Ok(plan::plan(problem, rng)?);
+        }
+        *self.seq += 1;
+        distributed(
+            self.ctx,
+            self.node,
+            self.pool,
+            self.workers,
+            std::slice::from_ref(problem),
+            *self.seq,
+            agent,
+            self.report,
+        )
+    }
+
+    fn joint(&mut self, team: &[PlanProblem]) -> Result<Vec<Plan>, ServiceError> {
+        let exact = team::exact_team(team);
+        let Some(first) = exact.first() else {
+            return Ok(Vec::new());
+        };
+        if !self.pooled(&first.settings, team.len() * first.settings.horizon) {
+            return Ok(team::joint_search(team)?);
+        }
+        *self.seq += 1;
+        let found = distributed(
+            self.ctx,
+            self.node,
+            self.pool,
+            self.workers,
+            &exact,
+            *self.seq,
+            0,
+            self.report,
+        )?;
+        Ok(team::split_team_plan(team, &found))
+    }
 }
 
 /// What the coordinator takes from an estimate: the used part only, read in place.
@@ -273,8 +336,10 @@ const SLOW_AFTER: Duration = Duration::from_millis(50);
 /// See [`SLOW_AFTER`].
 const SLOW_FACTOR: u32 = 8;
 
-/// The exact search of `problem` over the pool: the same result as [`plan::plan`], whichever
-/// workers answer, die or come back during the search. A worker that dies has its unanswered
+/// The exact search of `team` over the pool — one agent's problem, or the joint search of a team
+/// (every agent's moves in one tree, agent 0's first) — with the same result as the search in
+/// place ([`plan::plan`], [`team::joint_search`]), whichever workers answer, die or come back
+/// during the search; the plan holds every agent's moves. A worker that dies has its unanswered
 /// jobs dealt again; with no worker left, the coordinator searches the rest itself or stops
 /// (`on_no_workers`).
 ///
@@ -288,13 +353,17 @@ fn distributed(
     node: &fimrh_ipc::Node,
     pool: &Pool,
     workers: &mut Workers,
-    problem: &PlanProblem,
+    team: &[PlanProblem],
     seq: u64,
     agent: usize,
     report: &mut CoordinatorReport,
 ) -> Result<Plan, ServiceError> {
-    let prefixes = plan::split_prefixes(problem.settings.horizon);
-    let message = Problem::of(seq, agent, problem);
+    let problem = team
+        .first()
+        .ok_or_else(|| ServiceError::Protocol("a search with no problem".into()))?;
+    let steps = problem.settings.horizon;
+    let prefixes = plan::split_prefixes(team.len() * steps);
+    let message = Problem::of(seq, agent, team);
     for slot in workers.slots.iter_mut() {
         slot.has_problem = None;
         slot.in_flight.clear();
@@ -305,7 +374,7 @@ fn distributed(
     // Built only if the coordinator has to search itself.
     let mut tree: Option<SearchTree> = None;
     let job = |id: usize, best: &Option<Best>| {
-        let mut prefix = [0u8; MAX_HORIZON];
+        let mut prefix = [0u8; MAX_DEPTH];
         prefix[..prefixes[id].len()].copy_from_slice(&prefixes[id]);
         Job {
             seq,
@@ -404,7 +473,7 @@ fn distributed(
                     let tree = match &mut tree {
                         Some(t) => t,
                         None => {
-                            let t = SearchTree::new(problem, problem.settings.horizon)?;
+                            let t = SearchTree::team(team, steps)?;
                             if let Some((b, s)) = plan::exact_incumbent(&t, &problem.settings)? {
                                 best = better(best, Some(b));
                                 // A worker that answered job 0 has counted this search.
@@ -481,7 +550,9 @@ fn distributed(
         });
     }
     report.jobs += prefixes.len();
-    let b = best.ok_or_else(|| ServiceError::Protocol("the pool found no plan".into()))?;
+    let b = best.ok_or_else(|| {
+        PlanError::Infeasible("every sequence of moves leaves the flight envelope".into())
+    })?;
     Ok(Plan {
         moves: b.moves().iter().map(|&m| m as usize).collect(),
         cost: b.cost,

@@ -1,6 +1,8 @@
 //! A planner worker: searches the subtrees the coordinator hands it.
 
-use fimrh_core::plan::{better, exact_incumbent, Best, SearchStats, SearchTree, N_MOVES};
+use fimrh_core::plan::{
+    better, exact_incumbent, Best, PlanError, SearchStats, SearchTree, N_MOVES,
+};
 use fimrh_ipc::{
     node, open_node, Backlog, Control, IpcError, Job, JobResult, Polling, Problem, Receiver,
     Sender, WirePlan,
@@ -19,9 +21,20 @@ struct Prepared {
 
 impl Prepared {
     fn new(ctx: &RunContext, p: &Problem) -> Result<Self, ServiceError> {
-        let problem = p.plan_problem(&ctx.config);
-        let tree = SearchTree::new(&problem, problem.settings.horizon)?;
-        let incumbent = exact_incumbent(&tree, &problem.settings)?;
+        let mut team = p.problems(&ctx.config);
+        if team.len() > 1 {
+            team = fimrh_core::team::exact_team(&team);
+        }
+        let first = team
+            .first()
+            .ok_or_else(|| ServiceError::Protocol(format!("problem {} has no agent", p.seq)))?;
+        let tree = SearchTree::team(&team, first.settings.horizon)?;
+        // With no feasible plan there is no incumbent: every job then answers "none", and the
+        // coordinator reports the problem infeasible.
+        let incumbent = match exact_incumbent(&tree, &first.settings) {
+            Err(PlanError::Infeasible(_)) => None,
+            other => other?,
+        };
         Ok(Self {
             seq: p.seq,
             tree,

@@ -131,11 +131,11 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
             seconds: t0.elapsed().as_secs_f64(),
             move_latency: latency,
         });
-        for (agent, m) in chosen.into_iter().enumerate() {
-            if let Some(m) = m {
-                world.apply(agent, m);
-            }
-        }
+        let moves: Vec<usize> = chosen.into_iter().flatten().collect();
+        // An infeasible move is a broken protocol: the planner plans feasible moves only.
+        world
+            .apply(&moves)
+            .map_err(|r| ServiceError::Protocol(format!("step {step}: {r}")))?;
     }
     dir::write_table(&ctx.out, dir::TRAJECTORY, &trajectory)?;
     dir::write_table(&ctx.out, dir::TRUTH, &TruthRow::of(world.sensors()))?;

@@ -19,10 +19,10 @@ use crate::config::Config;
 use crate::estimate::Estimator;
 use crate::fisher::{self, Block};
 use crate::model::{NodeParams, Sensor};
-use crate::plan::{self, Method, Plan, PlanError, PlanProblem, SearchStats};
+use crate::plan::{Method, Plan, PlanError, PlanProblem, SearchStats};
 use crate::scenario::{self, Stream, World};
 use crate::settings::{estimator_settings, plan_problem};
-use crate::team;
+use crate::team::{self, InProcess, TeamSolver};
 use nalgebra::Vector3;
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
@@ -188,25 +188,26 @@ impl PlannerRole {
             .collect()
     }
 
-    /// Plan every agent's moves as `planner.coordination` says; `solve` plans one problem (it
-    /// gets the planner's random stream, which `random` draws from).
-    pub fn plan<E: From<PlanError>>(
+    /// Plan every agent's moves as `planner.coordination` says; `solver` plans one problem or
+    /// a joint search (in process, or over a worker pool), drawing from the planner's random
+    /// stream where it needs one (`random`).
+    pub fn plan<S: TeamSolver>(
         &mut self,
         problems: &[PlanProblem],
-        mut solve: impl FnMut(&PlanProblem, &mut ChaCha8Rng) -> Result<Plan, E>,
-    ) -> Result<Vec<Plan>, E> {
-        let rng = &mut self.rng;
+        solver: &mut S,
+    ) -> Result<Vec<Plan>, S::Error> {
         team::plan_team(
             problems,
             self.config.planner.coordination,
             self.config.planner.rounds,
-            |p| solve(p, rng),
+            solver,
+            &mut self.rng,
         )
     }
 
     /// [`PlannerRole::plan`] in this process.
     pub fn plan_here(&mut self, problems: &[PlanProblem]) -> Result<Vec<Plan>, PlanError> {
-        self.plan(problems, plan::plan)
+        self.plan(problems, &mut InProcess)
     }
 }
 
@@ -304,9 +305,10 @@ where
             problems: &problems,
             plans: &plans,
         })?;
-        for (agent, p) in plans.iter().enumerate() {
-            world.apply(agent, p.moves[0]);
-        }
+        let first: Vec<usize> = plans.iter().map(|p| p.moves[0]).collect();
+        world
+            .apply(&first)
+            .map_err(|r| PlanError::Infeasible(r.to_string()))?;
     }
     let truth_params: Vec<NodeParams> = out.truth.iter().map(|s| s.params).collect();
     out.trace_crlb_at_truth = fisher::a_optimal(&estimator.information_at(&truth_params));

@@ -3,7 +3,7 @@
 
 use crate::fisher::{self, Block, Criterion};
 use crate::model::NodeParams;
-use crate::plan::{Method, MoveSet, PlanNode, PlanProblem, PlannerSettings, MAX_HORIZON};
+use crate::plan::{Envelope, Method, MoveSet, PlanNode, PlanProblem, PlannerSettings, MAX_HORIZON};
 use nalgebra::Vector3;
 use serde::Deserialize;
 
@@ -35,6 +35,27 @@ pub struct ProblemFile {
     pub sensors: Vec<SensorEntry>,
     /// Planner settings.
     pub planner: PlannerEntry,
+    /// Where the agent may fly; absent: anywhere (as before the envelope existed).
+    #[serde(default)]
+    pub envelope: Option<EnvelopeEntry>,
+}
+
+/// The flight envelope of a problem file; each bound is optional.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvelopeEntry {
+    /// Lowest altitude (m).
+    #[serde(default)]
+    floor: Option<f64>,
+    /// Highest altitude (m).
+    #[serde(default)]
+    ceiling: Option<f64>,
+    /// The horizontal box's x range (m).
+    #[serde(default)]
+    x: Option<[f64; 2]>,
+    /// The horizontal box's y range (m).
+    #[serde(default)]
+    y: Option<[f64; 2]>,
 }
 
 /// One sensor of the problem file.
@@ -169,10 +190,19 @@ pub fn to_problem(f: ProblemFile) -> Result<(PlanProblem, u64), ProblemFileError
             p.beta
         ));
     }
+    let envelope = match &f.envelope {
+        None => Envelope::UNBOUNDED,
+        Some(e) => envelope(e)?,
+    };
+    if let Some(why) = envelope.violation(&position) {
+        return Err(err!("position is outside the envelope: {why}"));
+    }
     let problem = PlanProblem {
         step: f.step,
         position,
         nodes,
+        envelope,
+        keep_away: Vec::new(),
         moves: MoveSet {
             step_length: p.step_length,
             climb: p.climb,
@@ -189,6 +219,38 @@ pub fn to_problem(f: ProblemFile) -> Result<(PlanProblem, u64), ProblemFileError
         },
     };
     Ok((problem, p.seed))
+}
+
+/// The envelope of a problem file, each given bound checked.
+fn envelope(e: &EnvelopeEntry) -> Result<Envelope, ProblemFileError> {
+    let mut out = Envelope::UNBOUNDED;
+    for (name, v) in [("floor", e.floor), ("ceiling", e.ceiling)] {
+        if v.is_some_and(|v| !v.is_finite()) {
+            return Err(err!("envelope.{name} must be a finite number, got {v:?}"));
+        }
+    }
+    out.z = [
+        e.floor.unwrap_or(f64::NEG_INFINITY),
+        e.ceiling.unwrap_or(f64::INFINITY),
+    ];
+    if out.z[0] >= out.z[1] {
+        return Err(err!(
+            "envelope.floor must be below envelope.ceiling, got {} and {}",
+            out.z[0],
+            out.z[1]
+        ));
+    }
+    for (name, r, slot) in [("x", e.x, &mut out.x), ("y", e.y, &mut out.y)] {
+        if let Some(r) = r {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
+                return Err(err!(
+                    "envelope.{name} must be two finite numbers, min < max, got {r:?}"
+                ));
+            }
+            *slot = r;
+        }
+    }
+    Ok(out)
 }
 
 /// A 5×5 symmetric positive definite block from nested arrays.

@@ -2,7 +2,7 @@
 
 use crate::config::Config;
 use crate::model::{NodeParams, Sensor};
-use crate::plan::MoveSet;
+use crate::plan::{Envelope, MoveSet, N_MOVES};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -64,8 +64,15 @@ pub struct World {
     sensors: Vec<Sensor>,
     agents: Vec<Vector3<f64>>,
     moves: MoveSet,
+    envelope: Envelope,
     noise: ChaCha8Rng,
 }
+
+/// A move the world refuses: it would leave the flight envelope or bring two agents closer
+/// than the separation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("the world refuses the moves of this step: {0}")]
+pub struct Refused(pub String);
 
 impl World {
     /// The world of realization `realization`.
@@ -81,6 +88,7 @@ impl World {
                 step_length: config.moves.step_length,
                 climb: config.moves.climb,
             },
+            envelope: config.envelope(),
             noise: rng(config.seed, realization, Stream::Noise),
         }
     }
@@ -112,8 +120,84 @@ impl World {
         v
     }
 
-    /// Apply move `m` to `agent`.
-    pub fn apply(&mut self, agent: usize, m: usize) {
-        self.agents[agent] += self.moves.delta(m);
+    /// The flight envelope the world keeps the agents in.
+    pub fn envelope(&self) -> &Envelope {
+        &self.envelope
+    }
+
+    /// Apply one move per agent (`moves[a]` to agent a), or refuse them all if one is not a move,
+    /// leaves the envelope, or brings two agents closer than the separation.
+    pub fn apply(&mut self, moves: &[usize]) -> Result<(), Refused> {
+        if moves.len() != self.agents.len() {
+            return Err(Refused(format!(
+                "{} moves for {} agents",
+                moves.len(),
+                self.agents.len()
+            )));
+        }
+        let mut next = self.agents.clone();
+        for (a, (x, &m)) in next.iter_mut().zip(moves).enumerate() {
+            if m >= N_MOVES {
+                return Err(Refused(format!("agent {a}: move {m} is not one of the 24")));
+            }
+            *x += self.moves.delta(m);
+            if let Some(why) = self.envelope.violation(x) {
+                return Err(Refused(format!(
+                    "agent {a}: move {m} leaves the flight envelope ({why})"
+                )));
+            }
+        }
+        for (a, x) in next.iter().enumerate() {
+            for (b, y) in next.iter().enumerate().take(a) {
+                if !self.envelope.apart(x, y) {
+                    return Err(Refused(format!(
+                        "agents {b} and {a} would be {:.3} m apart, closer than the separation {}",
+                        (x - y).norm(),
+                        self.envelope.separation
+                    )));
+                }
+            }
+        }
+        self.agents = next;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn two_agents(separation: f64) -> Config {
+        let mut c = Config::paper();
+        c.agents = vec![
+            crate::config::AgentConfig {
+                start: [0.0, 0.0, 12.0],
+            },
+            crate::config::AgentConfig {
+                start: [30.0, 0.0, 12.0],
+            },
+        ];
+        c.envelope.separation = separation;
+        c.validate().expect("config");
+        c
+    }
+
+    /// Move 3a + v: a = 0 east, a = 4 west; v = 0 down, 1 level, 2 up.
+    #[test]
+    fn the_world_refuses_moves_that_leave_the_envelope_or_crowd_the_agents() {
+        let mut w = World::new(&two_agents(15.0), 0);
+        let before = w.agents().to_vec();
+        // Agent 0 at z = 12 cannot go down 3 m below the floor of 11 m.
+        let e = w.apply(&[0, 13]).expect_err("below the floor");
+        assert!(e.0.contains("agent 0") && e.0.contains("floor"), "{e}");
+        assert_eq!(w.agents(), &before[..], "a refused step moves no agent");
+        // East and west: 30 → 10 m apart, closer than 15.
+        let e = w.apply(&[1, 13]).expect_err("too close");
+        assert!(e.0.contains("closer than the separation"), "{e}");
+        assert!(w.apply(&[25]).is_err(), "a move for one of two agents");
+        w.apply(&[13, 1])
+            .expect("west and east: 50 m apart, inside");
+        assert_eq!(w.agents()[0], before[0] + Vector3::new(-10.0, 0.0, 0.0));
+        assert_eq!(w.agents()[1], before[1] + Vector3::new(10.0, 0.0, 0.0));
     }
 }

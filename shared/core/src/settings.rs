@@ -65,5 +65,7 @@ pub fn plan_problem(
             .collect(),
         moves: move_set(config),
         settings: planner_settings(config, method),
+        envelope: config.envelope(),
+        keep_away: Vec::new(),
     }
 }

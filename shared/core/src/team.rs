@@ -9,16 +9,20 @@
 //!   information plus what all the others' current plans add, until a round changes no plan or
 //!   `planner.rounds` rounds have run. With an exact planner each replan cannot raise the joint
 //!   cost, so `rounds` never ends worse than `sequential`.
-//! - `joint`: the exact minimum of the joint cost over every combination of the agents' move
-//!   sequences, for agents × T ≤ [`MAX_JOINT_MOVES`]; ties go to the lexicographically smallest
-//!   concatenation (agent 0's moves first). [`joint_search`] enumerates the first n − 1 agents'
-//!   sequences and solves the last agent's problem with the exact single-agent planner for each.
+//! - `joint`: the exact minimum of the joint cost over every feasible combination of the
+//!   agents' move sequences: one search tree of depth agents × T whose levels are agent 0's
+//!   moves, then agent 1's, and so on ([`SearchTree::team`]), searched with the single-agent
+//!   machinery (branch and bound, the vectorised last level, the tie-break: the
+//!   lexicographically smallest concatenation, agent 0's moves first).
 //!
+//! With a separation in the flight envelope, `sequential` and `rounds` plan each agent away from
+//! the others' planned positions at every step, and `joint` keeps every pair of agents apart.
 //! With one agent every scheme is the single-agent planner.
 
 use crate::fisher::{self, Block};
-use crate::plan::{self, Method, Plan, PlanError, PlanProblem, SearchStats, N_MOVES};
-use rand::SeedableRng;
+use crate::plan::{self, Method, Plan, PlanError, PlanProblem, SearchTree};
+use nalgebra::Vector3;
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 /// How the agents' plans are coordinated.
@@ -33,12 +37,16 @@ pub enum Coordination {
     /// Sequential, then coordinate descent until no plan changes.
     Rounds,
     /// The exact joint search over all agents' move sequences (24^(agents·T) of them): the
-    /// yardstick for the others, for small teams and horizons only.
+    /// yardstick for the others.
     Joint,
 }
 
-/// Largest agents × horizon the joint search accepts (24⁴ = 331,776 joint plans).
-pub const MAX_JOINT_MOVES: usize = 4;
+/// Largest agents × horizon the exact joint search runs to the end (2 agents × T = 3, 3 agents ×
+/// T = 2: 24⁶ team plans before branch and bound).
+pub const MAX_JOINT_MOVES: usize = 6;
+/// Largest agents × horizon of a joint search with a deadline (`planner.deadline_ms`), which
+/// stops with the best team plan found and its certified gap.
+pub const MAX_JOINT_MOVES_WITH_DEADLINE: usize = plan::MAX_DEPTH;
 
 impl Coordination {
     /// All schemes, in the order reports list them.
@@ -66,20 +74,30 @@ impl std::fmt::Display for Coordination {
     }
 }
 
-/// Whether the exact joint search is offered for `agents` agents at horizon `horizon`
+/// Whether the exact joint search runs to the end for `agents` agents at horizon `horizon`
 /// (agents × horizon ≤ [`MAX_JOINT_MOVES`]; one agent always, where it is the single planner).
 pub fn joint_feasible(agents: usize, horizon: usize) -> bool {
     agents <= 1 || agents * horizon <= MAX_JOINT_MOVES
 }
 
+/// The positions a plan from `problem`'s start reaches, one per move.
+pub fn planned_positions(problem: &PlanProblem, moves: &[usize]) -> Vec<Vector3<f64>> {
+    let mut x = problem.position;
+    moves
+        .iter()
+        .map(|&m| {
+            x += problem.moves.delta(m);
+            x
+        })
+        .collect()
+}
+
 /// Information (at the estimate `params`) that a plan from `start` adds:
 /// Σ_l λ^l g(x̂_l) g(x̂_l)ᵀ / σ², x̂_l the plan's predicted positions.
 pub fn plan_information(problem: &PlanProblem, moves: &[usize]) -> Vec<Block> {
-    let mut x = problem.position;
     let mut w = 1.0;
     let mut out = vec![Block::zeros(); problem.nodes.len()];
-    for &m in moves {
-        x += problem.moves.delta(m);
+    for x in planned_positions(problem, moves) {
         w *= problem.settings.discount;
         for (o, n) in out.iter_mut().zip(&problem.nodes) {
             *o += fisher::measurement_information(&n.params, n.noise_var, &x) * w;
@@ -113,53 +131,88 @@ pub fn base_cost(problems: &[PlanProblem]) -> f64 {
     team_cost(first, &total, first.settings.horizon)
 }
 
-fn with_added(problem: &PlanProblem, added: &[Block]) -> PlanProblem {
-    let mut p = problem.clone();
-    for (n, a) in p.nodes.iter_mut().zip(added) {
-        n.information += a;
+/// Agent `a`'s problem with the information the other plans add, and — with a separation — the
+/// others' planned positions to keep away from.
+fn with_others(problems: &[PlanProblem], a: usize, plans: &[Option<&Plan>]) -> PlanProblem {
+    let mut p = problems[a].clone();
+    let separated = p.envelope.separation > 0.0;
+    let mut sum = vec![Block::zeros(); p.nodes.len()];
+    for (b, plan) in plans.iter().enumerate() {
+        let Some(plan) = plan else { continue };
+        if b == a {
+            continue;
+        }
+        for (s, add) in sum
+            .iter_mut()
+            .zip(plan_information(&problems[b], &plan.moves))
+        {
+            *s += add;
+        }
+        if separated {
+            let at = planned_positions(&problems[b], &plan.moves);
+            if p.keep_away.len() < at.len() {
+                p.keep_away.resize(at.len(), Vec::new());
+            }
+            for (row, x) in p.keep_away.iter_mut().zip(at) {
+                row.push(x);
+            }
+        }
+    }
+    for (n, add) in p.nodes.iter_mut().zip(sum) {
+        n.information += add;
     }
     p
 }
 
-/// Plan every agent's moves. `problems[a]` is agent a's problem on the shared information;
-/// `planner` solves one problem (in process, or over a worker pool).
-/// `joint` does not call `planner`: it runs [`joint_search`] in process.
-pub fn plan_team<F, E>(
+/// What plans a team's problems: one agent's problem, or the joint search over all of them (in
+/// this process, or over a worker pool).
+pub trait TeamSolver {
+    /// The solver's error.
+    type Error: From<PlanError>;
+
+    /// The plan of one agent's problem; `rng` is the planner's random stream (`random` draws
+    /// from it).
+    fn plan(&mut self, problem: &PlanProblem, rng: &mut ChaCha8Rng) -> Result<Plan, Self::Error>;
+
+    /// The exact joint plans of a team (see [`joint_search`]).
+    fn joint(&mut self, team: &[PlanProblem]) -> Result<Vec<Plan>, Self::Error>;
+}
+
+/// The planners of this process.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct InProcess;
+
+impl TeamSolver for InProcess {
+    type Error = PlanError;
+
+    fn plan(&mut self, problem: &PlanProblem, rng: &mut ChaCha8Rng) -> Result<Plan, PlanError> {
+        plan::plan(problem, rng)
+    }
+
+    fn joint(&mut self, team: &[PlanProblem]) -> Result<Vec<Plan>, PlanError> {
+        joint_search(team)
+    }
+}
+
+/// Plan every agent's moves. `problems[a]` is agent a's problem on the shared information.
+pub fn plan_team<S: TeamSolver>(
     problems: &[PlanProblem],
     coordination: Coordination,
     max_rounds: usize,
-    mut planner: F,
-) -> Result<Vec<Plan>, E>
-where
-    F: FnMut(&PlanProblem) -> Result<Plan, E>,
-    E: From<PlanError>,
-{
+    solver: &mut S,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<Plan>, S::Error> {
     let n = problems.len();
     if coordination == Coordination::Joint && n > 1 {
-        return Ok(joint_search(problems)?);
+        return solver.joint(problems);
     }
     let mut plans: Vec<Plan> = Vec::with_capacity(n);
-    let added_by = |plans: &[Plan], skip: Option<usize>, upto: usize| -> Vec<Block> {
-        let m = problems.first().map_or(0, |p| p.nodes.len());
-        let mut sum = vec![Block::zeros(); m];
-        for (b, plan) in plans.iter().enumerate().take(upto) {
-            if Some(b) == skip {
-                continue;
-            }
-            for (s, a) in sum
-                .iter_mut()
-                .zip(plan_information(&problems[b], &plan.moves))
-            {
-                *s += a;
-            }
-        }
-        sum
-    };
     for (a, problem) in problems.iter().enumerate() {
         let plan = match coordination {
-            Coordination::Independent | Coordination::Joint => planner(problem)?,
+            Coordination::Independent | Coordination::Joint => solver.plan(problem, rng)?,
             Coordination::Sequential | Coordination::Rounds => {
-                planner(&with_added(problem, &added_by(&plans, None, a)))?
+                let earlier: Vec<Option<&Plan>> = plans.iter().map(Some).collect();
+                solver.plan(&with_others(problems, a, &earlier), rng)?
             }
         };
         plans.push(plan);
@@ -168,7 +221,8 @@ where
         for _ in 0..max_rounds {
             let mut changed = false;
             for a in 0..n {
-                let plan = planner(&with_added(&problems[a], &added_by(&plans, Some(a), n)))?;
+                let others: Vec<Option<&Plan>> = plans.iter().map(Some).collect();
+                let plan = solver.plan(&with_others(problems, a, &others), rng)?;
                 if plan.moves != plans[a].moves {
                     changed = true;
                 }
@@ -193,259 +247,75 @@ fn team_cost(problem: &PlanProblem, blocks: &[Block], horizon: usize) -> f64 {
     }
 }
 
-/// Scores every T-move sequence (T ≤ 2) of the last agent on a fixed shared information S by
-/// rank-T updates of S⁻¹ per node, for the A- and D-optimal costs: with U = [h_1 … h_T]
-/// (h = g/σ at the sequence's positions) and W = diag(λ, λ²),
-/// tr((S + U W Uᵀ)⁻¹) = tr S⁻¹ − tr((W⁻¹ + UᵀS⁻¹U)⁻¹ UᵀS⁻²U) and
-/// log det(S + U W Uᵀ) = log det S + log det(I + W UᵀS⁻¹U).
-#[derive(Debug)]
-struct LastAgentKernel {
-    horizon: usize,
-    weights: [f64; 2],
-    d_optimal: bool,
-    nodes: usize,
-    /// h of every node at every distinct position the agent reaches, `[position * nodes + j]`.
-    h: Vec<nalgebra::Vector5<f64>>,
-    /// The positions of each sequence's steps, sequences in lexicographic order.
-    steps: Vec<[usize; 2]>,
-    /// Scratch: S⁻¹h, hᵀS⁻¹h and ‖S⁻¹h‖² per position and node.
-    v: Vec<nalgebra::Vector5<f64>>,
-    a: Vec<f64>,
-    n: Vec<f64>,
-}
-
-impl LastAgentKernel {
-    /// `None` where the kernel does not apply: T > 2, `e_optimal`, or `dp_s`.
-    fn new(problem: &PlanProblem) -> Option<Self> {
-        let s = &problem.settings;
-        let d_optimal = match (s.method, s.criterion) {
-            (Method::DpS, _) | (_, fisher::Criterion::EOptimal) => return None,
-            (_, c) => c == fisher::Criterion::DOptimal,
-        };
-        if !(1..=2).contains(&s.horizon) {
-            return None;
-        }
-        let mut keys: std::collections::BTreeMap<[i8; 5], usize> = Default::default();
-        let mut positions: Vec<nalgebra::Vector3<f64>> = Vec::new();
-        let mut place = |key: [i8; 5], x: nalgebra::Vector3<f64>| -> usize {
-            *keys.entry(key).or_insert_with(|| {
-                positions.push(x);
-                positions.len() - 1
-            })
-        };
-        let mut steps = Vec::with_capacity(N_MOVES.pow(s.horizon as u32));
-        for m1 in 0..N_MOVES {
-            let k1 = plan::MoveSet::lattice(m1);
-            let x1 = problem.position + problem.moves.delta(m1);
-            let p1 = place(k1, x1);
-            if s.horizon == 1 {
-                steps.push([p1, p1]);
-                continue;
-            }
-            for m2 in 0..N_MOVES {
-                let k2 = plan::MoveSet::lattice(m2);
-                let key = std::array::from_fn(|i| k1[i] + k2[i]);
-                steps.push([p1, place(key, x1 + problem.moves.delta(m2))]);
-            }
-        }
-        let nodes = problem.nodes.len();
-        let h: Vec<nalgebra::Vector5<f64>> = positions
-            .iter()
-            .flat_map(|x| {
-                problem
-                    .nodes
-                    .iter()
-                    .map(move |n| n.params.gradient(x) / n.noise_var.sqrt())
-            })
-            .collect();
-        let len = h.len();
-        Some(Self {
-            horizon: s.horizon,
-            weights: [s.discount, s.discount * s.discount],
-            d_optimal,
-            nodes,
-            h,
-            steps,
-            v: vec![nalgebra::Vector5::zeros(); len],
-            a: vec![0.0; len],
-            n: vec![0.0; len],
+/// The problems of a joint search: the team's, planned with the exact planner (`dp`, or `dp_s`
+/// for a `dp_s` team) at the team's horizon and criterion.
+pub fn exact_team(problems: &[PlanProblem]) -> Vec<PlanProblem> {
+    problems
+        .iter()
+        .map(|p| {
+            let mut p = p.clone();
+            p.settings.method = match p.settings.method {
+                Method::DpS => Method::DpS,
+                _ => Method::Dp,
+            };
+            p
         })
-    }
-
-    /// The least cost over the sequences on information `s` (one block per node) and the
-    /// index of the first sequence reaching it; `None` if a block is not positive definite.
-    fn best(&mut self, s: &[Block]) -> Option<(f64, usize)> {
-        let m = self.nodes;
-        let mut base = 0.0;
-        let mut inverses = Vec::with_capacity(m);
-        for b in s {
-            // The same positive-definiteness test as the costs, then the inverse.
-            let t = fisher::trace_inverse(b)?;
-            base += if self.d_optimal {
-                -fisher::log_det(b)?
-            } else {
-                t
-            };
-            inverses.push(b.cholesky()?.inverse());
-        }
-        for (i, h) in self.h.iter().enumerate() {
-            let v = inverses[i % m] * h;
-            self.a[i] = h.dot(&v);
-            self.n[i] = v.norm_squared();
-            self.v[i] = v;
-        }
-        let [w1, w2] = self.weights;
-        let mut best: Option<(f64, usize)> = None;
-        for (q, &[p1, p2]) in self.steps.iter().enumerate() {
-            let (r1, r2) = (p1 * m, p2 * m);
-            let cost = match (self.d_optimal, self.horizon) {
-                (false, 1) => {
-                    let mut c = base;
-                    for j in 0..m {
-                        c -= self.n[r1 + j] / (1.0 / w1 + self.a[r1 + j]);
-                    }
-                    c
-                }
-                (false, _) => {
-                    let mut c = base;
-                    for j in 0..m {
-                        let (i1, i2) = (r1 + j, r2 + j);
-                        let a12 = self.h[i1].dot(&self.v[i2]);
-                        let n12 = self.v[i1].dot(&self.v[i2]);
-                        let m11 = 1.0 / w1 + self.a[i1];
-                        let m22 = 1.0 / w2 + self.a[i2];
-                        c -= (m22 * self.n[i1] - 2.0 * a12 * n12 + m11 * self.n[i2])
-                            / (m11 * m22 - a12 * a12);
-                    }
-                    c
-                }
-                (true, 1) => {
-                    let mut det = 1.0;
-                    for j in 0..m {
-                        det *= 1.0 + w1 * self.a[r1 + j];
-                    }
-                    base - det.ln()
-                }
-                (true, _) => {
-                    let mut det = 1.0;
-                    for j in 0..m {
-                        let (i1, i2) = (r1 + j, r2 + j);
-                        let a12 = self.h[i1].dot(&self.v[i2]);
-                        det *=
-                            (1.0 + w1 * self.a[i1]) * (1.0 + w2 * self.a[i2]) - w1 * w2 * a12 * a12;
-                    }
-                    base - det.ln()
-                }
-            };
-            let cost = if cost.is_nan() { f64::INFINITY } else { cost };
-            if best.is_none_or(|(b, _)| cost < b) {
-                best = Some((cost, q));
-            }
-        }
-        best
-    }
-
-    /// The moves of sequence `q`.
-    fn moves(&self, q: usize) -> Vec<usize> {
-        if self.horizon == 1 {
-            vec![q]
-        } else {
-            vec![q / N_MOVES, q % N_MOVES]
-        }
-    }
+        .collect()
 }
 
-/// The exact joint optimum: the team plan of least [`joint_cost`] over every combination of
-/// every agent's T-move sequence (24^(agents·T) of them).
-///
-/// It enumerates the first n − 1 agents' sequences in lexicographic order and, for each, finds
-/// the last agent's best sequence on the shared information plus what those sequences add: by
-/// rank-T updates of the inverse for the A- and D-optimal costs at T ≤ 2 (every case the config
-/// allows for teams), otherwise with the exact single-agent planner (`dp`, or `dp_s` for a
-/// `dp_s` team, at the team's horizon and criterion, without deadline). The first combination
-/// with the least cost wins, so ties go to the lexicographically smallest concatenation (agent
-/// 0's moves first), up to the rounding of that arithmetic. The plans' `cost` is the
+/// The exact joint optimum: the team plan of least [`joint_cost`] over every feasible
+/// combination of the agents' T-move sequences, from one search tree of depth agents × T
+/// ([`SearchTree::team`]) searched like the single-agent tree: a beam-search incumbent, branch
+/// and bound, and the tie-break (the lexicographically smallest concatenation, agent 0's moves
+/// first). With `planner.deadline_ms` the search stops there with the best team plan found, and
+/// every plan's `gap` certifies how far the optimum can be below it. The plans' `cost` is the
 /// [`joint_cost`] of the whole team plan.
-///
-/// The work grows as 24^(agents·T): callers keep agents × T within [`MAX_JOINT_MOVES`]
-/// ([`joint_feasible`]; the config checks it for `coordination = "joint"`).
 pub fn joint_search(problems: &[PlanProblem]) -> Result<Vec<Plan>, PlanError> {
-    let Some((last, others)) = problems.split_last() else {
+    let Some(first) = problems.first() else {
         return Ok(Vec::new());
     };
-    let horizon = last.settings.horizon;
-    let mut inner = last.clone();
-    inner.settings.method = match last.settings.method {
-        Method::DpS => Method::DpS,
-        _ => Method::Dp,
+    let team = exact_team(problems);
+    let steps = first.settings.horizon;
+    let tree = SearchTree::team(&team, steps)?;
+    let settings = &team[0].settings;
+    let incumbent = plan::exact_incumbent(&tree, settings)?;
+    let mut found = match settings.deadline {
+        None => plan::exhaustive(&tree, incumbent.map(|b| b.0))?,
+        Some(d) => {
+            let start = match incumbent {
+                Some(i) => Some(i.0),
+                None => Some(tree.beam_search(plan::N_MOVES)?.0),
+            };
+            plan::exhaustive_until(&tree, start, std::time::Instant::now() + d)?
+        }
     };
-    inner.settings.deadline = None;
-    let mut kernel = LastAgentKernel::new(&inner);
-    let base: Vec<Block> = inner.nodes.iter().map(|x| x.information).collect();
-    let mut shared = base.clone();
-    let digits = others.len() * horizon;
-    let total = N_MOVES.pow(digits as u32);
-    // The exact planners draw nothing; the generator only satisfies the signature.
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let mut stats = SearchStats::default();
-    let mut best: Option<(f64, Vec<usize>)> = None;
-    let mut code_moves = vec![0usize; digits];
-    for code in 0..total {
-        let mut c = code;
-        for d in (0..digits).rev() {
-            code_moves[d] = c % N_MOVES;
-            c /= N_MOVES;
-        }
-        shared.copy_from_slice(&base);
-        for (a, p) in others.iter().enumerate() {
-            let added = plan_information(p, &code_moves[a * horizon..(a + 1) * horizon]);
-            for (s, add) in shared.iter_mut().zip(added) {
-                *s += add;
-            }
-        }
-        let fast = kernel.as_mut().and_then(|k| {
-            let (cost, q) = k.best(&shared)?;
-            Some((cost, k.moves(q)))
-        });
-        let (cost, last_moves) = match fast {
-            Some(found) => {
-                stats.leaves += N_MOVES.pow(horizon as u32) as u64;
-                found
-            }
-            None => {
-                for (node, s) in inner.nodes.iter_mut().zip(&shared) {
-                    node.information = *s;
-                }
-                let plan = plan::plan(&inner, &mut rng)?;
-                stats.merge(&plan.stats);
-                (plan.cost, plan.moves)
-            }
-        };
-        // Codes count up in lexicographic order: strict < keeps the first of equal costs.
-        if best.as_ref().is_none_or(|(bc, _)| cost < *bc) {
-            let mut moves = code_moves.clone();
-            moves.extend_from_slice(&last_moves);
-            best = Some((cost, moves));
-        }
+    if let Some((_, st)) = incumbent {
+        found.stats.merge(&st);
     }
-    let moves = best.map_or_else(|| vec![0; problems.len() * horizon], |(_, m)| m);
+    Ok(split_team_plan(problems, &found))
+}
+
+/// One plan per agent from a team plan (`found.moves`: every agent's moves, agent 0's first);
+/// each gets the team plan's [`joint_cost`] and gap, and agent 0's carries the search counts.
+pub fn split_team_plan(problems: &[PlanProblem], found: &Plan) -> Vec<Plan> {
+    let steps = found.moves.len() / problems.len().max(1);
     let mut plans: Vec<Plan> = (0..problems.len())
         .map(|a| Plan {
-            moves: moves[a * horizon..(a + 1) * horizon].to_vec(),
+            moves: found.moves[a * steps..(a + 1) * steps].to_vec(),
             cost: f64::NAN,
             stats: if a == 0 {
-                stats
+                found.stats
             } else {
-                SearchStats::default()
+                Default::default()
             },
-            gap: None,
+            gap: found.gap,
         })
         .collect();
     let cost = joint_cost(problems, &plans);
     for p in &mut plans {
         p.cost = cost;
     }
-    Ok(plans)
+    plans
 }
 
 #[cfg(test)]
@@ -456,6 +326,11 @@ mod tests {
     use nalgebra::Vector3;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
+
+    fn plan_with(problems: &[PlanProblem], c: Coordination) -> Vec<Plan> {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        plan_team(problems, c, 10, &mut InProcess, &mut rng).expect("team")
+    }
 
     fn exact(p: &PlanProblem) -> Result<Plan, crate::plan::PlanError> {
         plan::plan(p, &mut ChaCha8Rng::seed_from_u64(0))
@@ -483,7 +358,7 @@ mod tests {
                 Coordination::Sequential,
                 Coordination::Rounds,
             ] {
-                let plans = plan_team(&problems, c, 10, exact).expect("team");
+                let plans = plan_with(&problems, c);
                 assert_eq!(plans.len(), 1);
                 assert_eq!(
                     (plans[0].moves.clone(), plans[0].cost),
@@ -520,14 +395,16 @@ mod tests {
                 climb: 3.0,
             },
             settings: settings(Method::Dp, 1, 1.0),
+            envelope: crate::plan::Envelope::UNBOUNDED,
+            keep_away: Vec::new(),
         };
         let problems = vec![one.clone(), one];
-        let ind = plan_team(&problems, Coordination::Independent, 10, exact).expect("team");
+        let ind = plan_with(&problems, Coordination::Independent);
         assert_eq!(
             ind[0].moves, ind[1].moves,
             "alone, both agents make the same move"
         );
-        let seq = plan_team(&problems, Coordination::Sequential, 10, exact).expect("team");
+        let seq = plan_with(&problems, Coordination::Sequential);
         assert_eq!(
             seq[0].moves, ind[0].moves,
             "the first agent plans as if alone"
@@ -543,8 +420,8 @@ mod tests {
     fn sequential_never_loses_to_independent_on_random_teams() {
         for seed in 0..4 {
             let problems = team(seed, &[[0.0, 0.0, 25.0], [0.0, 0.0, 25.0]], 2);
-            let ind = plan_team(&problems, Coordination::Independent, 10, exact).expect("team");
-            let seq = plan_team(&problems, Coordination::Sequential, 10, exact).expect("team");
+            let ind = plan_with(&problems, Coordination::Independent);
+            let seq = plan_with(&problems, Coordination::Sequential);
             assert!(
                 joint_cost(&problems, &seq) <= joint_cost(&problems, &ind) * (1.0 + 1e-12),
                 "seed {seed}"
@@ -556,7 +433,7 @@ mod tests {
     fn joint_is_the_brute_force_optimum_and_bounds_the_others() {
         for seed in 0..3 {
             let problems = team(seed, &[[0.0, 0.0, 25.0], [30.0, -10.0, 40.0]], 1);
-            let joint = plan_team(&problems, Coordination::Joint, 10, exact).expect("team");
+            let joint = plan_with(&problems, Coordination::Joint);
             // Brute force over all 24 × 24 pairs through the public joint cost.
             let mut best = (f64::INFINITY, (0, 0));
             for a in 0..24 {
@@ -588,7 +465,7 @@ mod tests {
                 Coordination::Sequential,
                 Coordination::Rounds,
             ] {
-                let plans = plan_team(&problems, c, 10, exact).expect("team");
+                let plans = plan_with(&problems, c);
                 assert!(
                     joint_cost(&problems, &plans) >= jc * (1.0 - 1e-12),
                     "{c:?} beat the joint optimum"
@@ -605,8 +482,8 @@ mod tests {
                 &[[0.0, 0.0, 25.0], [30.0, -10.0, 40.0], [-20.0, 20.0, 30.0]],
                 2,
             );
-            let seq = plan_team(&problems, Coordination::Sequential, 10, exact).expect("team");
-            let rounds = plan_team(&problems, Coordination::Rounds, 10, exact).expect("team");
+            let seq = plan_with(&problems, Coordination::Sequential);
+            let rounds = plan_with(&problems, Coordination::Rounds);
             let (js, jr) = (joint_cost(&problems, &seq), joint_cost(&problems, &rounds));
             assert!(
                 jr <= js * (1.0 + 1e-12),
@@ -708,7 +585,7 @@ mod tests {
             let base = base_cost(&problems);
             let joint = joint_cost(&problems, &joint_search(&problems).expect("joint"));
             for c in [Coordination::Sequential, Coordination::Rounds] {
-                let plans = plan_team(&problems, c, 10, exact).expect("team");
+                let plans = plan_with(&problems, c);
                 let got = joint_cost(&problems, &plans);
                 assert!(
                     got >= joint - 1e-9 * joint.abs(),

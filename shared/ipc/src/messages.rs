@@ -9,8 +9,11 @@ pub const MAX_SENSORS: usize = fimrh_core::config::MAX_SENSORS;
 pub const MAX_WORKERS: usize = fimrh_core::config::MAX_WORKERS;
 /// Most agents a message can carry (= `fimrh_core::config::MAX_AGENTS`).
 pub const MAX_AGENTS: usize = fimrh_core::config::MAX_AGENTS;
-/// Longest plan a message can carry (= `fimrh_core::plan::MAX_HORIZON`).
+/// Longest plan of one agent a message can carry (= `fimrh_core::plan::MAX_HORIZON`).
 pub const MAX_HORIZON: usize = fimrh_core::plan::MAX_HORIZON;
+/// Most moves of a search-tree path a message can carry: a whole team plan of a joint search
+/// (= `fimrh_core::plan::MAX_DEPTH`).
+pub const MAX_DEPTH: usize = fimrh_core::plan::MAX_DEPTH;
 
 /// Nanoseconds on the host's monotonic clock, which every process reads alike: a receiver's
 /// `clock_ns() - sent_ns` is a message's latency from the send to its use. 0 if the clock cannot
@@ -152,12 +155,20 @@ pub struct Problem {
     pub seq: u64,
     /// k: steps taken so far.
     pub step: u64,
-    /// Agent being planned for.
+    /// The (first) agent being planned for.
     pub agent: u32,
     /// Sensors used.
     pub sensors: u32,
-    /// Current position of the agent.
-    pub position: [f64; 3],
+    /// Agents whose moves the search tree holds: 1, or the team of a joint search (agents
+    /// `agent ..< agent + agents`, in order).
+    pub agents: u32,
+    /// Entries used in each row of `keep_away`.
+    pub keep_away_len: [u32; MAX_HORIZON],
+    /// Where each of those agents is now.
+    pub positions: [[f64; 3]; MAX_AGENTS],
+    /// Where other agents will be at each planned step (`keep_away[i]`: at the (i+1)-th move),
+    /// which the plan keeps `envelope.separation` from.
+    pub keep_away: [[[f64; 3]; MAX_AGENTS]; MAX_HORIZON],
     /// θ̂ per sensor.
     pub params: [[f64; 5]; MAX_SENSORS],
     /// Known noise variance per sensor.
@@ -166,7 +177,7 @@ pub struct Problem {
     pub information: [[f64; 25]; MAX_SENSORS],
 }
 
-/// A plan: up to [`MAX_HORIZON`] move indices and a cost.
+/// A plan: up to [`MAX_DEPTH`] move indices and a cost.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("fimrh::WirePlan")]
@@ -174,7 +185,7 @@ pub struct WirePlan {
     /// Cost.
     pub cost: f64,
     /// Move indices; the first `len` are used.
-    pub moves: [u8; MAX_HORIZON],
+    pub moves: [u8; MAX_DEPTH],
     /// Number of moves; 0 for "none".
     pub len: u32,
 }
@@ -183,7 +194,7 @@ impl WirePlan {
     /// "No plan".
     pub const NONE: WirePlan = WirePlan {
         cost: f64::INFINITY,
-        moves: [0; MAX_HORIZON],
+        moves: [0; MAX_DEPTH],
         len: 0,
     };
 }
@@ -200,7 +211,7 @@ pub struct Job {
     /// Prefix length.
     pub prefix_len: u32,
     /// The move prefix.
-    pub prefix: [u8; MAX_HORIZON],
+    pub prefix: [u8; MAX_DEPTH],
     /// Best plan known so far (sharpens branch and bound; `len` 0 if none).
     pub incumbent: WirePlan,
 }

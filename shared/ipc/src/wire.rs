@@ -1,7 +1,7 @@
 //! Every conversion between the wire types and the core's: the one place that knows how a 5×5
 //! block, a node's parameters, a plan and a planning problem are laid out in a message.
 
-use crate::{Estimate, Problem, WirePlan, MAX_HORIZON, MAX_SENSORS};
+use crate::{Estimate, Problem, WirePlan, MAX_AGENTS, MAX_DEPTH, MAX_HORIZON, MAX_SENSORS};
 use fimrh_core::config::Config;
 use fimrh_core::fisher::Block;
 use fimrh_core::model::NodeParams;
@@ -64,7 +64,7 @@ impl WirePlan {
 
     /// To the planner's type.
     pub fn to_best(&self) -> Option<Best> {
-        (self.len > 0 && self.len as usize <= MAX_HORIZON).then_some(Best {
+        (self.len > 0 && self.len as usize <= MAX_DEPTH).then_some(Best {
             cost: self.cost,
             moves: self.moves,
             len: self.len as usize,
@@ -73,19 +73,36 @@ impl WirePlan {
 }
 
 impl Problem {
-    /// The wire form of planning problem `p` of agent `agent`, sequence number `seq`.
-    pub fn of(seq: u64, agent: usize, p: &PlanProblem) -> Self {
+    /// The wire form of the search over `team` — one problem for one agent's search, several
+    /// (one per agent, on the same information) for a joint search — whose first agent is
+    /// `agent`, sequence number `seq`.
+    pub fn of(seq: u64, agent: usize, team: &[PlanProblem]) -> Self {
         let mut m = Problem {
             seq,
-            step: p.step as u64,
+            step: team.first().map_or(0, |p| p.step as u64),
             agent: agent as u32,
-            sensors: p.nodes.len() as u32,
-            position: [p.position.x, p.position.y, p.position.z],
+            sensors: team.first().map_or(0, |p| p.nodes.len() as u32),
+            agents: team.len().min(MAX_AGENTS) as u32,
+            keep_away_len: [0; MAX_HORIZON],
+            positions: [[0.0; 3]; MAX_AGENTS],
+            keep_away: [[[0.0; 3]; MAX_AGENTS]; MAX_HORIZON],
             params: [[0.0; 5]; MAX_SENSORS],
             noise_var: [0.0; MAX_SENSORS],
             information: [[0.0; 25]; MAX_SENSORS],
         };
-        for (j, n) in p.nodes.iter().enumerate() {
+        for (slot, p) in m.positions.iter_mut().zip(team) {
+            *slot = [p.position.x, p.position.y, p.position.z];
+        }
+        let Some(first) = team.first() else {
+            return m;
+        };
+        for (i, others) in first.keep_away.iter().take(MAX_HORIZON).enumerate() {
+            for (slot, x) in m.keep_away[i].iter_mut().zip(others) {
+                *slot = [x.x, x.y, x.z];
+            }
+            m.keep_away_len[i] = others.len().min(MAX_AGENTS) as u32;
+        }
+        for (j, n) in first.nodes.iter().enumerate().take(MAX_SENSORS) {
             m.params[j] = params_to_wire(&n.params);
             m.noise_var[j] = n.noise_var;
             m.information[j] = block_to_row_major(&n.information);
@@ -93,19 +110,43 @@ impl Problem {
         m
     }
 
-    /// The planning problem this message describes, under the run's config.
-    pub fn plan_problem(&self, config: &Config) -> PlanProblem {
+    /// The planning problems this message describes, one per agent of its search, under the
+    /// run's config.
+    pub fn problems(&self, config: &Config) -> Vec<PlanProblem> {
         let n = (self.sensors as usize).min(MAX_SENSORS);
         let (params, info) = nodes_from_wire(&self.params, &self.information, n);
-        settings::plan_problem(
-            config,
-            config.planner.method,
-            self.step as usize,
-            Vector3::from(self.position),
-            &params,
-            &self.noise_var[..n],
-            &info,
-        )
+        let keep_away: Vec<Vec<Vector3<f64>>> = self
+            .keep_away
+            .iter()
+            .zip(self.keep_away_len)
+            .map(|(row, len)| {
+                row[..(len as usize).min(MAX_AGENTS)]
+                    .iter()
+                    .map(|&x| Vector3::from(x))
+                    .collect()
+            })
+            .collect();
+        let used = keep_away
+            .iter()
+            .rposition(|r| !r.is_empty())
+            .map_or(0, |i| i + 1);
+        let agents = (self.agents as usize).clamp(1, MAX_AGENTS);
+        self.positions[..agents]
+            .iter()
+            .map(|&x| {
+                let mut p = settings::plan_problem(
+                    config,
+                    config.planner.method,
+                    self.step as usize,
+                    Vector3::from(x),
+                    &params,
+                    &self.noise_var[..n],
+                    &info,
+                );
+                p.keep_away = keep_away[..used].to_vec();
+                p
+            })
+            .collect()
     }
 }
 
@@ -135,9 +176,21 @@ mod tests {
             &[2.5, 3.5],
             &[b, b.transpose()],
         );
-        let wire = Problem::of(9, 1, &problem);
-        assert_eq!((wire.seq, wire.agent, wire.sensors), (9, 1, 2));
-        assert_eq!(wire.plan_problem(&config), problem);
+        let wire = Problem::of(9, 1, std::slice::from_ref(&problem));
+        assert_eq!(
+            (wire.seq, wire.agent, wire.sensors, wire.agents),
+            (9, 1, 2, 1)
+        );
+        assert_eq!(wire.problems(&config), std::slice::from_ref(&problem));
+        let mut other = problem.clone();
+        other.position = Vector3::new(-4.0, 5.5, 60.0);
+        let mut first = problem.clone();
+        first.keep_away = vec![vec![Vector3::new(1.0, 2.0, 3.0)], vec![]];
+        let team = Problem::of(10, 0, &[first.clone(), other.clone()]);
+        let back = team.problems(&config);
+        assert_eq!(back.len(), 2);
+        assert_eq!(back[0].keep_away, [vec![Vector3::new(1.0, 2.0, 3.0)]]);
+        assert_eq!(back[1].position, other.position);
         let node = PlanNode {
             params: p,
             noise_var: 2.5,

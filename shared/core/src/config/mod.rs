@@ -9,8 +9,10 @@ use crate::fisher::Criterion;
 use crate::plan::{Method, MAX_HORIZON};
 use serde::{Deserialize, Serialize};
 
+mod envelope;
 mod runtime;
 
+pub use envelope::EnvelopeConfig;
 pub use runtime::{
     NoWorkers, PipelineCpu, RuntimeConfig, Wait, MAX_TIMEOUT_S, MAX_WORKERS, MAX_WORKER_THREADS,
 };
@@ -48,6 +50,9 @@ pub struct Config {
     /// `fimrh experiment` over team sizes and coordination schemes instead of over methods.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub team_experiment: Option<TeamExperimentConfig>,
+    /// Where the agents may fly.
+    #[serde(default)]
+    pub envelope: EnvelopeConfig,
     /// How `fimrh run` runs its processes.
     #[serde(default)]
     pub runtime: RuntimeConfig,
@@ -374,19 +379,33 @@ impl Config {
         if p.beam == 0 {
             return Err(invalid("planner.beam", "must be at least 1, got 0"));
         }
-        if p.coordination == crate::team::Coordination::Joint
-            && self.agents.len() > 1
-            && self.agents.len() * p.horizon > crate::team::MAX_JOINT_MOVES
-        {
-            return Err(invalid(
-                "planner.coordination",
-                format!(
-                    "`joint` searches 24^(agents × horizon) plans and needs agents × horizon ≤ {}, got {} × {}",
-                    crate::team::MAX_JOINT_MOVES,
-                    self.agents.len(),
-                    p.horizon
-                ),
-            ));
+        if p.coordination == crate::team::Coordination::Joint && self.agents.len() > 1 {
+            let (a, t) = (self.agents.len(), p.horizon);
+            let most = crate::team::MAX_JOINT_MOVES_WITH_DEADLINE;
+            if a * t > most {
+                return Err(invalid(
+                    "planner.coordination",
+                    format!(
+                        "`joint` searches one tree of agents × horizon moves, at most {most}, \
+                         got {a} agents × horizon {t} = {}",
+                        a * t
+                    ),
+                ));
+            }
+            if a * t > crate::team::MAX_JOINT_MOVES && p.deadline_ms.is_none() {
+                return Err(invalid(
+                    "planner.coordination",
+                    format!(
+                        "`joint` with {a} agents × horizon {t} = {} moves cannot search its \
+                         24^{} team plans to the end; set planner.deadline_ms for an anytime \
+                         search (the best team plan by then and its certified gap), or keep \
+                         agents × horizon ≤ {}",
+                        a * t,
+                        a * t,
+                        crate::team::MAX_JOINT_MOVES
+                    ),
+                ));
+            }
         }
         if p.rounds == 0 {
             return Err(invalid("planner.rounds", "must be at least 1, got 0"));
@@ -428,6 +447,7 @@ impl Config {
         if let Some(t) = &self.team_experiment {
             self.validate_team_experiment(t)?;
         }
+        self.validate_envelope()?;
         self.runtime.validate()
     }
 

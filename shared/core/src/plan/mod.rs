@@ -12,8 +12,10 @@
 //! same arithmetic whatever part of the tree a search covers, so splitting the search into
 //! subtrees (threads, worker processes) cannot change the result.
 
+mod envelope;
 mod tree;
 
+pub use envelope::Envelope;
 pub use tree::SearchTree;
 
 use crate::fisher::{Block, Criterion};
@@ -27,6 +29,8 @@ use std::f64::consts::FRAC_1_SQRT_2;
 pub const N_MOVES: usize = 24;
 /// Largest horizon any planner accepts.
 pub const MAX_HORIZON: usize = 8;
+/// Deepest search tree: the moves of a whole team plan (agents × horizon) in a joint search.
+pub const MAX_DEPTH: usize = 16;
 
 /// The 24 moves: direction a·45° (a = 0..7, counter-clockwise from +x) of length `step_length`,
 /// combined with a vertical step −climb, 0, +climb. Move index = 3a + v.
@@ -168,6 +172,11 @@ pub struct PlanProblem {
     pub moves: MoveSet,
     /// Planner settings.
     pub settings: PlannerSettings,
+    /// Where the agent may fly: plans leave it at no step.
+    pub envelope: Envelope,
+    /// Where other agents will be at each planned step (`keep_away[i]`: at the (i+1)-th move),
+    /// which the plan keeps `envelope.separation` from; empty when no other plan is known.
+    pub keep_away: Vec<Vec<Vector3<f64>>>,
 }
 
 /// Errors of the planners.
@@ -189,6 +198,19 @@ pub enum PlanError {
     /// A prefix names a move outside 0..24 or is longer than the horizon.
     #[error("invalid move prefix {0:?} for horizon {1}")]
     Prefix(Vec<u8>, usize),
+    /// No sequence of moves stays inside the flight envelope.
+    #[error("no feasible plan: {0}")]
+    Infeasible(String),
+    /// A joint search over more moves than a search tree holds.
+    #[error(
+        "a joint search of {agents} agents × horizon {horizon} is deeper than {MAX_DEPTH} moves"
+    )]
+    TooDeep {
+        /// Agents.
+        agents: usize,
+        /// Horizon.
+        horizon: usize,
+    },
 }
 
 /// What a search did.
@@ -217,7 +239,7 @@ pub struct Best {
     /// Cost of the plan.
     pub cost: f64,
     /// The move indices; the first `len` are used.
-    pub moves: [u8; MAX_HORIZON],
+    pub moves: [u8; MAX_DEPTH],
     /// Number of moves.
     pub len: usize,
 }
@@ -265,7 +287,14 @@ pub fn plan<R: Rng + ?Sized>(problem: &PlanProblem, rng: &mut R) -> Result<Plan,
     match s.method {
         Method::Random => {
             let tree = SearchTree::new(problem, 1)?;
-            let m = rng.random_range(0..N_MOVES) as u8;
+            // Uniform over the feasible moves (all 24 inside an envelope that bounds nothing).
+            let feasible: Vec<u8> = (0..N_MOVES as u8)
+                .filter(|&m| tree.first_move_allowed(m))
+                .collect();
+            if feasible.is_empty() {
+                return Err(no_feasible_move(problem));
+            }
+            let m = feasible[rng.random_range(0..feasible.len())];
             let cost = tree.plan_cost(&[m])?;
             Ok(Plan {
                 moves: vec![m as usize],
@@ -308,6 +337,15 @@ pub fn plan<R: Rng + ?Sized>(problem: &PlanProblem, rng: &mut R) -> Result<Plan,
             })
         }
     }
+}
+
+/// The error of a problem whose agent has no feasible move.
+fn no_feasible_move(problem: &PlanProblem) -> PlanError {
+    PlanError::Infeasible(format!(
+        "every move from {:?} leaves the flight envelope or comes within {} m of another agent",
+        [problem.position.x, problem.position.y, problem.position.z],
+        problem.envelope.separation
+    ))
 }
 
 /// The incumbent the exact search starts from: with branch and bound and T > 2, the best plan of
@@ -384,8 +422,10 @@ fn search_parts(
             lowest_open = lowest_open.min(tree.lower_bound(p)?);
         }
     }
-    // With no incumbent the search always finds a leaf; with one, `best` is at least it.
-    let b = best.ok_or(PlanError::NoNodes)?;
+    // With an incumbent `best` is at least it; without one, no leaf is feasible.
+    let b = best.ok_or_else(|| {
+        PlanError::Infeasible("every sequence of moves leaves the flight envelope".into())
+    })?;
     Ok(Plan {
         moves: b.moves().iter().map(|&m| m as usize).collect(),
         cost: b.cost,
@@ -394,5 +434,7 @@ fn search_parts(
     })
 }
 
+#[cfg(test)]
+mod feasibility_tests;
 #[cfg(test)]
 pub(crate) mod tests;

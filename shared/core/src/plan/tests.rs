@@ -77,6 +77,8 @@ pub(crate) fn random_problem(seed: u64, m: usize, measurements: usize, prior: bo
             climb: 3.0,
         },
         settings: settings(Method::Dp, 2, 1.0),
+        envelope: crate::plan::Envelope::UNBOUNDED,
+        keep_away: Vec::new(),
     }
 }
 
@@ -330,6 +332,8 @@ fn ties_go_to_the_lexicographically_smallest_sequence() {
                 climb: 3.0,
             },
             settings: settings(Method::Dp, horizon, 1.0),
+            envelope: crate::plan::Envelope::UNBOUNDED,
+            keep_away: Vec::new(),
         };
         let plan = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
         let mirror: Vec<u8> = plan

@@ -19,7 +19,7 @@ impl SearchTree {
         let root = Kept {
             cost: 0.0,
             moves: Vec::new(),
-            pos: 0,
+            pos: vec![0],
             sums: self.base.clone(),
             invs: sc.invs[..nodes].to_vec(),
             logdets: sc.logdets[..nodes].to_vec(),
@@ -30,6 +30,9 @@ impl SearchTree {
             for k in &kept {
                 k.load(&mut sc, stage, nodes);
                 for m in 0..N_MOVES as u8 {
+                    if !self.allowed(&sc, stage, self.child(&sc, stage, m)) {
+                        continue;
+                    }
                     self.descend(&mut sc, stage, m);
                     let mut moves = k.moves.clone();
                     moves.push(m);
@@ -60,8 +63,9 @@ impl SearchTree {
             self.leaves(&mut sc, 0..N_MOVES, &mut best);
             stats.leaves += N_MOVES as u64;
         }
-        // `kept` is never empty: the first stage has 24 candidates and beam ≥ 1.
-        best.map(|b| (b, stats)).ok_or(PlanError::Beam(beam))
+        best.map(|b| (b, stats)).ok_or_else(|| {
+            PlanError::Infeasible("every sequence of moves leaves the flight envelope".into())
+        })
     }
 }
 
@@ -69,7 +73,8 @@ impl SearchTree {
 struct Kept {
     cost: f64,
     moves: Vec<u8>,
-    pos: u32,
+    /// The path's positions, depth 0 to the plan's depth.
+    pos: Vec<u32>,
     sums: Vec<Packed>,
     invs: Vec<Packed>,
     logdets: Vec<f64>,
@@ -81,7 +86,7 @@ impl Kept {
         Self {
             cost,
             moves,
-            pos: sc.pos[d],
+            pos: sc.pos[..=d].to_vec(),
             sums: sc.sums[r.clone()].to_vec(),
             invs: sc.invs[r.clone()].to_vec(),
             logdets: sc.logdets[r].to_vec(),
@@ -93,6 +98,6 @@ impl Kept {
         sc.sums[r.clone()].copy_from_slice(&self.sums);
         sc.invs[r.clone()].copy_from_slice(&self.invs);
         sc.logdets[r].copy_from_slice(&self.logdets);
-        sc.pos[d] = self.pos;
+        sc.pos[..=d].copy_from_slice(&self.pos);
     }
 }

@@ -6,7 +6,7 @@ use super::kernel::diag_variance;
 use super::{LeafCost, Scratch, SearchTree};
 use crate::model::PARAMS;
 use crate::packed::{self, Packed, DIAG};
-use crate::plan::{Best, PlanError, MAX_HORIZON, N_MOVES};
+use crate::plan::{Best, PlanError, MAX_DEPTH, N_MOVES};
 
 /// Relative allowance by which a tangent bound's linear part is rounded up (on the diagonal of G)
 /// and its constant rounded down; it covers the rounding of G = B² and of the sums, which is at
@@ -51,12 +51,15 @@ impl SearchTree {
 
     /// The greedy continuation of first move `first`: each later move minimises the cost of the
     /// partial plan (ties to the smaller move).
-    fn greedy_from(&self, first: u8) -> [u8; MAX_HORIZON] {
+    fn greedy_from(&self, first: u8) -> [u8; MAX_DEPTH] {
         let mut sc = self.scratch();
         self.descend(&mut sc, 0, first);
         for d in 1..self.horizon {
             let mut choice = (f64::INFINITY, 0u8);
             for m in 0..N_MOVES as u8 {
+                if !self.allowed(&sc, d, self.child(&sc, d, m)) {
+                    continue;
+                }
                 self.descend(&mut sc, d, m);
                 let c = self.cost_at(&sc, d + 1);
                 if c < choice.0 {
@@ -138,18 +141,23 @@ impl SearchTree {
             .zip(&self.base)
             .map(|(g, s)| packed::dot(g, s))
             .sum();
-        // Tiers of positions reachable from the start in exactly i moves.
+        // Tiers of positions reachable from the start in exactly i moves; at a depth where the
+        // next agent's moves begin, the children are those of that agent's start.
         let npos = self.positions();
-        let mut p0 = 0usize;
-        for &mv in &point[..start] {
-            p0 = self.children[p0 * N_MOVES + mv as usize] as usize;
-        }
+        let p0 = sc.pos[start] as usize;
         let levels = t - start;
+        let parents_at = |d: usize, tier: &[u32]| -> Vec<u32> {
+            if d % self.steps == 0 {
+                vec![(d / self.steps * self.npos) as u32]
+            } else {
+                tier.to_vec()
+            }
+        };
         let mut tiers: Vec<Vec<u32>> = vec![vec![p0 as u32]];
         let mut mark = vec![usize::MAX; npos];
         for i in 1..=levels {
             let mut next = Vec::new();
-            for &p in &tiers[i - 1] {
+            for p in parents_at(start + i - 1, &tiers[i - 1]) {
                 for &c in &self.children[p as usize * N_MOVES..(p as usize + 1) * N_MOVES] {
                     if mark[c as usize] != i {
                         mark[c as usize] = i;
@@ -175,14 +183,25 @@ impl SearchTree {
                 q[p] = acc.iter().sum();
             }
         }
+        // The largest continuation over the feasible moves only: no search enters the others,
+        // and a position with no feasible continuation gets −∞ (its bound is +∞).
         let mut rest = vec![f64::INFINITY; levels * npos];
         for k in 1..=levels {
             let w = self.weights[t - k + 1];
+            let d = t - k;
             for &p in &tiers[levels - k] {
                 let p = p as usize;
+                let parent = if d % self.steps == 0 {
+                    d / self.steps * self.npos
+                } else {
+                    p
+                };
                 let mut top = f64::NEG_INFINITY;
-                for &c in &self.children[p * N_MOVES..(p + 1) * N_MOVES] {
+                for &c in &self.children[parent * N_MOVES..(parent + 1) * N_MOVES] {
                     let c = c as usize;
+                    if !self.feasible[c] {
+                        continue;
+                    }
                     let after = if k == 1 {
                         0.0
                     } else {
@@ -258,15 +277,15 @@ impl SearchTree {
     }
 
     /// Lower bound on every leaf below depth `d` of the current path: the cost of
-    /// S_d + W_d · C_j, W_d the remaining weights and C_j ⪰ h hᵀ the node's dominating matrix.
-    /// Valid because the costs are decreasing in the Loewner order.
+    /// S_d + W_d,j, W_d,j the weighted sum of the dominating matrices C ⪰ h hᵀ of the moves
+    /// after depth d (per agent and move, over the positions that move can reach). Valid because
+    /// the costs are decreasing in the Loewner order.
     pub(super) fn bound_at(&self, sc: &Scratch, d: usize) -> f64 {
         let nodes = self.nodes;
         let s = &sc.sums[d * nodes..(d + 1) * nodes];
-        let wr = self.remaining[d];
         let mut t = 0.0;
         for j in 0..nodes {
-            let shifted = with_added(&s[j], &self.bound_matrix[j], wr);
+            let shifted = with_added(&s[j], &self.shift[d * nodes + j], 1.0);
             let v = match self.leaf_cost {
                 LeafCost::Trace | LeafCost::Penalised(_) => packed::trace_inverse(&shifted, 0.0),
                 LeafCost::LogDet => packed::log_det(&shifted, 0.0).map(|v| -v),
@@ -291,11 +310,17 @@ impl SearchTree {
         }
         let d = prefix.len().min(self.horizon - 1);
         for (i, &m) in prefix[..d].iter().enumerate() {
+            if !self.allowed(&sc, i, self.child(&sc, i, m)) {
+                return Ok(f64::INFINITY);
+            }
             self.walk(&mut sc, i, m);
         }
         let mut lb = self.bound_at(&sc, d);
         if prefix.len() > d {
-            let child = self.children[sc.pos[d] as usize * N_MOVES + prefix[d] as usize] as usize;
+            let child = self.child(&sc, d, prefix[d]);
+            if !self.allowed(&sc, d, child) {
+                return Ok(f64::INFINITY);
+            }
             lb = lb.max(self.tangent_step(&mut sc, d, child));
         } else {
             lb = lb.max(self.tangent_bound(&sc, d));
@@ -316,7 +341,7 @@ impl SearchTree {
         sc.lin[0][0] = tangent.base;
         let mut lb = self.tangent_bound(&sc, 0);
         for (d, &m) in prefix.iter().enumerate() {
-            let child = self.children[sc.pos[d] as usize * N_MOVES + m as usize] as usize;
+            let child = self.child(&sc, d, m);
             lb = self.tangent_step(&mut sc, d, child);
             sc.pos[d + 1] = child as u32;
         }

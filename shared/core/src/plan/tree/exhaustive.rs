@@ -44,11 +44,14 @@ impl SearchTree {
             if deadline.is_some_and(|t| Instant::now() >= t) {
                 return false;
             }
+            let child = self.child(sc, d, m);
+            if !self.allowed(sc, d, child) {
+                continue;
+            }
             if d == 0 && self.uses_tangents() {
                 // The global bound alone may skip this first move; build its local bound only if
                 // it does not.
                 sc.tables[1] = None;
-                let child = self.children[m as usize] as usize;
                 if sc.tables[0].is_some() {
                     let lb = self.tangent_step(sc, 0, child);
                     if best.is_some_and(|b| lb > b.cost + PRUNE_MARGIN * b.cost.abs()) {
@@ -63,7 +66,6 @@ impl SearchTree {
             }
             if sc.tables.iter().any(Option::is_some) {
                 // The tangent bounds need only the child's position: test before any matrix work.
-                let child = self.children[sc.pos[d] as usize * N_MOVES + m as usize] as usize;
                 let lb = self.tangent_step(sc, d, child);
                 if best.is_some_and(|b| lb > b.cost + PRUNE_MARGIN * b.cost.abs()) {
                     stats.subtrees_pruned += 1;
@@ -116,6 +118,14 @@ impl SearchTree {
             self.set_tangents(&mut sc, global, prefix.first().copied());
         }
         for (d, &m) in prefix[..walk].iter().enumerate() {
+            if !self.allowed(&sc, d, self.child(&sc, d, m)) {
+                // Every leaf under an infeasible prefix is infeasible.
+                return Ok(Outcome {
+                    best: None,
+                    stats,
+                    finished: true,
+                });
+            }
             self.walk(&mut sc, d, m);
         }
         if full {
@@ -142,7 +152,7 @@ impl SearchTree {
 
     /// Apply move `m` at depth `d` to the matrices and to the tangent bounds' terms.
     pub(super) fn walk(&self, sc: &mut Scratch, d: usize, m: u8) {
-        let child = self.children[sc.pos[d] as usize * N_MOVES + m as usize] as usize;
+        let child = self.child(sc, d, m);
         self.tangent_step(sc, d, child);
         self.descend(sc, d, m);
     }

@@ -20,7 +20,7 @@ impl SearchTree {
     #[inline]
     pub(super) fn descend(&self, sc: &mut Scratch, d: usize, m: u8) {
         let nodes = self.nodes;
-        let child = self.children[sc.pos[d] as usize * N_MOVES + m as usize] as usize;
+        let child = self.child(sc, d, m);
         sc.pos[d + 1] = child as u32;
         sc.path[d] = m;
         let w = self.weights[d + 1];
@@ -89,8 +89,8 @@ impl SearchTree {
         direct_cost(self.leaf_cost, s)
     }
 
-    /// Score the children `moves` of the node at depth T − 1 of the current path as leaves and
-    /// fold them into `best`.
+    /// Score the feasible children `moves` of the node at depth T − 1 of the current path as
+    /// leaves and fold them into `best`.
     pub(super) fn leaves(
         &self,
         sc: &mut Scratch,
@@ -104,7 +104,16 @@ impl SearchTree {
             self.leaf_costs_generic(sc, d)
         };
         // The first of the lowest costs is the lexicographically smallest of the siblings.
-        let Some(m) = moves.reduce(|a, b| if costs[b] < costs[a] { b } else { a }) else {
+        let lower = |a: usize, b: usize| if costs[b] < costs[a] { b } else { a };
+        let chosen = if self.constrained {
+            let parent = self.parent(sc, d);
+            moves
+                .filter(|&c| self.allowed(sc, d, self.children[parent * N_MOVES + c] as usize))
+                .reduce(lower)
+        } else {
+            moves.reduce(lower)
+        };
+        let Some(m) = chosen else {
             return;
         };
         sc.path[d] = m as u8;
@@ -123,7 +132,7 @@ impl SearchTree {
     fn leaf_costs_fast(&self, sc: &mut Scratch, d: usize) -> [f64; N_MOVES] {
         let nodes = self.nodes;
         let w = self.weights[self.horizon];
-        let parent = sc.pos[d] as usize;
+        let parent = self.parent(sc, d);
         let slot = self.leaf_slot.get(parent).copied().unwrap_or(u32::MAX);
         let kids: &[Kids] = if slot != u32::MAX && !self.leaf_kids.is_empty() {
             &self.leaf_kids[slot as usize * nodes..(slot as usize + 1) * nodes]
@@ -207,7 +216,7 @@ impl SearchTree {
     fn leaf_costs_generic(&self, sc: &mut Scratch, d: usize) -> [f64; N_MOVES] {
         let nodes = self.nodes;
         let w = self.weights[self.horizon];
-        let parent = sc.pos[d] as usize;
+        let parent = self.parent(sc, d);
         let base = d * nodes;
         let mut costs = [0.0; N_MOVES];
         if self.leaf_cost == LeafCost::MaxEig {

@@ -12,6 +12,13 @@
 //! and for the E-optimal criterion, the generic path factorises each last-level node's blocks
 //! instead. Both paths fall back to a direct factorisation wherever an update would cancel.
 //!
+//! A tree may hold the moves of several agents, one after the other (a joint team search): depth
+//! d moves agent d / T, agent a's moves start from its own position, and every leaf is a team
+//! plan whose information is the shared one plus every agent's planned measurements. One agent
+//! is the usual single-agent tree. Moves that leave the flight envelope (or come closer than the
+//! separation to another agent at the same step) are never descended into and never scored, so
+//! every planner minimises over the feasible sequences only.
+//!
 //! Branch and bound skips a subtree only when a valid lower bound on its best leaf is above the
 //! best leaf found so far, so every search stays exact. From T = 4 the bound is the tangent plane
 //! of the convex cost (see [`Tangent`]), tested per node before any matrix work; below that, and
@@ -27,12 +34,13 @@ mod lattice;
 
 pub use exhaustive::Outcome;
 
-use super::{Method, PlanError, PlanProblem, MAX_HORIZON, N_MOVES};
+use super::{Method, PlanError, PlanProblem, MAX_DEPTH, MAX_HORIZON, N_MOVES};
 use crate::fisher::Criterion;
 use crate::model::PARAMS;
 use crate::packed::{self, Packed};
 use bound::{dominating_matrix, Tangent};
 use lattice::{gather, lattice, Kids};
+use nalgebra::Vector3;
 use std::sync::OnceLock;
 
 /// Most memory the precomputed leaf layout may take (bytes).
@@ -50,10 +58,15 @@ enum LeafCost {
 /// The per-step search tree: gradient cache, child table, weights and base information.
 #[derive(Debug, Clone)]
 pub struct SearchTree {
+    /// Moves per agent (the planner's horizon T).
+    steps: usize,
+    /// Total depth: agents × steps.
     horizon: usize,
+    /// Positions of one agent's lattice: position a · npos + p is point p of agent a's.
+    npos: usize,
     nodes: usize,
-    weights: [f64; MAX_HORIZON + 1],
-    remaining: [f64; MAX_HORIZON + 1],
+    /// Weight of the move that reaches depth d: λ^i for the agent's i-th move.
+    weights: [f64; MAX_DEPTH + 1],
     leaf_cost: LeafCost,
     /// S_0 per node.
     base: Vec<Packed>,
@@ -70,13 +83,25 @@ pub struct SearchTree {
     leaf_slot: Vec<u32>,
     /// 1/σ_j: the K-component of every h_j, since ∂μ/∂K = 1.
     inv_sd: Vec<f64>,
-    /// Per node, C_j ⪰ h hᵀ for every cached h of the node (see [`dominating_matrix`]).
-    bound_matrix: Vec<Packed>,
+    /// `shift[d · nodes + j]`: W_d,j = Σ over the moves after depth d of w · C, C ⪰ h hᵀ for
+    /// every h node j can have at that move (see [`dominating_matrix`]): the most information
+    /// the rest of any path below depth d can add to the node.
+    shift: Vec<Packed>,
     branch_and_bound: bool,
     /// Tangent-plane bound whose tangent point is the first incumbent a search was given.
     global: OnceLock<Option<Tangent>>,
     /// Per first move, the tangent-plane bound at the leaf of that move's greedy continuation.
     local: Vec<OnceLock<Option<Tangent>>>,
+    /// Per position: inside the flight envelope.
+    feasible: Vec<bool>,
+    /// True if some move can be infeasible: every move is then checked.
+    constrained: bool,
+    /// Least distance between agents at the same step (0: none).
+    separation: f64,
+    /// Per position, where it is (only with a separation).
+    points: Vec<Vector3<f64>>,
+    /// Where other agents will be at each of the agent's steps (see [`PlanProblem::keep_away`]).
+    keep_away: Vec<Vec<Vector3<f64>>>,
 }
 
 /// One search's working memory, allocated once per search: per depth and node the information
@@ -85,12 +110,12 @@ struct Scratch<'a> {
     /// The tangent bounds in use (global, and local to the current first move) and, per bound
     /// and depth, the linear term ⟨G, S_d⟩ of the current path.
     tables: [Option<&'a Tangent>; 2],
-    lin: [[f64; MAX_HORIZON + 1]; 2],
+    lin: [[f64; MAX_DEPTH + 1]; 2],
     sums: Vec<Packed>,
     invs: Vec<Packed>,
     logdets: Vec<f64>,
-    path: [u8; MAX_HORIZON],
-    pos: [u32; MAX_HORIZON + 1],
+    path: [u8; MAX_DEPTH],
+    pos: [u32; MAX_DEPTH + 1],
     /// The gathered children of one parent when `leaf_kids` is not precomputed.
     kids: Vec<Kids>,
 }
@@ -98,9 +123,35 @@ struct Scratch<'a> {
 impl SearchTree {
     /// Build the tree for a problem with horizon `horizon` (greedy uses 1).
     pub fn new(problem: &PlanProblem, horizon: usize) -> Result<Self, PlanError> {
+        Self::build(problem, &[problem.position], horizon)
+    }
+
+    /// The joint tree of a team: `problems[a]` is agent a's problem on the shared information
+    /// (the same nodes, settings and envelope; only the positions differ), each agent plans
+    /// `steps` moves, agent 0's first. Its leaves are team plans in the lexicographic order of
+    /// their concatenated moves.
+    pub fn team(problems: &[PlanProblem], steps: usize) -> Result<Self, PlanError> {
+        let first = problems.first().ok_or(PlanError::NoNodes)?;
+        let starts: Vec<Vector3<f64>> = problems.iter().map(|p| p.position).collect();
+        Self::build(first, &starts, steps)
+    }
+
+    fn build(
+        problem: &PlanProblem,
+        starts: &[Vector3<f64>],
+        steps: usize,
+    ) -> Result<Self, PlanError> {
         let s = &problem.settings;
-        if horizon == 0 || horizon > MAX_HORIZON {
-            return Err(PlanError::Horizon(horizon));
+        if steps == 0 || steps > MAX_HORIZON {
+            return Err(PlanError::Horizon(steps));
+        }
+        let agents = starts.len();
+        let horizon = agents * steps;
+        if horizon > MAX_DEPTH {
+            return Err(PlanError::TooDeep {
+                agents,
+                horizon: steps,
+            });
         }
         if problem.nodes.is_empty() {
             return Err(PlanError::NoNodes);
@@ -108,30 +159,55 @@ impl SearchTree {
         if !(s.discount > 0.0 && s.discount <= 1.0) {
             return Err(PlanError::Discount(s.discount));
         }
-        let mut weights = [0.0; MAX_HORIZON + 1];
+        let mut own = [0.0; MAX_HORIZON + 1];
         let mut w = 1.0;
-        for wd in weights.iter_mut().take(horizon + 1).skip(1) {
+        for wd in own.iter_mut().take(steps + 1).skip(1) {
             w *= s.discount;
             *wd = w;
         }
-        let mut remaining = [0.0; MAX_HORIZON + 1];
-        for d in (0..horizon).rev() {
-            remaining[d] = remaining[d + 1] + weights[d + 1];
+        let mut weights = [0.0; MAX_DEPTH + 1];
+        for (d, wd) in weights.iter_mut().enumerate().take(horizon + 1).skip(1) {
+            *wd = own[(d - 1) % steps + 1];
         }
         let leaf_cost = match (s.method, s.criterion) {
-            (Method::DpS, _) => LeafCost::Penalised(s.beta.powi((problem.step + horizon) as i32)),
+            (Method::DpS, _) => LeafCost::Penalised(s.beta.powi((problem.step + steps) as i32)),
             (_, Criterion::AOptimal) => LeafCost::Trace,
             (_, Criterion::DOptimal) => LeafCost::LogDet,
             (_, Criterion::EOptimal) => LeafCost::MaxEig,
         };
-        let (keys, children, parents) = lattice(horizon);
+        let (keys, local_children, local_parents) = lattice(steps);
+        let npos = keys.len();
+        // Agent a's lattice point p is position a · npos + p.
+        let mut children = Vec::with_capacity(agents * local_children.len());
+        for a in 0..agents {
+            let offset = (a * npos) as u32;
+            children.extend(
+                local_children
+                    .iter()
+                    .map(|&c| if c == u32::MAX { c } else { c + offset }),
+            );
+        }
+        let last = ((agents - 1) * npos) as u32;
+        let parents: Vec<u32> = local_parents.iter().map(|&p| p + last).collect();
+        let points: Vec<Vector3<f64>> = starts
+            .iter()
+            .flat_map(|&x0| {
+                keys.iter()
+                    .map(move |key| x0 + problem.moves.displacement(key))
+            })
+            .collect();
+        let envelope = &problem.envelope;
+        let feasible: Vec<bool> = points.iter().map(|x| envelope.contains(x)).collect();
+        let separation = envelope.separation.max(0.0);
+        let separated =
+            separation > 0.0 && (agents > 1 || problem.keep_away.iter().any(|k| !k.is_empty()));
+        let constrained = separated || feasible.iter().any(|&f| !f);
 
         let m = problem.nodes.len();
-        let mut grad = Vec::with_capacity(keys.len() * m);
-        for key in &keys {
-            let x = problem.position + problem.moves.displacement(key);
+        let mut grad = Vec::with_capacity(points.len() * m);
+        for x in &points {
             for node in &problem.nodes {
-                let g = node.params.gradient(&x);
+                let g = node.params.gradient(x);
                 let sd = node.noise_var.sqrt();
                 let h = [g[0] / sd, g[1] / sd, g[2] / sd, g[3] / sd, g[4] / sd];
                 grad.push(h);
@@ -155,7 +231,7 @@ impl SearchTree {
             .iter()
             .map(|n| 1.0 / n.noise_var.sqrt())
             .collect();
-        let mut leaf_slot = vec![u32::MAX; keys.len()];
+        let mut leaf_slot = vec![u32::MAX; points.len()];
         let mut leaf_kids = Vec::new();
         // With branch and bound few leaf parents are visited, each a few times: gathering their
         // children when visited is cheaper than laying out every one.
@@ -178,16 +254,53 @@ impl SearchTree {
                 .collect::<Option<Vec<_>>>()
                 .map(|v| v.into_iter().unzip())
         };
-        let bound_matrix = base
-            .iter()
-            .enumerate()
-            .map(|(j, b)| dominating_matrix(|| grad.iter().skip(j).step_by(m), b))
+        // Per agent and move, the positions the move can reach: tier i of the lattice.
+        let mut tiers: Vec<Vec<u32>> = vec![vec![0]];
+        for i in 1..=steps {
+            let mut seen = vec![false; npos];
+            let mut next = Vec::new();
+            for &p in &tiers[i - 1] {
+                for &c in &local_children[p as usize * N_MOVES..(p as usize + 1) * N_MOVES] {
+                    if !seen[c as usize] {
+                        seen[c as usize] = true;
+                        next.push(c);
+                    }
+                }
+            }
+            tiers.push(next);
+        }
+        // C per (move of the tree, node), then their weighted sums over the moves after each
+        // depth.
+        let moves_c: Vec<Vec<Packed>> = (1..=horizon)
+            .map(|d| {
+                let (agent, i) = ((d - 1) / steps, (d - 1) % steps + 1);
+                let offset = agent * npos;
+                base.iter()
+                    .enumerate()
+                    .map(|(j, b)| {
+                        let hs: Vec<&[f64; PARAMS]> = tiers[i]
+                            .iter()
+                            .map(|&p| &grad[(offset + p as usize) * m + j])
+                            .collect();
+                        dominating_matrix(|| hs.iter().copied(), b)
+                    })
+                    .collect()
+            })
             .collect();
+        let mut shift = vec![[0.0; 16]; (horizon + 1) * m];
+        for d in (0..horizon).rev() {
+            for j in 0..m {
+                let mut w = shift[(d + 1) * m + j];
+                packed::add_scaled(&mut w, &moves_c[d][j], weights[d + 1]);
+                shift[d * m + j] = w;
+            }
+        }
         Ok(Self {
+            steps,
             horizon,
+            npos,
             nodes: m,
             weights,
-            remaining,
             leaf_cost,
             base,
             fast,
@@ -196,16 +309,81 @@ impl SearchTree {
             leaf_kids,
             leaf_slot,
             inv_sd,
-            bound_matrix,
+            shift,
             branch_and_bound: s.branch_and_bound,
             global: OnceLock::new(),
             local: (0..N_MOVES).map(|_| OnceLock::new()).collect(),
+            feasible,
+            constrained,
+            separation: if separated { separation } else { 0.0 },
+            points: if separated { points } else { Vec::new() },
+            keep_away: problem.keep_away.clone(),
         })
     }
 
-    /// The horizon T.
+    /// The depth of the tree: the moves of a leaf (T for one agent, agents × T for a team).
     pub fn horizon(&self) -> usize {
         self.horizon
+    }
+
+    /// Moves per agent.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Agents whose moves the tree holds.
+    pub fn agents(&self) -> usize {
+        self.horizon / self.steps
+    }
+
+    /// The position whose children the move at depth `d` chooses among: the mover's position,
+    /// or its start when depth `d` begins an agent's moves.
+    #[inline]
+    fn parent(&self, sc: &Scratch, d: usize) -> usize {
+        if d % self.steps == 0 {
+            d / self.steps * self.npos
+        } else {
+            sc.pos[d] as usize
+        }
+    }
+
+    /// The position move `m` at depth `d` of the current path reaches.
+    #[inline]
+    fn child(&self, sc: &Scratch, d: usize, m: u8) -> usize {
+        self.children[self.parent(sc, d) * N_MOVES + m as usize] as usize
+    }
+
+    /// True if the move at depth `d` of the current path to position `child` is feasible: inside
+    /// the envelope, and apart from every other agent at that step (the fixed others, and the
+    /// agents planned before this one in the current path).
+    #[inline]
+    fn allowed(&self, sc: &Scratch, d: usize, child: usize) -> bool {
+        if !self.constrained {
+            return true;
+        }
+        if !self.feasible[child] {
+            return false;
+        }
+        if self.separation > 0.0 {
+            let i = d % self.steps;
+            let x = &self.points[child];
+            let near = |o: &Vector3<f64>| (x - o).norm() < self.separation;
+            if self.keep_away.get(i).is_some_and(|o| o.iter().any(near)) {
+                return false;
+            }
+            for b in 0..d / self.steps {
+                if near(&self.points[sc.pos[b * self.steps + i + 1] as usize]) {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// True if first move `m` is feasible.
+    pub fn first_move_allowed(&self, m: u8) -> bool {
+        let sc = self.scratch();
+        (m as usize) < N_MOVES && self.allowed(&sc, 0, self.child(&sc, 0, m))
     }
 
     /// Number of distinct positions cached.
@@ -234,12 +412,12 @@ impl SearchTree {
         let per_depth = (self.horizon + 1) * m;
         let mut sc = Scratch {
             tables: [None; 2],
-            lin: [[0.0; MAX_HORIZON + 1]; 2],
+            lin: [[0.0; MAX_DEPTH + 1]; 2],
             sums: vec![[0.0; 16]; per_depth],
             invs: vec![[0.0; 16]; per_depth],
             logdets: vec![0.0; per_depth],
-            path: [0; MAX_HORIZON],
-            pos: [0; MAX_HORIZON + 1],
+            path: [0; MAX_DEPTH],
+            pos: [0; MAX_DEPTH + 1],
             kids: vec![[[0.0; N_MOVES]; 4]; m],
         };
         sc.sums[..m].copy_from_slice(&self.base);
