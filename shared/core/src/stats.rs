@@ -1,5 +1,6 @@
-//! Descriptive statistics of samples: the one definition of a quantile, median and mean that
-//! every report, figure, summary and benchmark uses.
+//! Statistics of samples: the one definition of a quantile, median and mean that every report,
+//! figure, summary and benchmark uses, and the paired tests the reports use to compare methods:
+//! the Wilcoxon signed-rank test ([`wilcoxon`]) and the Holm–Bonferroni adjustment ([`holm`]).
 
 /// Quantile `q` of the finite values of `values`, linearly interpolated between order
 /// statistics (the "type 7" rule of R and numpy's default); `q` is clamped to [0, 1]. NaN when
@@ -49,6 +50,362 @@ pub fn max(values: &[f64]) -> f64 {
     values.iter().copied().fold(f64::NEG_INFINITY, f64::max)
 }
 
+/// Why a test cannot be computed from its input.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum StatsError {
+    /// The two samples of a paired test differ in length.
+    #[error("paired samples differ in length: {x} and {y}")]
+    LengthMismatch {
+        /// Length of the first sample.
+        x: usize,
+        /// Length of the second sample.
+        y: usize,
+    },
+    /// A paired difference is NaN or infinite.
+    #[error("paired difference {index} is not finite: {value}")]
+    NonFinite {
+        /// Its index.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// The exact distribution was asked for more nonzero differences than it is computed for.
+    #[error("the exact signed-rank distribution is computed for at most {max} nonzero differences, not {n}")]
+    TooLargeForExact {
+        /// The number of nonzero differences.
+        n: usize,
+        /// [`MAX_EXACT`].
+        max: usize,
+    },
+    /// A p-value given to [`holm`] is NaN or outside [0, 1].
+    #[error("p-value {index} is not in [0, 1]: {value}")]
+    InvalidPValue {
+        /// Its index.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
+}
+
+/// How the signed-rank test treats differences of exactly zero (scipy's `zero_method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ZeroMethod {
+    /// Drop the zeros before ranking (Wilcoxon 1945; scipy's default). Identical results of two
+    /// methods in a realization therefore carry no weight.
+    #[default]
+    Wilcox,
+    /// Rank the zeros with the other differences, then leave them out of W+ and W− (Pratt
+    /// 1959); the normal approximation's mean and variance lose the zeros' share (Cureton 1967).
+    Pratt,
+    /// Rank the zeros with the other differences and add half of each zero's rank to W+ and
+    /// half to W−.
+    Zsplit,
+}
+
+/// The alternative hypothesis about the differences d = x − y.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Alternative {
+    /// d is not symmetric about 0.
+    #[default]
+    TwoSided,
+    /// d tends to be negative (x below y).
+    Less,
+    /// d tends to be positive (x above y).
+    Greater,
+}
+
+/// Where the signed-rank test's p-value comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WilcoxonMethod {
+    /// scipy's rule: [`Asymptotic`](Self::Asymptotic) for more than 50 pairs (zeros
+    /// included); else [`Exact`](Self::Exact) if the nonzero |d| have no ties and no d is
+    /// zero, or if there are at most 13 pairs; else [`Asymptotic`](Self::Asymptotic).
+    #[default]
+    Auto,
+    /// The exact distribution of W+ given the ranks: each of the 2ⁿ sign patterns of the
+    /// ranked nonzero differences equally likely. Without ties or zeros this is the classic
+    /// exact null distribution (scipy's `method="exact"`); with them it is the distribution of
+    /// scipy's sign-flip permutation test over all 2ⁿ patterns (its `PermutationMethod`, which
+    /// `auto` picks for at most 13 pairs), not scipy's `"exact"`, which rounds a tied W+.
+    Exact,
+    /// The normal approximation of W+, with the variance corrected for ties (and for zeros
+    /// under [`ZeroMethod::Pratt`]), and the continuity correction if asked for.
+    Asymptotic,
+}
+
+/// Options of [`wilcoxon`]. The default is scipy 1.17's `wilcoxon(x, y)`: zeros dropped, no
+/// continuity correction, two-sided, automatic choice of the distribution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct WilcoxonOptions {
+    /// The treatment of zero differences.
+    pub zero_method: ZeroMethod,
+    /// The continuity correction of the normal approximation: W+ moves ½ toward its mean
+    /// under the two-sided alternative (by ½ down under `Greater`, ½ up under `Less`). The
+    /// exact distribution ignores it.
+    pub correction: bool,
+    /// The alternative hypothesis.
+    pub alternative: Alternative,
+    /// The distribution of the p-value.
+    pub method: WilcoxonMethod,
+}
+
+/// The result of a signed-rank test.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wilcoxon {
+    /// The differences that were ranked: all pairs, less the zeros under [`ZeroMethod::Wilcox`].
+    pub n: usize,
+    /// The differences that are exactly zero.
+    pub zeros: usize,
+    /// Whether two nonzero differences have the same absolute value.
+    pub ties: bool,
+    /// The sum of the (mid-)ranks of the positive differences (plus half the zeros' ranks under
+    /// [`ZeroMethod::Zsplit`]).
+    pub w_plus: f64,
+    /// The same sum over the negative differences.
+    pub w_minus: f64,
+    /// The alternative that `p` is for.
+    pub alternative: Alternative,
+    /// The distribution `p` comes from: `Exact` or `Asymptotic`, never `Auto`.
+    pub method: WilcoxonMethod,
+    /// The normal approximation's z = (W+ − mean [∓ ½]) / sd, signed; `None` for `Exact`.
+    pub z: Option<f64>,
+    /// The p-value.
+    pub p: f64,
+}
+
+impl Wilcoxon {
+    /// scipy's reported statistic: min(W+, W−) for the two-sided alternative, W+ otherwise.
+    pub fn statistic(&self) -> f64 {
+        match self.alternative {
+            Alternative::TwoSided => self.w_plus.min(self.w_minus),
+            _ => self.w_plus,
+        }
+    }
+}
+
+/// The most nonzero differences for which [`WilcoxonMethod::Exact`] is computed (its cost grows
+/// as n³; `Auto` uses it only up to 50 pairs).
+pub const MAX_EXACT: usize = 400;
+
+/// The Wilcoxon signed-rank test of paired samples: is the distribution of d = x − y symmetric
+/// about zero?
+///
+/// The |d| are ranked with mid-ranks for ties (ties and zeros are detected by exact
+/// floating-point equality); W+ and W− are the rank sums of the positive and negative d. The
+/// p-value follows scipy 1.17's `scipy.stats.wilcoxon`: zero handling, continuity correction,
+/// alternative and method as in [`WilcoxonOptions`], whose default is scipy's default call.
+/// The two-sided p is min(1, 2·min(P(W+ ≤ w), P(W+ ≥ w))) under the exact distribution and
+/// erfc(|z|/√2) under the normal approximation, with
+///
+/// ```text
+/// mean = n(n+1)/4,  var = n(n+1)(2n+1)/24 − Σ_g (t_g³ − t_g)/48
+/// ```
+///
+/// over the tie groups g of the nonzero |d| (of all |d| under [`ZeroMethod::Zsplit`], as
+/// scipy), and for [`ZeroMethod::Pratt`] with n_z(n_z+1)/4 and n_z(n_z+1)(2n_z+1)/24 taken off
+/// for the n_z zeros.
+///
+/// Where no nonzero difference is left, the p-value is 1 whatever the method (the exact
+/// distribution is a point mass); scipy gives 1 as well for up to 13 pairs, and NaN for more.
+pub fn wilcoxon(x: &[f64], y: &[f64], options: WilcoxonOptions) -> Result<Wilcoxon, StatsError> {
+    if x.len() != y.len() {
+        return Err(StatsError::LengthMismatch {
+            x: x.len(),
+            y: y.len(),
+        });
+    }
+    let d: Vec<f64> = x.iter().zip(y).map(|(a, b)| a - b).collect();
+    signed_rank(&d, options)
+}
+
+/// [`wilcoxon`] on the paired differences `d` themselves (the one-sample signed-rank test of
+/// symmetry about zero).
+pub fn signed_rank(d: &[f64], options: WilcoxonOptions) -> Result<Wilcoxon, StatsError> {
+    if let Some((index, &value)) = d.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(StatsError::NonFinite { index, value });
+    }
+    let zeros = d.iter().filter(|v| **v == 0.0).count();
+    let ranked: Vec<f64> = match options.zero_method {
+        ZeroMethod::Wilcox => d.iter().copied().filter(|v| *v != 0.0).collect(),
+        ZeroMethod::Pratt | ZeroMethod::Zsplit => d.to_vec(),
+    };
+    let n = ranked.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| ranked[a].abs().total_cmp(&ranked[b].abs()));
+    // Twice the mid-rank, an integer: the group at sorted places i..=j has mid-rank (i+j)/2 + 1.
+    let mut rank2 = vec![0usize; n];
+    let mut ties = false;
+    // Σ (t³ − t) over the tie groups the variance is corrected for.
+    let mut tie_term = 0.0;
+    let mut i = 0;
+    while i < n {
+        let a = ranked[order[i]].abs();
+        let mut j = i;
+        while j + 1 < n && ranked[order[j + 1]].abs() == a {
+            j += 1;
+        }
+        for &k in &order[i..=j] {
+            rank2[k] = i + j + 2;
+        }
+        let t = (j - i + 1) as f64;
+        if a != 0.0 {
+            ties |= j > i;
+            tie_term += t * t * t - t;
+        } else if options.zero_method == ZeroMethod::Zsplit {
+            tie_term += t * t * t - t;
+        }
+        i = j + 1;
+    }
+    let sum2 = |keep: fn(f64) -> bool| -> usize {
+        ranked
+            .iter()
+            .zip(&rank2)
+            .filter(|(v, _)| keep(**v))
+            .map(|(_, r)| r)
+            .sum()
+    };
+    let (plus2, minus2, zero2) = (sum2(|v| v > 0.0), sum2(|v| v < 0.0), sum2(|v| v == 0.0));
+    let half_zero = match options.zero_method {
+        ZeroMethod::Zsplit => zero2 as f64 / 4.0,
+        _ => 0.0,
+    };
+    let w_plus = plus2 as f64 / 2.0 + half_zero;
+    let w_minus = minus2 as f64 / 2.0 + half_zero;
+    let nonzero = d.len() - zeros;
+    let method = match options.method {
+        _ if nonzero == 0 => WilcoxonMethod::Exact,
+        WilcoxonMethod::Auto if d.len() > 50 => WilcoxonMethod::Asymptotic,
+        WilcoxonMethod::Auto if (!ties && zeros == 0) || d.len() <= 13 => WilcoxonMethod::Exact,
+        WilcoxonMethod::Auto => WilcoxonMethod::Asymptotic,
+        m => m,
+    };
+    let alternative = options.alternative;
+    let (z, p) = match method {
+        WilcoxonMethod::Exact => {
+            if nonzero > MAX_EXACT {
+                return Err(StatsError::TooLargeForExact {
+                    n: nonzero,
+                    max: MAX_EXACT,
+                });
+            }
+            let weights: Vec<usize> = ranked
+                .iter()
+                .zip(&rank2)
+                .filter(|(v, _)| **v != 0.0)
+                .map(|(_, r)| *r)
+                .collect();
+            let pmf = subset_sum_pmf(&weights);
+            let lo: f64 = pmf[..=plus2].iter().sum();
+            let hi: f64 = pmf[plus2..].iter().sum();
+            let p = match alternative {
+                Alternative::TwoSided => (2.0 * lo.min(hi)).min(1.0),
+                Alternative::Less => lo,
+                Alternative::Greater => hi,
+            };
+            (None, p)
+        }
+        WilcoxonMethod::Auto | WilcoxonMethod::Asymptotic => {
+            let nf = n as f64;
+            let mut mean = nf * (nf + 1.0) / 4.0;
+            let mut var = nf * (nf + 1.0) * (2.0 * nf + 1.0) / 24.0;
+            if options.zero_method == ZeroMethod::Pratt {
+                let nz = zeros as f64;
+                mean -= nz * (nz + 1.0) / 4.0;
+                var -= nz * (nz + 1.0) * (2.0 * nz + 1.0) / 24.0;
+            }
+            var -= tie_term / 48.0;
+            let shift = if options.correction {
+                match alternative {
+                    Alternative::TwoSided => 0.5 * sign(w_plus - mean),
+                    Alternative::Greater => 0.5,
+                    Alternative::Less => -0.5,
+                }
+            } else {
+                0.0
+            };
+            let z = (w_plus - mean - shift) / var.sqrt();
+            let p = match alternative {
+                Alternative::TwoSided => libm::erfc(z.abs() / std::f64::consts::SQRT_2).min(1.0),
+                Alternative::Greater => 0.5 * libm::erfc(z / std::f64::consts::SQRT_2),
+                Alternative::Less => 0.5 * libm::erfc(-z / std::f64::consts::SQRT_2),
+            };
+            (Some(z), p)
+        }
+    };
+    Ok(Wilcoxon {
+        n,
+        zeros,
+        ties,
+        w_plus,
+        w_minus,
+        alternative,
+        method,
+        z,
+        p,
+    })
+}
+
+/// −1, 0 or 1 (numpy's `sign`; `f64::signum` gives ±1 at zero).
+fn sign(v: f64) -> f64 {
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// P(U = u), u = 0 ..= Σ weights, for U the sum of the weights of a random subset, each weight
+/// in it with probability ½ independently. Each value is a multiple of 2⁻ⁿ, exact in f64 while
+/// the counts stay below 2⁵³ (for the ranks 1..=n, up to n = 50 at least).
+fn subset_sum_pmf(weights: &[usize]) -> Vec<f64> {
+    let total: usize = weights.iter().sum();
+    let mut pmf = vec![0.0; total + 1];
+    pmf[0] = 1.0;
+    let mut top = 0;
+    for &w in weights {
+        top += w;
+        for u in (w..=top).rev() {
+            pmf[u] = 0.5 * (pmf[u] + pmf[u - w]);
+        }
+        for v in &mut pmf[..w.min(top + 1)] {
+            *v *= 0.5;
+        }
+    }
+    pmf
+}
+
+/// The Holm–Bonferroni step-down adjustment of the p-values of a family of m tests (Holm
+/// 1979), in their given order: with p₍₁₎ ≤ … ≤ p₍ₘ₎ sorted,
+///
+/// ```text
+/// adjusted p₍ᵢ₎ = max over j ≤ i of min(1, (m − j + 1) · p₍ⱼ₎)
+/// ```
+///
+/// (statsmodels' `multipletests(p, method="holm")`). Rejecting the hypotheses whose adjusted p
+/// is at most α controls the family-wise error rate at α, for any dependence between the tests.
+pub fn holm(p: &[f64]) -> Result<Vec<f64>, StatsError> {
+    if let Some((index, &value)) = p
+        .iter()
+        .enumerate()
+        .find(|(_, v)| !(0.0..=1.0).contains(*v))
+    {
+        return Err(StatsError::InvalidPValue { index, value });
+    }
+    let m = p.len();
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&a, &b| p[a].total_cmp(&p[b]));
+    let mut adjusted = vec![0.0; m];
+    let mut running = 0.0f64;
+    for (k, &i) in order.iter().enumerate() {
+        running = running.max(((m - k) as f64 * p[i]).min(1.0));
+        adjusted[i] = running;
+    }
+    Ok(adjusted)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -70,5 +427,378 @@ mod tests {
         assert_eq!(quantile(&[1.0, 2.0], 7.0), 2.0, "q is clamped");
         assert_eq!(mean(&[]), 0.0);
         assert_eq!(std_dev(&[2.0, 4.0]), 1.0);
+    }
+}
+
+/// The signed-rank test and Holm's adjustment against scipy 1.17.1 and statsmodels 0.15.0. Every
+/// input is exact in f64 (integers or quarters), so the differences, zeros and ties are exact.
+/// The values are `scipy.stats.wilcoxon(x, y, **options)` printed to 13 significant digits (its
+/// statistic, its p-value and, for `method="asymptotic"`, its `zstatistic`, which scipy reports
+/// as −|z| for the two-sided alternative), and `multipletests(p, method="holm")`.
+#[cfg(test)]
+mod signed_rank_tests {
+    use super::*;
+
+    const XA: [f64; 10] = [12.5, 7.0, 9.25, 14.0, 5.5, 11.0, 8.75, 13.5, 6.0, 10.0];
+    const YA: [f64; 10] = [10.0, 7.5, 5.25, 11.0, 6.5, 4.0, 9.0, 7.5, 0.5, 11.5];
+    const XB: [f64; 20] = [
+        8., 5., 7., 9., 6., 4., 10., 7., 6., 8., 5., 9., 7., 6., 11., 3., 8., 6., 7., 9.,
+    ];
+    const YB: [f64; 20] = [
+        6., 5., 4., 7., 7., 4., 6., 5., 9., 5., 3., 9., 8., 2., 7., 4., 6., 6., 4., 8.,
+    ];
+    const XC: [f64; 50] = [
+        32.75, 20.75, 43.0, 44.25, 7.5, 26.75, 17.0, 50.75, 29.0, 13.5, 18.0, 49.0, 13.0, 39.5,
+        45.5, 6.5, 52.25, 48.25, 10.75, 23.75, 48.25, 19.5, 42.75, 38.0, 18.0, 41.0, 36.75, 28.0,
+        54.5, 30.75, 1.0, 36.25, -11.75, 18.5, 16.0, 18.5, 19.75, 50.0, 20.0, 14.0, 8.5, 16.25,
+        20.5, 38.75, 33.75, 27.25, 29.0, 15.5, 40.75, 23.5,
+    ];
+    const YC: [f64; 50] = [
+        22.5, 11.5, 32.5, 41.25, 2.75, 26.25, 23.25, 45.25, 19.25, 8.25, 14.75, 36.75, 0.5, 45.25,
+        49.25, 17.75, 43.5, 40.5, 2.75, 33.25, 41.0, 12.0, 34.25, 39.0, 24.75, 38.75, 35.5, 24.5,
+        43.75, 29.25, 12.5, 31.25, 0.0, 25.5, 20.0, 23.0, 19.0, 39.0, 22.75, 15.75, 2.0, 16.5,
+        32.5, 30.5, 23.75, 33.25, 38.0, 13.0, 36.5, 21.5,
+    ];
+    /// d = [2, 0, −1, 3, 2, 4, 1, 3, −1]: one zero, ties.
+    const XD: [f64; 9] = [3., 5., 2., 7., 4., 6., 5., 8., 1.];
+    const YD: [f64; 9] = [1., 5., 3., 4., 2., 2., 4., 5., 2.];
+    /// d = [1, −0.5, 2, −1, 2, 2, 0.5, 2, 3, −1, 2.5, −1]: ties, no zero.
+    const XE: [f64; 12] = [1.5, 2.0, 3.5, 0.5, 4.0, 2.5, 1.0, 3.0, 5.5, 2.0, 4.5, 0.0];
+    const YE: [f64; 12] = [0.5, 2.5, 1.5, 1.5, 2.0, 0.5, 0.5, 1.0, 2.5, 3.0, 2.0, 1.0];
+
+    fn opts(
+        zero_method: ZeroMethod,
+        correction: bool,
+        alternative: Alternative,
+        method: WilcoxonMethod,
+    ) -> WilcoxonOptions {
+        WilcoxonOptions {
+            zero_method,
+            correction,
+            alternative,
+            method,
+        }
+    }
+
+    fn asymptotic(zero_method: ZeroMethod, correction: bool) -> WilcoxonOptions {
+        opts(
+            zero_method,
+            correction,
+            Alternative::TwoSided,
+            WilcoxonMethod::Asymptotic,
+        )
+    }
+
+    fn close(got: f64, want: f64) -> bool {
+        (got - want).abs() <= 1e-11 * want.abs()
+    }
+
+    /// Checks the statistic, p and, where given, |z| of one call.
+    #[track_caller]
+    fn check(x: &[f64], y: &[f64], o: WilcoxonOptions, w: f64, p: f64, z: Option<f64>) {
+        let r = wilcoxon(x, y, o).expect("valid input");
+        assert_eq!(r.statistic(), w, "{o:?}: {r:?}");
+        assert!(close(r.p, p), "{o:?}: p = {:.15e}, scipy {p:.12e}", r.p);
+        match (z, r.z) {
+            (Some(want), Some(got)) => assert!(close(got, want), "{o:?}: z = {got}, scipy {want}"),
+            (None, _) => {}
+            (Some(_), None) => panic!("{o:?}: no z"),
+        }
+    }
+
+    /// scipy's `_get_wilcoxon_distr(n) · 2ⁿ` for n = 3, 4, 5, at W+ = 0, 1, …
+    #[test]
+    fn exact_null_counts_match_scipy() {
+        for (n, want) in [
+            (3, vec![1, 1, 1, 2, 1, 1, 1]),
+            (4, vec![1, 1, 1, 2, 2, 2, 2, 2, 1, 1, 1]),
+            (5, vec![1, 1, 1, 2, 2, 3, 3, 3, 3, 3, 3, 2, 2, 1, 1, 1]),
+        ] {
+            // Doubled ranks 2, 4, …, 2n: W+ = w sits at index 2w, and odd indices are empty.
+            let weights: Vec<usize> = (1..=n).map(|r| 2 * r).collect();
+            let pmf = subset_sum_pmf(&weights);
+            let scale = f64::from(1u32 << n);
+            let got: Vec<f64> = pmf.iter().step_by(2).map(|v| v * scale).collect();
+            let want: Vec<f64> = want.into_iter().map(f64::from).collect();
+            assert_eq!(got, want, "n = {n}");
+            assert!(pmf.iter().skip(1).step_by(2).all(|v| *v == 0.0));
+        }
+    }
+
+    /// (a) n = 10, no ties, no zeros: W+ = 45, W− = 10.
+    #[test]
+    fn untied_sample_matches_scipy() {
+        let d = WilcoxonOptions::default();
+        check(&XA, &YA, d, 10.0, 8.3984375e-2, None); // = 86/1024
+        let r = wilcoxon(&XA, &YA, d).expect("valid");
+        assert_eq!(
+            (r.w_plus, r.w_minus, r.n, r.zeros, r.ties),
+            (45.0, 10.0, 10, 0, false)
+        );
+        assert_eq!((r.method, r.p), (WilcoxonMethod::Exact, 86.0 / 1024.0));
+        check(&YA, &XA, d, 10.0, 8.3984375e-2, None); // the order of the samples does not matter
+        let exact = |alternative| {
+            opts(
+                ZeroMethod::Wilcox,
+                false,
+                alternative,
+                WilcoxonMethod::Exact,
+            )
+        };
+        check(
+            &XA,
+            &YA,
+            exact(Alternative::TwoSided),
+            10.0,
+            8.3984375e-2,
+            None,
+        );
+        check(
+            &XA,
+            &YA,
+            exact(Alternative::Greater),
+            45.0,
+            4.19921875e-2,
+            None,
+        );
+        let auto_less = opts(
+            ZeroMethod::Wilcox,
+            false,
+            Alternative::Less,
+            WilcoxonMethod::Auto,
+        );
+        check(&XA, &YA, auto_less, 45.0, 9.677734375e-1, None);
+        let w = ZeroMethod::Wilcox;
+        check(
+            &XA,
+            &YA,
+            asymptotic(w, false),
+            10.0,
+            7.446183141741e-2,
+            Some(1.783765170032),
+        );
+        check(
+            &XA,
+            &YA,
+            asymptotic(w, true),
+            10.0,
+            8.313114270080e-2,
+            Some(1.732800450888),
+        );
+    }
+
+    /// (b) n = 20 with 4 zeros and ties: every zero method, with and without the correction.
+    #[test]
+    fn zeros_and_ties_match_scipy() {
+        use ZeroMethod::{Pratt, Wilcox, Zsplit};
+        let cases = [
+            (Wilcox, false, 19.0, 1.069320094998e-2, 2.552568079246),
+            (Wilcox, true, 19.0, 1.151983481582e-2, 2.526521466193),
+            (Pratt, false, 35.0, 1.432891722464e-2, 2.448910187648),
+            (Pratt, true, 35.0, 1.509580628989e-2, 2.430072416974),
+            (Zsplit, false, 40.0, 1.476390750204e-2, 2.438119132297),
+            (Zsplit, true, 40.0, 1.554765758400e-2, 2.419364369741),
+        ];
+        for (zm, corr, w, p, z) in cases {
+            check(&XB, &YB, asymptotic(zm, corr), w, p, Some(z));
+        }
+        // The default call: ties and more than 13 pairs, so the normal approximation.
+        let r = wilcoxon(&XB, &YB, WilcoxonOptions::default()).expect("valid");
+        assert_eq!(
+            (r.method, r.n, r.zeros, r.ties),
+            (WilcoxonMethod::Asymptotic, 16, 4, true)
+        );
+        check(
+            &XB,
+            &YB,
+            WilcoxonOptions::default(),
+            19.0,
+            1.069320094998e-2,
+            None,
+        );
+        // One-sided: the statistic is W+, and z is signed.
+        for (alternative, corr, p, z) in [
+            (
+                Alternative::Greater,
+                false,
+                5.346600474990e-3,
+                2.552568079246,
+            ),
+            (
+                Alternative::Greater,
+                true,
+                5.759917407911e-3,
+                2.526521466193,
+            ),
+            (Alternative::Less, false, 9.946533995250e-1, 2.552568079246),
+            (Alternative::Less, true, 9.950401318148e-1, 2.578614692300),
+        ] {
+            let o = opts(Wilcox, corr, alternative, WilcoxonMethod::Asymptotic);
+            check(&XB, &YB, o, 117.0, p, Some(z));
+        }
+    }
+
+    /// (c) n = 50 untied: `auto` is exact up to 50 pairs and asymptotic from 51.
+    #[test]
+    fn fifty_pairs_are_exact_and_fifty_one_asymptotic() {
+        let r = wilcoxon(&XC, &YC, WilcoxonOptions::default()).expect("valid");
+        assert_eq!(
+            (r.w_plus, r.w_minus, r.method),
+            (816.0, 459.0, WilcoxonMethod::Exact)
+        );
+        check(
+            &XC,
+            &YC,
+            WilcoxonOptions::default(),
+            459.0,
+            8.579341378870e-2,
+            None,
+        );
+        let w = ZeroMethod::Wilcox;
+        check(
+            &XC,
+            &YC,
+            asymptotic(w, false),
+            459.0,
+            8.486859077878e-2,
+            Some(1.723110243395),
+        );
+        check(
+            &XC,
+            &YC,
+            asymptotic(w, true),
+            459.0,
+            8.574489850430e-2,
+            Some(1.718283604057),
+        );
+        let (mut x, mut y) = (XC.to_vec(), YC.to_vec());
+        x.push(30.0);
+        y.push(17.25);
+        let r = wilcoxon(&x, &y, WilcoxonOptions::default()).expect("valid");
+        assert_eq!(r.method, WilcoxonMethod::Asymptotic);
+        check(
+            &x,
+            &y,
+            WilcoxonOptions::default(),
+            459.0,
+            5.585218203558e-2,
+            None,
+        );
+    }
+
+    /// (d), (e): ties or zeros with at most 13 pairs, where scipy's `auto` runs the sign-flip
+    /// permutation test over all 2ⁿ patterns, which is the exact distribution given the ranks.
+    #[test]
+    fn small_tied_samples_match_scipys_permutation_test() {
+        use Alternative::{Greater, Less, TwoSided};
+        use ZeroMethod::{Pratt, Wilcox, Zsplit};
+        let cases = [
+            (Wilcox, TwoSided, 4.0, 5.46875e-2),
+            (Wilcox, Greater, 32.0, 2.734375e-2),
+            (Wilcox, Less, 32.0, 9.84375e-1),
+            (Pratt, TwoSided, 6.0, 7.03125e-2),
+            (Pratt, Greater, 38.0, 3.515625e-2),
+            (Pratt, Less, 38.0, 9.765625e-1),
+            (Zsplit, TwoSided, 6.5, 7.03125e-2),
+            (Zsplit, Greater, 38.5, 3.515625e-2),
+            (Zsplit, Less, 38.5, 9.765625e-1),
+        ];
+        for (zm, alternative, w, p) in cases {
+            let o = opts(zm, false, alternative, WilcoxonMethod::Auto);
+            check(&XD, &YD, o, w, p, None);
+            let r = wilcoxon(&XD, &YD, o).expect("valid");
+            assert_eq!(r.method, WilcoxonMethod::Exact);
+        }
+        check(&XE, &YE, WilcoxonOptions::default(), 15.0, 6.25e-2, None);
+        let w = ZeroMethod::Wilcox;
+        check(
+            &XE,
+            &YE,
+            asymptotic(w, false),
+            15.0,
+            5.768183158300e-2,
+            Some(1.898108189483),
+        );
+    }
+
+    /// Six pairs of one sign give the smallest two-sided p of six pairs, 2/2⁶; no nonzero
+    /// difference gives p = 1 (scipy: 1 for up to 13 pairs).
+    #[test]
+    fn extreme_and_empty_samples() {
+        let x = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+        let y = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0];
+        check(&x, &y, WilcoxonOptions::default(), 0.0, 3.125e-2, None);
+        for zm in [ZeroMethod::Wilcox, ZeroMethod::Pratt, ZeroMethod::Zsplit] {
+            for method in [WilcoxonMethod::Auto, WilcoxonMethod::Asymptotic] {
+                let o = opts(zm, true, Alternative::TwoSided, method);
+                let r = wilcoxon(&x, &x, o).expect("valid");
+                assert_eq!(
+                    (r.p, r.zeros, r.method),
+                    (1.0, 6, WilcoxonMethod::Exact),
+                    "{o:?}"
+                );
+            }
+        }
+        let r = wilcoxon(&[], &[], WilcoxonOptions::default()).expect("valid");
+        assert_eq!((r.n, r.p), (0, 1.0));
+    }
+
+    #[test]
+    fn invalid_input_is_an_error() {
+        let d = WilcoxonOptions::default();
+        assert_eq!(
+            wilcoxon(&[1.0, 2.0], &[1.0], d),
+            Err(StatsError::LengthMismatch { x: 2, y: 1 })
+        );
+        assert!(matches!(
+            wilcoxon(&[1.0, f64::INFINITY], &[0.0, f64::INFINITY], d),
+            Err(StatsError::NonFinite { index: 1, .. })
+        ));
+        let many: Vec<f64> = (1..=MAX_EXACT + 1).map(|i| i as f64).collect();
+        let exact = opts(
+            ZeroMethod::Wilcox,
+            false,
+            Alternative::TwoSided,
+            WilcoxonMethod::Exact,
+        );
+        assert_eq!(
+            signed_rank(&many, exact),
+            Err(StatsError::TooLargeForExact {
+                n: MAX_EXACT + 1,
+                max: MAX_EXACT
+            })
+        );
+        assert!(matches!(
+            holm(&[0.1, f64::NAN]),
+            Err(StatsError::InvalidPValue { index: 1, .. })
+        ));
+        assert!(matches!(
+            holm(&[1.5]),
+            Err(StatsError::InvalidPValue { index: 0, .. })
+        ));
+    }
+
+    #[test]
+    fn holm_matches_statsmodels() {
+        for (p, want) in [
+            (vec![0.01, 0.04, 0.03, 0.005], vec![0.03, 0.06, 0.06, 0.02]),
+            (
+                vec![0.02, 0.5, 0.001, 0.04, 0.0105],
+                vec![0.06, 0.5, 0.005, 0.08, 0.042],
+            ),
+        ] {
+            let got = holm(&p).expect("valid");
+            assert_eq!(got.len(), want.len());
+            for (g, w) in got.iter().zip(&want) {
+                assert!((g - w).abs() < 1e-15, "{got:?} vs {want:?}");
+            }
+        }
+        assert_eq!(holm(&[0.3, 0.6]).expect("valid"), vec![0.6, 0.6]);
+        assert_eq!(
+            holm(&[0.7, 0.9]).expect("valid"),
+            vec![1.0, 1.0],
+            "capped at 1"
+        );
+        assert!(holm(&[]).expect("valid").is_empty());
     }
 }
