@@ -68,6 +68,112 @@ fn quick_experiment_writes_everything_and_rh_beats_random() {
     }
     let report = read(&out.join("report.md"));
     assert!(report.contains("| dp |") && report.contains("relative to dp"));
+    assert!(
+        report.contains("| final tr(F⁻¹) at the truth | final tr(F⁻¹) at the estimate |"),
+        "{report}"
+    );
+    assert!(!report.contains("lower than `random` ("), "{report}");
+    paired_tests_section(&report, &runs);
+}
+
+/// The method sweep's paired tests on config/quick.toml (5 methods, 6 realizations): every pair
+/// of methods on four measures, with median differences that runs.csv reproduces, p-values
+/// the exact distribution of 6 pairs can take, Holm's adjustment over all 40, and, since 6
+/// pairs cannot reach 0.05 / 40, no significant difference.
+fn paired_tests_section(report: &str, runs_csv: &str) {
+    let section = report
+        .split("## Paired tests between methods\n")
+        .nth(1)
+        .and_then(|s| s.split("\n## ").next())
+        .unwrap_or_else(|| panic!("no paired-test section:\n{report}"));
+    for words in [
+        "Wilcoxon signed-rank test",
+        "Holm–Bonferroni",
+        "all 40 comparisons",
+        "median over its sensors",
+        "final tr F⁻¹ at the truth",
+    ] {
+        assert!(section.contains(words), "{words}:\n{section}");
+    }
+    // Per realization and method, the median over the 5 sensors of the location error.
+    let mut by: HashMap<(String, String), Vec<f64>> = HashMap::new();
+    for l in runs_csv.lines().skip(1) {
+        let f: Vec<&str> = l.split(',').collect();
+        by.entry((f[1].to_string(), f[0].to_string()))
+            .or_default()
+            .push(f[3].parse().expect("number"));
+    }
+    let location = |m: &str, r: usize| -> f64 {
+        let mut v = by[&(m.to_string(), r.to_string())].clone();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let methods = ["random", "greedy", "prune", "dp", "dp_s"];
+    let mut rows = 0;
+    let mut seen: Vec<(String, String)> = Vec::new();
+    let mut p_adj: Vec<(f64, f64)> = Vec::new();
+    for line in section.lines() {
+        let c: Vec<&str> = line.split('|').map(str::trim).collect();
+        // | A | B | measure | pairs | equal | median of A − B | Wilcoxon p | Holm-adjusted p |
+        if c.len() != 10 || c[4].parse::<usize>().is_err() {
+            continue;
+        }
+        rows += 1;
+        let (a, b) = (c[1], c[2]);
+        let ia = methods.iter().position(|m| *m == a).expect("method");
+        let ib = methods.iter().position(|m| *m == b).expect("method");
+        assert!(ia > ib, "{line}");
+        assert_eq!(c[4], "6", "{line}");
+        let (p, adj): (f64, f64) = (c[7].parse().expect("p"), c[8].parse().expect("adjusted"));
+        assert!(p > 0.0 && p <= adj && adj <= 1.0, "{line}");
+        p_adj.push((p, adj));
+        if !seen.contains(&(a.to_string(), b.to_string())) {
+            seen.push((a.to_string(), b.to_string()));
+        }
+        if c[3] != "location error (m)" {
+            continue;
+        }
+        let mut d: Vec<f64> = (0..6).map(|r| location(a, r) - location(b, r)).collect();
+        d.sort_by(f64::total_cmp);
+        let median = (d[2] + d[3]) / 2.0;
+        let shown: f64 = c[6].parse().expect("median difference");
+        assert!(
+            (shown - median).abs() <= 5e-4 + 1e-12 * median.abs(),
+            "{line}: {median}"
+        );
+        let zeros = d.iter().filter(|x| **x == 0.0).count();
+        assert_eq!(c[5], zeros.to_string(), "{line}");
+        let mut abs: Vec<f64> = d.iter().map(|x| x.abs()).collect();
+        abs.sort_by(f64::total_cmp);
+        abs.dedup();
+        if zeros == 0 && abs.len() == 6 {
+            // The exact two-sided p of 6 untied pairs is a multiple of 2/64, and 2/64 when
+            // every difference has the same sign.
+            assert!((p * 32.0 - (p * 32.0).round()).abs() < 0.02, "{line}");
+            if d.iter().all(|x| *x < 0.0) || d.iter().all(|x| *x > 0.0) {
+                assert_eq!(c[7], "0.031", "{line}");
+            }
+        }
+        if zeros == 6 {
+            assert_eq!(c[7], "1.000", "{line}");
+        }
+    }
+    assert_eq!(rows, 40, "{section}");
+    assert_eq!(seen.len(), 10, "{seen:?}");
+    // Holm's adjusted p never falls as the raw p rises.
+    p_adj.sort_by(|x, y| x.0.total_cmp(&y.0));
+    assert!(p_adj.windows(2).all(|w| w[0].1 <= w[1].1), "{p_adj:?}");
+    assert!(section.contains("Significant at α = 0.05 after the Holm correction:\n\n- none."));
+    for (a, b) in &seen {
+        assert!(
+            section.contains(&format!("- no significant difference between `{a}` and `{b}` on location error, γ error, K error or final tr F⁻¹ at the truth.")),
+            "{a}, {b}:\n{section}"
+        );
+    }
+    assert!(
+        section.contains("2/2^6 = 0.0312, above α/m = 0.05/40 = 0.00125"),
+        "{section}"
+    );
 }
 
 /// A config/quick.toml with three agents, T = 2, `steps` steps, 2 realizations and a

@@ -5,8 +5,10 @@
 //! - [`team`]: with a `[team_experiment]` section, team sizes × coordination schemes × budgets
 //!   (× criteria), with the gap of every scheme's plan to the exact joint optimum;
 //! - [`sweep`]: runs the setups of either in parallel, with a progress bar;
-//! - [`figures`]: the figures, as SVG and PNG.
+//! - [`figures`]: the figures, as SVG and PNG;
+//! - `compare`: the paired tests between methods or schemes that both reports give.
 
+pub(crate) mod compare;
 pub mod figures;
 pub mod paper;
 pub mod sweep;

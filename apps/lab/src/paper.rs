@@ -1,6 +1,7 @@
 //! The method sweep of `fimrh experiment`: every method over every realization, the paper's §V
 //! figures and a report.
 
+use crate::compare::{self, Comparison, Measure, PerRealization};
 use crate::figures::{self, CostSeries, TrajectoryPanel};
 use crate::sweep::{run_all, Finished};
 use crate::LabError;
@@ -217,6 +218,93 @@ pub(crate) fn stats3(v: &[f64]) -> String {
     )
 }
 
+/// The measures the paired tests compare, one value per run.
+const MEASURES: [Measure; 4] = [
+    Measure {
+        name: "location error",
+        unit: "m",
+    },
+    Measure {
+        name: "γ error",
+        unit: "",
+    },
+    Measure {
+        name: "K error",
+        unit: "dB",
+    },
+    Measure {
+        name: "final tr F⁻¹ at the truth",
+        unit: "",
+    },
+];
+
+/// A run's value of each of [`MEASURES`]: the median over sensors of the final location, γ and
+/// K errors, and the final tr F⁻¹ at the truth.
+fn run_measures(r: &SimResult) -> [f64; 4] {
+    let e = r.errors();
+    let med = |pick: fn(&(f64, f64, f64)) -> f64| median(&e.iter().map(pick).collect::<Vec<_>>());
+    [
+        med(|e| e.0),
+        med(|e| e.1),
+        med(|e| e.2),
+        r.trace_crlb_at_truth,
+    ]
+}
+
+/// Every pair of methods (the later in `methods` first) on every measure, adjusted together.
+fn comparisons(methods: &[Method], runs: &[Run]) -> Vec<Comparison> {
+    let values: Vec<[PerRealization; 4]> = methods
+        .iter()
+        .map(|&m| {
+            let mut v: [PerRealization; 4] = Default::default();
+            for r in of_method(runs, m) {
+                for (k, x) in run_measures(&r.result).into_iter().enumerate() {
+                    v[k].push((r.realization, x));
+                }
+            }
+            v
+        })
+        .collect();
+    let mut family = Vec::new();
+    for i in 0..methods.len() {
+        for j in 0..i {
+            for (k, &measure) in MEASURES.iter().enumerate() {
+                family.push(Comparison::new(
+                    "",
+                    (methods[i].name(), &values[i][k]),
+                    (methods[j].name(), &values[j][k]),
+                    measure,
+                ));
+            }
+        }
+    }
+    compare::adjust(&mut family);
+    family
+}
+
+/// The report's section of paired tests between methods.
+fn paired_tests(s: &mut String, methods: &[Method], runs: &[Run]) {
+    let family = comparisons(methods, runs);
+    let _ = writeln!(s, "\n## Paired tests between methods\n");
+    if family.is_empty() {
+        let _ = writeln!(s, "(One method only: nothing to compare.)");
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "{}\n",
+        compare::method_words(
+            family.len(),
+            "Every pair of methods A, B is compared on the same realizations (the same sensors, start and noise stream). A realization gives one value per method and measure: the median over its sensors of the final location error, γ error and K error, and its final tr F⁻¹ at the truth."
+        )
+    );
+    let refs: Vec<&Comparison> = family.iter().collect();
+    compare::write_table(s, &refs, None);
+    let _ = writeln!(s);
+    let most = family.iter().map(|c| c.pairs).max().unwrap_or(0);
+    compare::write_findings(s, &refs, family.len(), most);
+}
+
 fn report(config: &Config, methods: &[Method], runs: &[Run], wall: f64, threads: usize) -> String {
     let mut s = String::new();
     let p = &config.planner;
@@ -247,43 +335,29 @@ fn report(config: &Config, methods: &[Method], runs: &[Run], wall: f64, threads:
     );
     let _ = writeln!(
         s,
-        "| method | location error (m) | γ error | K error (dB) | final tr(F⁻¹) at the truth |"
+        "| method | location error (m) | γ error | K error (dB) | final tr(F⁻¹) at the truth | final tr(F⁻¹) at the estimate |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|");
-    let mut loc_medians = Vec::new();
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
     for &m in methods {
         let Errors {
             location: l,
             gamma: g,
             k,
         } = errors(runs, m);
-        let crlb: Vec<f64> = of_method(runs, m)
-            .map(|r| r.result.trace_crlb_at_truth)
-            .collect();
-        loc_medians.push((m, median(&l)));
+        let at = |pick: fn(&SimResult) -> f64| -> Vec<f64> {
+            of_method(runs, m).map(|r| pick(&r.result)).collect()
+        };
         let _ = writeln!(
             s,
-            "| {m} | {} | {} | {} | {} |",
+            "| {m} | {} | {} | {} | {} | {} |",
             stats3(&l),
             stats3(&g),
             stats3(&k),
-            stats3(&crlb)
+            stats3(&at(|r| r.trace_crlb_at_truth)),
+            stats3(&at(|r| r.trace_crlb_at_estimate))
         );
     }
-    if let Some(&(_, random)) = loc_medians.iter().find(|(m, _)| *m == Method::Random) {
-        let _ = writeln!(s);
-        for &(m, v) in loc_medians.iter().filter(|(m, _)| *m != Method::Random) {
-            let verdict = if v < random {
-                "lower than"
-            } else {
-                "NOT lower than"
-            };
-            let _ = writeln!(
-                s,
-                "- `{m}`: median location error {v:.3} m, {verdict} `random` ({random:.3} m)."
-            );
-        }
-    }
+    paired_tests(&mut s, methods, runs);
     let _ = writeln!(s, "\n## One-step planning time relative to `dp`\n");
     let step_times = |m: Method| -> Vec<Vec<f64>> {
         of_method(runs, m)
