@@ -392,6 +392,7 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
     }
     assert_eq!(gap_rows, 2 * 2 * 3, "gap rows:\n{report}");
     assert!(report.contains("The ½ guarantee holds"), "{report}");
+    team_paired_tests(&report);
 
     // Deterministic per seed: one thread gives the same results as the default pool.
     let again = dir.join("again");
@@ -406,5 +407,43 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     for f in ["runs.csv", "cost_per_step.csv"] {
         assert_eq!(read(&out.join(f)), read(&again.join(f)), "{f}");
+    }
+}
+
+/// The team report's paired tests: per criterion, every pair of schemes of a team size under a
+/// budget on three measures (2 agents: 4 schemes, 6 pairs; 3 agents: 3 schemes, 3 pairs), 2
+/// realizations each, adjusted over the whole report: 2 criteria × 2 budgets × 9 pairs × 3.
+fn team_paired_tests(report: &str) {
+    let sections: Vec<&str> = report
+        .split("### Paired tests between schemes\n")
+        .skip(1)
+        .map(|s| s.split("\n### ").next().unwrap_or(s))
+        .collect();
+    assert_eq!(sections.len(), 2, "{report}");
+    for section in sections {
+        assert!(section.contains("all 108 comparisons"), "{section}");
+        let mut rows = 0;
+        for line in section.lines() {
+            let c: Vec<&str> = line.split('|').map(str::trim).collect();
+            // | budget, agents | A | B | measure | pairs | equal | median | p | adjusted p |
+            if c.len() != 11 || c[5].parse::<usize>().is_err() {
+                continue;
+            }
+            rows += 1;
+            assert_eq!(c[5], "2", "{line}");
+            assert!(
+                c[1].ends_with("2 agents") || c[1].ends_with("3 agents"),
+                "{line}"
+            );
+            assert_ne!(c[2], c[3], "{line}");
+            let (p, adj): (f64, f64) = (c[8].parse().expect("p"), c[9].parse().expect("adj"));
+            assert!(p > 0.0 && p <= adj && adj <= 1.0, "{line}");
+        }
+        assert_eq!(rows, 54, "{section}");
+        assert!(section.contains("- none."), "{section}");
+        assert!(
+            section.contains("equal steps, 2 agents: no significant difference between `sequential` and `independent` on location error, γ error or final tr F⁻¹ at the truth."),
+            "{section}"
+        );
     }
 }

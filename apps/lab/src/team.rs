@@ -2,6 +2,7 @@
 //! budgets (× planner criteria) over every realization, with the gap of every scheme's plan to
 //! the exact joint optimum measured at each planning step where the joint search is feasible.
 
+use crate::compare::{self, Comparison, Measure, PerRealization};
 use crate::figures::{self, CostSeries};
 use crate::paper::{figure, stats3};
 use crate::sweep::{run_all, Finished};
@@ -437,6 +438,121 @@ fn checkpoints(steps: usize) -> Vec<usize> {
     v
 }
 
+/// The measures the paired tests between schemes compare, one value per run.
+const MEASURES: [Measure; 3] = [
+    Measure {
+        name: "location error",
+        unit: "m",
+    },
+    Measure {
+        name: "γ error",
+        unit: "",
+    },
+    Measure {
+        name: "final tr F⁻¹ at the truth",
+        unit: "",
+    },
+];
+
+/// A run's value of each of [`MEASURES`]: the median over sensors of the final location and γ
+/// errors, and the final tr F⁻¹ at the truth.
+fn run_measures(r: &SimResult) -> [f64; 3] {
+    let e = r.errors();
+    let med = |pick: fn(&(f64, f64, f64)) -> f64| median(&e.iter().map(pick).collect::<Vec<_>>());
+    [med(|e| e.0), med(|e| e.1), r.trace_crlb_at_truth]
+}
+
+/// The paired tests of the report: under each criterion and budget, every pair of schemes of
+/// one team size (the later scheme first) on every measure, adjusted together; each with its
+/// criterion.
+fn scheme_comparisons(s: &Sweep, runs: &[Run]) -> Vec<(Criterion, Comparison)> {
+    let values: Vec<[PerRealization; 3]> = (0..s.variants.len())
+        .map(|v| {
+            let mut out: [PerRealization; 3] = Default::default();
+            for r in of_variant(runs, v) {
+                for (k, x) in run_measures(&r.result).into_iter().enumerate() {
+                    out[k].push((r.realization, x));
+                }
+            }
+            out
+        })
+        .collect();
+    let mut criteria = Vec::new();
+    let mut family = Vec::new();
+    // A pair of variants that two budgets share (the same steps under both) is tested once.
+    let mut seen: Vec<(usize, usize)> = Vec::new();
+    for &criterion in &s.criteria {
+        for &budget in &s.budgets {
+            let cells: Vec<&Cell> = cells_of(s, budget, criterion).collect();
+            for (i, a) in cells.iter().enumerate() {
+                for b in &cells[..i] {
+                    let (va, vb) = (&s.variants[a.variant], &s.variants[b.variant]);
+                    if va.agents != vb.agents
+                        || va.coordination.is_none()
+                        || seen.contains(&(a.variant, b.variant))
+                    {
+                        continue;
+                    }
+                    seen.push((a.variant, b.variant));
+                    let context = format!("{}, {} agents", budget_words(budget), va.agents);
+                    for (k, &measure) in MEASURES.iter().enumerate() {
+                        criteria.push(criterion);
+                        family.push(Comparison::new(
+                            &context,
+                            (va.scheme(), &values[a.variant][k]),
+                            (vb.scheme(), &values[b.variant][k]),
+                            measure,
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    compare::adjust(&mut family);
+    criteria.into_iter().zip(family).collect()
+}
+
+/// The section of paired tests between schemes under `criterion`.
+fn paired_tests(
+    out: &mut String,
+    s: &Sweep,
+    family: &[(Criterion, Comparison)],
+    criterion: Criterion,
+) {
+    let _ = writeln!(out, "\n### Paired tests between schemes\n");
+    let these: Vec<&Comparison> = family
+        .iter()
+        .filter(|(c, _)| *c == criterion)
+        .map(|(_, c)| c)
+        .collect();
+    if these.is_empty() {
+        let _ = writeln!(
+            out,
+            "No team size has two schemes here, so there is nothing to compare."
+        );
+        return;
+    }
+    let _ = writeln!(
+        out,
+        "{}\n",
+        compare::method_words(
+            family.len(),
+            &format!(
+                "Every pair of schemes A, B of the same team size under the same budget is compared on the same realizations (the same sensors, starts and noise stream); the report's criteria ({}) are in one family. A realization gives one value per scheme and measure: the median over its sensors of the final location error and γ error, and its final tr F⁻¹ at the truth.",
+                s.criteria
+                    .iter()
+                    .map(|c| format!("`{}`", c.name()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        )
+    );
+    compare::write_table(out, &these, Some("budget, agents"));
+    let _ = writeln!(out);
+    let most = family.iter().map(|(_, c)| c.pairs).max().unwrap_or(0);
+    compare::write_findings(out, &these, family.len(), most);
+}
+
 fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -> String {
     let mut out = String::new();
     let p = &config.planner;
@@ -502,6 +618,7 @@ fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -
             team::MAX_JOINT_MOVES
         );
     }
+    let family = scheme_comparisons(s, runs);
     for &criterion in &s.criteria {
         let _ = writeln!(out, "## Criterion `{}`\n", criterion.name());
         let _ = writeln!(
@@ -537,6 +654,7 @@ fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -
                 );
             }
         }
+        paired_tests(&mut out, s, &family, criterion);
         let marks = checkpoints(config.steps);
         let _ = writeln!(
             out,
