@@ -409,8 +409,8 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
 }
 
 /// The team report's paired tests: per criterion, every pair of schemes of a team size under a
-/// budget on three measures (2 agents: 4 schemes, 6 pairs; 3 agents: 3 schemes, 3 pairs), 2
-/// realizations each, adjusted over the whole report: 2 criteria × 2 budgets × 9 pairs × 3.
+/// budget on three measures (2 and 3 agents: 4 schemes, 6 pairs each), 2 realizations each,
+/// adjusted over the whole report: 2 criteria × 2 budgets × 12 pairs × 3.
 fn team_paired_tests(report: &str) {
     let sections: Vec<&str> = report
         .split("### Paired tests between schemes\n")
@@ -419,7 +419,7 @@ fn team_paired_tests(report: &str) {
         .collect();
     assert_eq!(sections.len(), 2, "{report}");
     for section in sections {
-        assert!(section.contains("all 108 comparisons"), "{section}");
+        assert!(section.contains("all 144 comparisons"), "{section}");
         let mut rows = 0;
         for line in section.lines() {
             let c: Vec<&str> = line.split('|').map(str::trim).collect();
@@ -437,7 +437,7 @@ fn team_paired_tests(report: &str) {
             let (p, adj): (f64, f64) = (c[8].parse().expect("p"), c[9].parse().expect("adj"));
             assert!(p > 0.0 && p <= adj && adj <= 1.0, "{line}");
         }
-        assert_eq!(rows, 54, "{section}");
+        assert_eq!(rows, 72, "{section}");
         assert!(section.contains("- none."), "{section}");
         assert!(
             section.contains("equal steps, 2 agents: no significant difference between `sequential` and `independent` on location error, γ error or final tr F⁻¹ at the truth."),
