@@ -7,6 +7,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use fimrh_core::config::Config;
 use fimrh_core::estimate::Estimator;
+use fimrh_core::fisher::Criterion as Cost;
 use fimrh_core::nalgebra::Vector3;
 use fimrh_core::plan::{self, Method, PlanProblem};
 use fimrh_core::scenario::World;
@@ -112,15 +113,29 @@ fn bench_joint(c: &mut Criterion) {
         .num_threads(1)
         .build()
         .expect("pool");
-    for (agents, t) in [(2usize, 2usize), (2, 3), (3, 2)] {
-        let problems = team(agents, t);
+    for (agents, t, criterion) in [
+        (2usize, 2usize, Cost::AOptimal),
+        (2, 3, Cost::AOptimal),
+        (3, 2, Cost::AOptimal),
+        (2, 2, Cost::DOptimal),
+        (3, 2, Cost::DOptimal),
+    ] {
+        let mut problems = team(agents, t);
+        for p in &mut problems {
+            p.settings.criterion = criterion;
+        }
         let once = pool.install(|| team::joint_search(&problems).expect("joint"));
         eprintln!(
-            "joint {agents} agents × T {t}: {} leaves evaluated, {} skipped",
-            once[0].stats.leaves, once[0].stats.leaves_skipped
+            "joint {agents} agents × T {t} {}: {} leaves evaluated, {} skipped",
+            criterion.name(),
+            once[0].stats.leaves,
+            once[0].stats.leaves_skipped
         );
         g.throughput(Throughput::Elements(24u64.pow((agents * t) as u32)));
-        let id = BenchmarkId::new("joint", format!("{agents}x{t}"));
+        let id = BenchmarkId::new(
+            format!("joint_{}", criterion.name()),
+            format!("{agents}x{t}"),
+        );
         g.bench_with_input(id, &problems, |b, p| {
             b.iter(|| pool.install(|| team::joint_search(p).expect("joint")))
         });

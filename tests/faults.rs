@@ -3,8 +3,9 @@
 //! config, which is the reference (the determinism contract: they must be byte-identical).
 
 use crate::common::{
-    fimrh, quick, quick_config, read, root, runtime_lock, scratch, stderr, write_config,
+    agent, fimrh, quick, quick_config, read, root, runtime_lock, scratch, stderr, write_config,
 };
+use fimrh_core::team::Coordination;
 use nix::sys::signal::{kill, killpg, Signal};
 use nix::unistd::Pid;
 use std::path::{Path, PathBuf};
@@ -152,6 +153,43 @@ fn killed_worker_is_replaced_and_the_output_is_unchanged() {
         "the launcher restarted it: {events}"
     );
     assert_same_as_sim(&sim, &out, "worker killed");
+}
+
+/// A worker killed with SIGKILL while the pool searches a joint team tree (3 agents × T = 2, 576
+/// subtrees of depth 4): its jobs are dealt again, it is restarted, and the run's output is that
+/// of an unfaulted `fimrh sim`.
+#[test]
+fn killed_worker_during_a_joint_search_leaves_the_output_unchanged() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-joint-worker");
+    let cfg = quick_config(&dir, |c| {
+        c.steps = 5;
+        c.planner.horizon = 2;
+        c.planner.coordination = Coordination::Joint;
+        c.agents = vec![
+            agent([100.0, -100.0, 50.0]),
+            agent([-100.0, 100.0, 50.0]),
+            agent([-100.0, -100.0, 50.0]),
+        ];
+    });
+    let sim = dir.join("sim");
+    let o = fimrh(&[
+        "sim",
+        cfg.to_str().expect("utf-8"),
+        "--out",
+        sim.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.join("run");
+    // The measurement log has one line per agent and step: kill once 2 steps are logged, while
+    // the pool searches the second step's joint tree.
+    let (o, err) = run_killing(&cfg, &out, &["--workers", "2"], 2 * 3, "worker-0");
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("planner worker 0 died"),
+        "the coordinator saw it: {err}"
+    );
+    assert_same_as_sim(&sim, &out, "worker killed in a joint search");
 }
 
 /// A worker stopped with SIGSTOP (alive but silent) while the pool searches T = 5 trees: its

@@ -89,7 +89,13 @@ fn several_agents_run_matches_sim() {
         let sim = dir.join(format!("sim-{coordination}"));
         run_ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
         assert_eq!(read(&sim.join("trajectory.csv")).lines().count(), 1 + 6 * 2);
-        for workers in ["0", "2"] {
+        let pools: &[&str] = if coordination == Coordination::Joint {
+            // The joint search over the pool: 24 subtrees of the 2 agents × T = 2 tree.
+            &["0", "1", "2", "4"]
+        } else {
+            &["0", "2"]
+        };
+        for &workers in pools {
             let out = dir.join(format!("run-{coordination}-{workers}"));
             run_ok(&[
                 "run",
@@ -458,5 +464,64 @@ fn estimator_catches_up_with_a_log_that_lags_the_sends() {
     assert_eq!(
         lagging.iter().map(|e| e.step).collect::<Vec<_>>(),
         [0, 1, 2, 3]
+    );
+}
+
+/// A joint search with a deadline over the pool (2 agents × T = 3, stopped after 20 ms) plans a
+/// team whose cost is no better than the exact joint optimum, with a gap that reaches down to
+/// it; the optimum is recomputed in process from the run's own state.
+#[test]
+fn a_joint_search_with_a_deadline_over_the_pool_certifies_its_gap() {
+    use fimrh_core::closed_loop::PlannerRole;
+    use fimrh_core::nalgebra::Vector3;
+    use fimrh_core::{fisher, team};
+    use fimrh_run::dir::{self, EstimateRow, PlannerRow, TruthRow};
+    let _lock = runtime_lock();
+    let dir = scratch("deadline-joint");
+    let mut config = crate::common::quick();
+    config.steps = 2;
+    config.planner.horizon = 3;
+    config.planner.coordination = Coordination::Joint;
+    config.planner.deadline_ms = Some(20);
+    config.agents = vec![agent([100.0, -100.0, 50.0]), agent([-100.0, 100.0, 40.0])];
+    let cfg = crate::common::write_config(&dir, "config.toml", &config);
+    let out = dir.join("run");
+    run_ok(&[
+        "run",
+        cfg.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--workers",
+        "2",
+    ]);
+    let rows: Vec<PlannerRow> = dir::read(&out, dir::PLANNER_LOG).expect("planner.csv");
+    assert_eq!(rows.len(), 2, "one planning step, two agents");
+    let (cost, gap) = (
+        rows[0].cost,
+        rows[0].gap.expect("the deadline stopped the search"),
+    );
+    assert!(gap >= 0.0);
+    // The state the coordinator planned from: step 0's estimate and measurements.
+    let truth: Vec<TruthRow> = dir::read(&out, dir::TRUTH).expect("truth");
+    let noise: Vec<f64> = truth.iter().map(|t| t.truth.noise_var).collect();
+    let params: Vec<_> = dir::read::<EstimateRow>(&out, dir::ESTIMATES)
+        .expect("estimates")
+        .into_iter()
+        .filter(|r| r.step == 0)
+        .map(|r| r.params)
+        .collect();
+    let positions: Vec<Vector3<f64>> = config.agents.iter().map(|a| a.start.into()).collect();
+    let prior = Some(fisher::uniform_prior(&config.ranges()));
+    let info = fisher::accumulated_information(prior, &positions, &params, &noise);
+    let mut exact_config = config.clone();
+    exact_config.planner.deadline_ms = None;
+    let planner = PlannerRole::new(&exact_config, exact_config.planner.method, 0);
+    let problems = planner.problems(1, &positions, &params, &noise, &info);
+    let exact = team::joint_cost(&problems, &team::joint_search(&problems).expect("exact"));
+    let tol = 1e-9 * exact.abs();
+    assert!(cost >= exact - tol, "{cost} below the optimum {exact}");
+    assert!(
+        cost - gap <= exact + tol,
+        "the gap {gap} does not reach the optimum: {cost} − {gap} > {exact}"
     );
 }

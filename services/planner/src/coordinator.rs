@@ -184,6 +184,7 @@ pub fn run(ctx: &RunContext) -> Result<CoordinatorReport, ServiceError> {
                 leaves_skipped: st.leaves_skipped,
                 subtrees_pruned: st.subtrees_pruned,
                 estimate_latency: latency,
+                gap: p.gap,
             });
         }
         step += 1;
@@ -209,11 +210,11 @@ struct PoolSolver<'a> {
 
 impl PoolSolver<'_> {
     /// True if the pool searches a tree of depth `depth` with these settings: exact methods,
-    /// workers, no deadline, and a tree deep enough to split.
+    /// workers, and a tree deep enough to split (with a deadline too: every job then carries the
+    /// time left).
     fn pooled(&self, settings: &PlannerSettings, depth: usize) -> bool {
         matches!(settings.method, Method::Dp | Method::DpS)
             && !self.workers.slots.is_empty()
-            && settings.deadline.is_none()
             && !plan::split_prefixes(depth).is_empty()
     }
 }
@@ -371,17 +372,28 @@ fn distributed(
     let mut pending: VecDeque<usize> = (0..prefixes.len()).collect();
     let mut stats = SearchStats::default();
     let mut best: Option<Best> = None;
-    // Built only if the coordinator has to search itself.
+    // Built only if the coordinator has to search itself (or bound what nobody searched).
     let mut tree: Option<SearchTree> = None;
+    // With a deadline: when the search stops, the subtrees never searched, and the least lower
+    // bound of those left unfinished (the certified gap is the best cost minus it).
+    let deadline = problem.settings.deadline.map(|d| Instant::now() + d);
+    let mut abandoned: Vec<usize> = Vec::new();
+    let mut open_bound = f64::INFINITY;
+    let mut unfinished = false;
     let job = |id: usize, best: &Option<Best>| {
         let mut prefix = [0u8; MAX_DEPTH];
         prefix[..prefixes[id].len()].copy_from_slice(&prefixes[id]);
+        let budget_ns = deadline.map_or(0, |t| {
+            let left = t.saturating_duration_since(Instant::now()).as_nanos();
+            u64::try_from(left).unwrap_or(u64::MAX).max(1)
+        });
         Job {
             seq,
             id: id as u32,
             prefix_len: prefixes[id].len() as u32,
             prefix,
             incumbent: WirePlan::from_best(*best),
+            budget_ns,
         }
     };
     let mut done = vec![false; prefixes.len()];
@@ -404,6 +416,15 @@ fn distributed(
             silent = false;
         }
         let slots = &mut workers.slots;
+        if deadline.is_some_and(|t| Instant::now() >= t) {
+            // Past the deadline nothing more is dealt: what is left stays unsearched.
+            for id in pending.drain(..) {
+                if !done[id] {
+                    done[id] = true;
+                    abandoned.push(id);
+                }
+            }
+        }
         // A worker that sits on a job far longer than the others took (stopped, hung, starved)
         // has its jobs dealt again once nothing else is left; the first answer counts, and it
         // gets no new job until it answers.
@@ -485,10 +506,14 @@ fn distributed(
                         }
                     };
                     while let Some(id) = pending.pop_front() {
-                        let (b, s) = tree.best_in_subtree(&prefixes[id], best)?;
+                        let o = tree.search_until(&prefixes[id], best, deadline)?;
+                        if !o.finished {
+                            unfinished = true;
+                            open_bound = open_bound.min(tree.lower_bound(&prefixes[id])?);
+                        }
                         done[id] = true;
-                        best = better(best, b);
-                        stats.merge(&s);
+                        best = better(best, o.best);
+                        stats.merge(&o.stats);
                         report.searched_in_place += 1;
                     }
                     continue;
@@ -542,6 +567,10 @@ fn distributed(
             slot.in_flight.retain(|&j| j != id);
         }
         last_progress = Instant::now();
+        if r.finished == 0 {
+            unfinished = true;
+            open_bound = open_bound.min(r.lower_bound);
+        }
         best = better(best, r.best.to_best());
         stats.merge(&SearchStats {
             leaves: r.leaves,
@@ -549,15 +578,31 @@ fn distributed(
             subtrees_pruned: r.subtrees_pruned,
         });
     }
-    report.jobs += prefixes.len();
+    report.jobs += prefixes.len() - abandoned.len();
+    if !abandoned.is_empty() || (deadline.is_some() && best.is_none()) {
+        let tree = match &mut tree {
+            Some(t) => t,
+            None => tree.insert(SearchTree::team(team, steps)?),
+        };
+        for &id in &abandoned {
+            open_bound = open_bound.min(tree.lower_bound(&prefixes[id])?);
+        }
+        if best.is_none() {
+            // Nothing was answered in time: the beam plan stands in.
+            let (b, s) = tree.beam_search(plan::N_MOVES)?;
+            best = Some(b);
+            stats.merge(&s);
+        }
+    }
     let b = best.ok_or_else(|| {
         PlanError::Infeasible("every sequence of moves leaves the flight envelope".into())
     })?;
+    let gap = (unfinished || !abandoned.is_empty()).then(|| (b.cost - open_bound).max(0.0));
     Ok(Plan {
         moves: b.moves().iter().map(|&m| m as usize).collect(),
         cost: b.cost,
         stats,
-        gap: None,
+        gap,
     })
 }
 

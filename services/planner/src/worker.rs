@@ -154,27 +154,44 @@ pub fn run(
         let prefix = &job.prefix[..(job.prefix_len as usize).min(job.prefix.len())];
         let own = incumbent.map(|i| i.0);
         let incumbent = better(own, job.incumbent.to_best());
-        let (found, mut stats) = if threads > 1 && prefix.len() + 1 < tree.horizon() {
+        // A budget counts from the job's receipt: no other host's clock is involved.
+        let deadline =
+            (job.budget_ns > 0).then(|| Instant::now() + Duration::from_nanos(job.budget_ns));
+        let search = |p: &[u8]| -> Result<(Option<Best>, SearchStats, Option<f64>), ServiceError> {
+            let o = tree.search_until(p, incumbent, deadline)?;
+            let open = if o.finished {
+                None
+            } else {
+                Some(tree.lower_bound(p)?)
+            };
+            Ok((o.best, o.stats, open))
+        };
+        let (found, mut stats, open) = if threads > 1 && prefix.len() + 1 < tree.horizon() {
             let parts: Vec<_> = pool.install(|| {
                 (0..N_MOVES as u8)
                     .into_par_iter()
                     .map(|m| {
                         let mut p = prefix.to_vec();
                         p.push(m);
-                        tree.best_in_subtree(&p, incumbent)
+                        search(&p)
                     })
                     .collect()
             });
             let mut best = None;
             let mut stats = SearchStats::default();
+            let mut open: Option<f64> = None;
             for part in parts {
-                let (b, s) = part?;
+                let (b, s, o) = part?;
                 best = better(best, b);
                 stats.merge(&s);
+                open = match (open, o) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    (a, b) => a.or(b),
+                };
             }
-            (best, stats)
+            (best, stats, open)
         } else {
-            tree.best_in_subtree(prefix, incumbent)?
+            search(prefix)?
         };
         // The beam incumbent is a candidate too (the coordinator starts with none), and its
         // search is counted once, with job 0.
@@ -192,6 +209,8 @@ pub fn run(
             leaves: stats.leaves,
             leaves_skipped: stats.leaves_skipped,
             subtrees_pruned: stats.subtrees_pruned,
+            finished: u32::from(open.is_none()),
+            lower_bound: open.unwrap_or(f64::NEG_INFINITY),
         })?;
         report.jobs += 1;
     }

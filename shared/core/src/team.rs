@@ -542,6 +542,39 @@ mod tests {
         }
     }
 
+    /// With a deadline the joint search returns a team plan no better than the optimum and a gap
+    /// that certifies it: the optimum lies between the plan's cost minus the gap and the cost.
+    #[test]
+    fn a_joint_search_stopped_by_its_deadline_certifies_its_gap() {
+        for (seed, nanos) in [(31, 1u64), (32, 200_000), (33, 2_000_000)] {
+            let problems = team(seed, &[[0.0, 0.0, 25.0], [30.0, -10.0, 40.0]], 2);
+            let exact = joint_cost(&problems, &joint_search(&problems).expect("joint"));
+            let mut late = problems.clone();
+            for p in &mut late {
+                p.settings.deadline = Some(std::time::Duration::from_nanos(nanos));
+            }
+            let got = joint_search(&late).expect("joint with a deadline");
+            let cost = joint_cost(&problems, &got);
+            let tol = 1e-9 * exact.abs();
+            assert!(
+                cost >= exact - tol,
+                "seed {seed}: {cost} below the optimum {exact}"
+            );
+            match got[0].gap {
+                Some(gap) => {
+                    assert!(gap >= 0.0);
+                    assert!(
+                        cost - gap <= exact + tol,
+                        "seed {seed}: gap {gap} does not reach down to the optimum: {cost} − \
+                         {gap} > {exact}"
+                    );
+                }
+                // The search finished in time: then it is the optimum.
+                None => assert!((cost - exact).abs() <= tol, "seed {seed}"),
+            }
+        }
+    }
+
     #[test]
     fn joint_search_of_three_agents_one_move_each_is_the_brute_force_optimum() {
         for criterion in [fisher::Criterion::AOptimal, fisher::Criterion::DOptimal] {

@@ -214,6 +214,9 @@ pub struct Job {
     pub prefix: [u8; MAX_DEPTH],
     /// Best plan known so far (sharpens branch and bound; `len` 0 if none).
     pub incumbent: WirePlan,
+    /// With a deadline (`planner.deadline_ms`): nanoseconds the search may take from when the
+    /// worker receives the job (relative, so that no two hosts' clocks are compared); 0: none.
+    pub budget_ns: u64,
 }
 
 /// A worker's answer to a [`Job`] (worker → coordinator).
@@ -235,4 +238,9 @@ pub struct JobResult {
     pub leaves_skipped: u64,
     /// Subtrees pruned.
     pub subtrees_pruned: u64,
+    /// 1 if the whole subtree was searched; 0 if the job's budget ran out first.
+    pub finished: u32,
+    /// Where unfinished: a lower bound on every leaf of the subtree (the certified gap of the
+    /// search is its best cost minus the least of these).
+    pub lower_bound: f64,
 }

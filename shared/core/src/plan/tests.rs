@@ -421,7 +421,7 @@ mod properties {
 
         /// The tangent-plane bounds (at any plan's leaf, and the per-first-move ones that
         /// `lower_bound` includes) are never above the brute-force minimum of their subtree, for
-        /// `dp` and `dp_s`, with and without the prior, for any discount.
+        /// `dp` (A- and D-optimal) and `dp_s`, with and without the prior, for any discount.
         #[test]
         fn tangent_bounds_are_below_the_brute_force_subtree_minimum(
             seed in 0u64..1_000_000,
@@ -430,12 +430,16 @@ mod properties {
             prior in any::<bool>(),
             discount in prop_oneof![Just(1.0), 0.5f64..1.0],
             penalised in any::<bool>(),
+            d_optimal in any::<bool>(),
             point in proptest::array::uniform3(0u8..24),
             path in proptest::array::uniform3(0u8..24),
         ) {
             let mut p = random_problem(seed, nodes, measurements, prior);
             let method = if penalised { Method::DpS } else { Method::Dp };
             p.settings = settings(method, 3, discount);
+            if d_optimal && !penalised {
+                p.settings.criterion = Criterion::DOptimal;
+            }
             let tree = SearchTree::new(&p, 3).expect("tree").with_branch_and_bound(false);
             for len in 0..=3 {
                 let prefix = &path[..len];
@@ -456,19 +460,21 @@ mod properties {
                 let at_point = tree.tangent_bound_at(&point, prefix);
                 let used = tree.lower_bound(prefix).expect("bound");
                 for lb in [at_point.unwrap_or(f64::NEG_INFINITY), used] {
-                    prop_assert!(lb <= min + 1e-12 * min.abs(), "prefix {:?}: bound {} > brute-force min {}", prefix, lb, min);
+                    prop_assert!(lb <= min + 1e-12 * min.abs().max(1.0), "prefix {:?}: bound {} > brute-force min {}", prefix, lb, min);
                 }
             }
             // At its own leaf the bound is that leaf's cost, up to rounding (so it is not vacuous).
             let own: Vec<usize> = point.iter().map(|&m| m as usize).collect();
             let cost = brute_cost(&p, &own, penalised);
             if let (Some(lb), true) = (tree.tangent_bound_at(&point, &point), cost < 1e6) {
-                prop_assert!(lb <= cost + 1e-12 * cost && lb >= cost - 1e-3 * cost, "at its point: {} vs {}", lb, cost);
+                let scale = cost.abs().max(1.0);
+                prop_assert!(lb <= cost + 1e-12 * scale && lb >= cost - 1e-3 * scale, "at its point: {} vs {}", lb, cost);
             }
         }
 
         /// With the tangent bounds pruning (T = 4), branch and bound returns exactly what the
-        /// full enumeration returns, for `dp` and `dp_s`, with and without the prior.
+        /// full enumeration returns, for `dp` (A- and D-optimal) and `dp_s`, with and without the
+        /// prior.
         #[test]
         fn tangent_pruning_is_exact(
             seed in 0u64..1_000_000,
@@ -477,10 +483,14 @@ mod properties {
             prior in any::<bool>(),
             discount in prop_oneof![Just(1.0), 0.5f64..1.0],
             penalised in any::<bool>(),
+            d_optimal in any::<bool>(),
         ) {
             let mut p = random_problem(seed, nodes, measurements, prior);
             let method = if penalised { Method::DpS } else { Method::Dp };
             p.settings = settings(method, 4, discount);
+            if d_optimal && !penalised {
+                p.settings.criterion = Criterion::DOptimal;
+            }
             let with = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
             p.settings.branch_and_bound = false;
             let without = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");

@@ -214,6 +214,9 @@ pub struct PlannerRow {
     pub subtrees_pruned: u64,
     /// The estimate's latency (agent 0's row).
     pub estimate_latency: Option<f64>,
+    /// With a deadline that stopped the search: its certified gap (the optimum is at most this
+    /// much below `cost`).
+    pub gap: Option<f64>,
 }
 
 impl Row for PlannerRow {
@@ -226,7 +229,9 @@ impl Row for PlannerRow {
         "leaves_skipped",
         "subtrees_pruned",
         "estimate_latency",
+        "gap",
     ];
+    const OPTIONAL: &'static [&'static str] = &["gap"];
 
     fn write(&self, f: &mut Fields<'_>) {
         f.push(self.step)
@@ -236,7 +241,8 @@ impl Row for PlannerRow {
             .push(self.leaves)
             .push(self.leaves_skipped)
             .push(self.subtrees_pruned)
-            .opt(self.estimate_latency);
+            .opt(self.estimate_latency)
+            .opt(self.gap);
     }
 
     fn read(r: &Record<'_>) -> Result<Self, DirError> {
@@ -249,6 +255,7 @@ impl Row for PlannerRow {
             leaves_skipped: r.get(5)?,
             subtrees_pruned: r.get(6)?,
             estimate_latency: r.opt(7)?,
+            gap: r.opt(8)?,
         })
     }
 }
@@ -382,6 +389,7 @@ mod tests {
             leaves_skipped: u64::MAX,
             subtrees_pruned: 0,
             estimate_latency: None,
+            gap: Some(0.5),
         }];
         assert_eq!(parse::<PlannerRow>("p", &table(&plan)).expect("read"), plan);
         let ev = [EventRow {

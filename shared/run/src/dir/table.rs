@@ -14,6 +14,9 @@ pub trait Row: Sized {
     /// The column names, in file order.
     const COLUMNS: &'static [&'static str];
 
+    /// Columns a file of an earlier version may lack (they read as empty).
+    const OPTIONAL: &'static [&'static str] = &[];
+
     /// Write this row's fields, in column order.
     fn write(&self, f: &mut Fields<'_>);
 
@@ -104,9 +107,10 @@ impl Record<'_> {
             .map_err(|_| self.bad(self.columns[k], &format!("holds `{v}`, not a number")))
     }
 
-    /// The value of column `COLUMNS[k]`, `None` if the field is empty.
+    /// The value of column `COLUMNS[k]`, `None` if the field is empty (or the column is an
+    /// optional one the file lacks).
     pub fn opt<T: FromStr>(&self, k: usize) -> Result<Option<T>, DirError> {
-        if self.raw(k)?.is_empty() {
+        if self.index.get(k) == Some(&usize::MAX) || self.raw(k)?.is_empty() {
             Ok(None)
         } else {
             self.get(k).map(Some)
@@ -127,14 +131,14 @@ pub fn parse<R: Row>(file: &str, text: &str) -> Result<Vec<R>, DirError> {
     let head: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
     let index: Vec<usize> = R::COLUMNS
         .iter()
-        .map(|c| {
-            head.iter()
-                .position(|h| h == c)
-                .ok_or_else(|| DirError::Parse {
-                    file: file.to_string(),
-                    line: 1,
-                    what: format!("the header has no column `{c}`"),
-                })
+        .map(|c| match head.iter().position(|h| h == c) {
+            Some(i) => Ok(i),
+            None if R::OPTIONAL.contains(c) => Ok(usize::MAX),
+            None => Err(DirError::Parse {
+                file: file.to_string(),
+                line: 1,
+                what: format!("the header has no column `{c}`"),
+            }),
         })
         .collect::<Result<_, _>>()?;
     let mut rows = Vec::new();

@@ -46,7 +46,11 @@ impl SearchTree {
 
     /// True when the criterion has tangent-plane bounds (A-optimal and penalised costs).
     fn has_tangents(&self) -> bool {
-        self.horizon >= 2 && matches!(self.leaf_cost, LeafCost::Trace | LeafCost::Penalised(_))
+        self.horizon >= 2
+            && matches!(
+                self.leaf_cost,
+                LeafCost::Trace | LeafCost::Penalised(_) | LeafCost::LogDet
+            )
     }
 
     /// The greedy continuation of first move `first`: each later move minimises the cost of the
@@ -108,6 +112,14 @@ impl SearchTree {
         let mut constant = 0.0;
         for x in x0 {
             let b = packed::inverse(x)?;
+            if self.leaf_cost == LeafCost::LogDet {
+                // −log det X ≥ n + log det B − ⟨B, X⟩ for every B ≻ 0 (log λ ≤ λ − 1 for the
+                // eigenvalues λ of BX): with G = B the bound is linear in X like the trace's.
+                constant += PARAMS as f64 + packed::log_det(&b, 0.0)?;
+                allow.push(DIAG.map(|k| b[k].abs()));
+                g.push(b);
+                continue;
+            }
             constant += 2.0 * DIAG.iter().map(|&k| b[k]).sum::<f64>();
             let sq = packed::square(&b);
             allow.push(DIAG.map(|k| sq[k].abs()));

@@ -6,8 +6,15 @@ use crate::plan::{Best, PlanError, SearchStats, N_MOVES};
 use std::time::Instant;
 
 /// Relative margin by which a lower bound must exceed the best cost before a subtree is skipped;
-/// it covers the rounding differences between the bound and the leaf arithmetic.
+/// it covers the rounding differences between the bound and the leaf arithmetic (relative to
+/// the cost, and at least this much absolutely, for costs near 0 such as −log det).
 const PRUNE_MARGIN: f64 = 1e-10;
+
+/// The least a lower bound must reach to skip a subtree whose best leaf must beat `cost`.
+#[inline]
+fn threshold(cost: f64) -> f64 {
+    cost + PRUNE_MARGIN * cost.abs().max(1.0)
+}
 
 impl SearchTree {
     fn prune_here(&self, sc: &Scratch, d: usize, best: &Option<Best>) -> bool {
@@ -18,7 +25,7 @@ impl SearchTree {
         if !b.cost.is_finite() {
             return false;
         }
-        let threshold = b.cost + PRUNE_MARGIN * b.cost.abs();
+        let threshold = threshold(b.cost);
         if self.tangent_bound(sc, d) > threshold {
             return true;
         }
@@ -54,7 +61,7 @@ impl SearchTree {
                 sc.tables[1] = None;
                 if sc.tables[0].is_some() {
                     let lb = self.tangent_step(sc, 0, child);
-                    if best.is_some_and(|b| lb > b.cost + PRUNE_MARGIN * b.cost.abs()) {
+                    if best.is_some_and(|b| lb > threshold(b.cost)) {
                         stats.subtrees_pruned += 1;
                         stats.leaves_skipped += self.leaves_under(1);
                         continue;
@@ -67,7 +74,7 @@ impl SearchTree {
             if sc.tables.iter().any(Option::is_some) {
                 // The tangent bounds need only the child's position: test before any matrix work.
                 let lb = self.tangent_step(sc, d, child);
-                if best.is_some_and(|b| lb > b.cost + PRUNE_MARGIN * b.cost.abs()) {
+                if best.is_some_and(|b| lb > threshold(b.cost)) {
                     stats.subtrees_pruned += 1;
                     stats.leaves_skipped += self.leaves_under(d + 1);
                     continue;
