@@ -18,16 +18,20 @@
 mod channel;
 mod messages;
 mod names;
+pub mod repair;
+pub mod signals;
 pub mod wire;
 
 pub use channel::{
-    cleanup_dead_nodes, dead_nodes, open_node, wait_until, Backlog, Control, IpcError, LiveNodes,
-    Nudger, Polling, Receiver, Sender, WaitMode, BURST_GAP, SPIN_WINDOW,
+    check_signal, cleanup_dead_nodes, dead_nodes, open_node, wait_until, Backlog, Control,
+    IpcError, LiveNodes, Nudger, Polling, Receiver, Sender, WaitMode, BURST_GAP, SPIN_WINDOW,
 };
 pub use iceoryx2::identifiers::UniqueNodeId;
 pub use iceoryx2::prelude::ZeroCopySend;
 pub use messages::*;
 pub use names::{node, services_of_run, ServiceNames, SHUTDOWN_EVENT};
+pub use repair::{repair_leftovers, Repair};
+pub use signals::Patience;
 
 /// The iceoryx2 node type every fimrh process uses.
 pub type Node = iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>;

@@ -19,6 +19,50 @@ impl ServiceNames {
         }
     }
 
+    /// Why `run_id` cannot name a run, if it cannot: it must be letters, digits, `-` or `_`,
+    /// and short enough that every service name of the run fits iceoryx2's limit.
+    pub fn check_run_id(run_id: &str) -> Result<(), String> {
+        if run_id.is_empty()
+            || !run_id
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(format!(
+                "must be letters, digits, '-' or '_', got `{run_id}`"
+            ));
+        }
+        let longest = Self::new(run_id).longest();
+        let most = iceoryx2::prelude::ServiceName::max_len();
+        if longest > most {
+            return Err(format!(
+                "is {} characters long; at most {} fit (the longest service name of a run, \
+                 `{}`, must fit iceoryx2's limit of {most})",
+                run_id.len(),
+                run_id.len() - (longest - most),
+                Self::new("<run id>").problems()
+            ));
+        }
+        Ok(())
+    }
+
+    /// The length of the longest service name of the run (its workers' channels included, up
+    /// to the most workers a run may have).
+    pub fn longest(&self) -> usize {
+        [
+            self.measurements(),
+            self.estimates(),
+            self.moves(),
+            self.problems(),
+            self.jobs(crate::MAX_WORKERS - 1),
+            self.results(),
+            self.control(),
+        ]
+        .iter()
+        .map(String::len)
+        .max()
+        .unwrap_or(0)
+    }
+
     /// `fimrh/<run id>`.
     pub fn root(&self) -> &str {
         &self.root
@@ -76,6 +120,7 @@ pub mod node {
 /// `iox2 service list` shows, filtered to the run).
 pub fn services_of_run(run_id: &str) -> Vec<String> {
     use iceoryx2::prelude::*;
+    crate::channel::nodes::quiet_defaults();
     let prefix = format!("{}/", ServiceNames::new(run_id).root());
     let mut found = Vec::new();
     let _ = ipc::Service::list(Config::global_config(), |s| {
@@ -88,4 +133,33 @@ pub fn services_of_run(run_id: &str) -> Vec<String> {
     found.sort();
     found.dedup();
     found
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The longest run id accepted gives service names iceoryx2 accepts; one more character is
+    /// refused, naming the limit.
+    #[test]
+    fn the_longest_run_id_fits_and_one_more_is_refused() {
+        let most = iceoryx2::prelude::ServiceName::max_len();
+        let fits = (1..400)
+            .rev()
+            .find(|&n| ServiceNames::check_run_id(&"r".repeat(n)).is_ok())
+            .expect("some length fits");
+        let names = ServiceNames::new(&"r".repeat(fits));
+        for name in [
+            names.problems(),
+            names.jobs(crate::MAX_WORKERS - 1),
+            names.measurements(),
+        ] {
+            assert!(name.len() <= most);
+            iceoryx2::prelude::ServiceName::new(&name).expect("iceoryx2 takes it");
+        }
+        let e = ServiceNames::check_run_id(&"r".repeat(fits + 1)).expect_err("too long");
+        assert!(e.contains(&format!("at most {fits} fit")), "{e}");
+        assert!(ServiceNames::check_run_id("a/b").is_err());
+        assert!(ServiceNames::check_run_id("").is_err());
+    }
 }

@@ -3,11 +3,12 @@
 
 use super::nodes::check_signal;
 use super::{notify_id, open_err, open_event, IpcError, NUDGE, SIGNAL_CHECK};
-use iceoryx2::port::listener::Listener;
+use crate::signals::Patience;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Nudges the receivers of a channel: "your next message comes soon, start polling" (see
 /// [`Polling::WhenNudged`]). It is a notifier on the channel's event, so any process can nudge
@@ -85,20 +86,37 @@ impl Control {
         node: &Node<ipc::Service>,
         timeout: Duration,
     ) -> Result<(), IpcError> {
-        let start = Instant::now();
+        self.wait_shutdown_or(node, timeout, || false)
+    }
+
+    /// Block until a shutdown is announced or `over()` says the run is over without it (for
+    /// instance: the process that announces it has left). Err(Timeout) after `timeout`.
+    pub fn wait_shutdown_or(
+        &self,
+        node: &Node<ipc::Service>,
+        timeout: Duration,
+        mut over: impl FnMut() -> bool,
+    ) -> Result<(), IpcError> {
+        let mut patience = Patience::new(timeout);
         loop {
             let mut seen = false;
-            self.listener
+            match self
+                .listener
                 .timed_wait(|a| seen |= a.id == crate::SHUTDOWN_EVENT, SIGNAL_CHECK)
-                .map_err(|e| IpcError::Receive {
-                    service: self.name.clone(),
-                    source: Box::new(e),
-                })?;
-            if seen {
+            {
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => {
+                    return Err(IpcError::Receive {
+                        service: self.name.clone(),
+                        source: Box::new(e),
+                    })
+                }
+            }
+            if seen || over() {
                 return Ok(());
             }
             check_signal(node)?;
-            if start.elapsed() > timeout {
+            if patience.exhausted() {
                 return Err(IpcError::Timeout {
                     service: self.name.clone(),
                     timeout,

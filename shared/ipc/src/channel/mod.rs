@@ -1,12 +1,12 @@
 //! Pub-sub services paired with event services, opened with the QoS the runtime needs.
 
 mod control;
-mod nodes;
+pub(crate) mod nodes;
 mod receiver;
 mod sender;
 
 pub use control::{Control, Nudger};
-pub use nodes::{cleanup_dead_nodes, dead_nodes, open_node, wait_until, LiveNodes};
+pub use nodes::{check_signal, cleanup_dead_nodes, dead_nodes, open_node, wait_until, LiveNodes};
 pub use receiver::{Polling, Receiver};
 pub use sender::Sender;
 
@@ -95,9 +95,12 @@ pub enum IpcError {
         /// The deadline.
         timeout: Duration,
     },
-    /// SIGINT or SIGTERM.
-    #[error("stopped by a termination signal")]
-    Terminated,
+    /// A termination signal arrived (SIGINT, SIGTERM, SIGHUP or SIGQUIT).
+    #[error("stopped by {signal}")]
+    Terminated {
+        /// The signal.
+        signal: nix::sys::signal::Signal,
+    },
 }
 
 /// The iceoryx2 error behind an [`IpcError`].

@@ -2,43 +2,56 @@
 //! are alive or dead, cleaning up after dead ones, and waiting on a condition.
 
 use super::IpcError;
+use crate::signals::{self, Patience};
 use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::node::{NodeState, NodeView, NodeWaitFailure};
 use iceoryx2::prelude::*;
+use nix::sys::signal::Signal;
 use std::collections::HashSet;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Create the node of a role (stale resources of dead nodes are removed by iceoryx2 on
-/// creation).
+/// creation), and install the signal handlers of [`crate::signals`] over iceoryx2's.
 pub fn open_node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
     quiet_defaults();
     let node_name = NodeName::new(name).map_err(|e| IpcError::Node {
         name: name.to_string(),
         source: Box::new(e),
     })?;
-    NodeBuilder::new()
+    let node = NodeBuilder::new()
         .name(&node_name)
         .create::<ipc::Service>()
         .map_err(|e| IpcError::Node {
             name: name.to_string(),
             source: Box::new(e),
-        })
+        })?;
+    // The first wait installs iceoryx2's handlers; ours go over them (and chain to them).
+    if let Err(NodeWaitFailure::TerminationRequest) = node.wait(Duration::ZERO) {
+        signals::note_termination(Signal::SIGTERM);
+    }
+    signals::install();
+    Ok(node)
 }
 
 /// iceoryx2 warns that it runs on its default config, which is intended here (its own tools see
 /// the runtime with the same defaults); keep its log to errors unless IOX2_LOG_LEVEL says
 /// otherwise.
-fn quiet_defaults() {
+pub(crate) fn quiet_defaults() {
     set_log_level_from_env_or(LogLevel::Error);
 }
 
-/// Err(Terminated) if a termination signal arrived.
-pub(super) fn check_signal(node: &Node<ipc::Service>) -> Result<(), IpcError> {
-    match node.wait(Duration::ZERO) {
-        Ok(()) => Ok(()),
-        Err(NodeWaitFailure::Interrupt | NodeWaitFailure::TerminationRequest) => {
-            Err(IpcError::Terminated)
+/// Err(Terminated) if a termination signal (SIGINT, SIGTERM, SIGHUP, SIGQUIT) arrived. Any other
+/// signal (SIGCONT, for one) is not a reason to stop.
+pub fn check_signal(node: &Node<ipc::Service>) -> Result<(), IpcError> {
+    // Without this module's handlers, only iceoryx2's see SIGINT and SIGTERM.
+    if !signals::installed() {
+        if let Err(NodeWaitFailure::TerminationRequest) = node.wait(Duration::ZERO) {
+            signals::note_termination(Signal::SIGTERM);
         }
+    }
+    match signals::termination() {
+        Some(signal) => Err(IpcError::Terminated { signal }),
+        None => Ok(()),
     }
 }
 
@@ -82,16 +95,17 @@ pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> u64 {
     node.try_cleanup_dead_nodes().cleanups
 }
 
-/// Wait until `ready()` holds, checking every millisecond, for at most `timeout`.
+/// Wait until `ready()` holds, checking every millisecond, for at most `timeout` (of time this
+/// process was running: see [`Patience`]).
 pub fn wait_until(
     node: &Node<ipc::Service>,
     what: &str,
     timeout: Duration,
     mut ready: impl FnMut() -> bool,
 ) -> Result<(), IpcError> {
-    let start = Instant::now();
+    let mut patience = Patience::new(timeout);
     while !ready() {
-        if start.elapsed() > timeout {
+        if patience.exhausted() {
             return Err(IpcError::Timeout {
                 service: what.to_string(),
                 timeout,

@@ -175,6 +175,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
         mut ready: impl FnMut() -> Result<bool, IpcError>,
     ) -> Result<(), IpcError> {
         let start = Instant::now();
+        let mut patience = crate::signals::Patience::new(timeout);
         let mut signal_checked = start;
         // Whether the notifications left by messages taken while polling have been drained,
         // so that a block waits for a new one.
@@ -187,7 +188,8 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
             }
             let now = Instant::now();
             let waited = now - start;
-            if waited >= timeout {
+            let left = patience.left();
+            if left.is_zero() {
                 return Err(IpcError::Timeout {
                     service: self.name.clone(),
                     timeout,
@@ -212,7 +214,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
                 self.take_events(None)?;
                 drained = true;
             } else {
-                let slice = (timeout - waited).min(SIGNAL_CHECK);
+                let slice = left.min(SIGNAL_CHECK);
                 let woken = self.take_events(Some(slice))?;
                 drained = true;
                 // A signal that lands outside the wait is seen here, once per silent slice
