@@ -101,6 +101,25 @@ pub enum ServiceError {
     /// A thread pool could not be started.
     #[error("cannot start a thread pool: {0}")]
     ThreadPool(String),
+    /// The launcher that started this process is gone.
+    #[error("the launcher (pid {pid}) that started this process has ended; leaving")]
+    LauncherGone {
+        /// The launcher's pid.
+        pid: u32,
+    },
+}
+
+/// Leave when the launcher `launcher` (this process's parent) ends: the kernel sends this
+/// process SIGTERM when its parent dies (a termination signal, so it leaves cleanly, removing
+/// its iceoryx2 resources). The parent may have died before this was set: then it leaves at
+/// once.
+pub fn follow_launcher(launcher: u32) -> Result<(), ServiceError> {
+    let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
+    let parent = nix::unistd::getppid();
+    if u32::try_from(parent.as_raw()).ok() != Some(launcher) {
+        return Err(ServiceError::LauncherGone { pid: launcher });
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@
 mod affinity;
 mod context;
 pub mod dir;
+pub mod say;
 
 pub use affinity::{allowed_cpus, pin_main_thread, pool_builder};
-pub use context::{RunContext, ServiceError};
+pub use context::{follow_launcher, RunContext, ServiceError};

@@ -15,9 +15,14 @@
 //! | `events.csv` | the launcher, as it goes | [`EventRow`] |
 //! | `resources.csv` | the launcher, as it goes | [`ResourceRow`] |
 //!
-//! Final files are written whole to a temporary name and renamed, so a run that fails leaves no
-//! final file that looks complete. The logs that grow during a run are appended line by line and
-//! flushed ([`LiveTable`]), so a long run can be watched.
+//! Final files are written whole to a temporary name, synced, and renamed, so a run that fails
+//! (a full disk, a kill) leaves no final file that looks complete. The logs that grow during a
+//! run are appended line by line and flushed ([`LiveTable`]), so a long run can be watched.
+//!
+//! A folder is [`claim`]ed before a run writes into it: the claim holds a lock for the whole
+//! run (a second run into a busy folder is refused), checks up front that the folder can be
+//! written, and removes the files an earlier run left there, so no folder ever holds files of
+//! two runs.
 
 mod load;
 pub mod measurements;
@@ -55,6 +60,143 @@ pub const PLANNER_LOG: &str = "planner.csv";
 pub const EVENTS: &str = "events.csv";
 /// `resources.csv`: every process's memory and CPU time, each second.
 pub const RESOURCES: &str = "resources.csv";
+
+/// Every file a run may write into its folder (`sim` writes some of them), and so every file a
+/// new run removes first.
+pub const RUN_FILES: [&str; 11] = [
+    CONFIG,
+    TRAJECTORY,
+    ESTIMATES,
+    TRUTH,
+    SUMMARY,
+    WORLD_LOG,
+    ESTIMATOR_LOG,
+    PLANNER_LOG,
+    measurements::LOG_FILE,
+    EVENTS,
+    RESOURCES,
+];
+
+/// The lock file a claimed folder holds.
+pub const LOCK_FILE: &str = ".fimrh.lock";
+
+/// A folder that cannot be used as an output folder: refused before anything runs.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum OutError {
+    /// Another fimrh process writes into it.
+    #[error(
+        "--out {}: another fimrh process is writing into this folder (it holds {}); wait for \
+         it to finish or choose another folder",
+        path.display(),
+        path.join(LOCK_FILE).display()
+    )]
+    Busy {
+        /// The folder.
+        path: PathBuf,
+    },
+    /// It is not a folder.
+    #[error("--out {}: not a folder", path.display())]
+    NotAFolder {
+        /// The path.
+        path: PathBuf,
+    },
+    /// It cannot be made or written into.
+    #[error("--out {}: cannot write into it: {source}", path.display())]
+    Unwritable {
+        /// The folder or the file that could not be made.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// A claimed output folder: its lock is held until this is dropped.
+#[derive(Debug)]
+pub struct Claim {
+    _lock: nix::fcntl::Flock<File>,
+    path: PathBuf,
+}
+
+impl Claim {
+    /// The folder.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+/// Claim `out` as this process's output folder: make it, check that it is a folder that can be
+/// written, lock it (refused if another fimrh process holds it), and remove the files of
+/// `finals` and the temporary files an earlier, killed writer left.
+pub fn claim(out: &Path, finals: &[&str]) -> Result<Claim, OutError> {
+    let unwritable = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| OutError::Unwritable { path, source }
+    };
+    if out.exists() && !out.is_dir() {
+        return Err(OutError::NotAFolder {
+            path: out.to_path_buf(),
+        });
+    }
+    std::fs::create_dir_all(out).map_err(|source| match out.is_dir() {
+        true => OutError::Unwritable {
+            path: out.to_path_buf(),
+            source,
+        },
+        false if out.ancestors().skip(1).any(|a| a.is_file()) => OutError::NotAFolder {
+            path: out.to_path_buf(),
+        },
+        false => OutError::Unwritable {
+            path: out.to_path_buf(),
+            source,
+        },
+    })?;
+    let lock_path = out.join(LOCK_FILE);
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&lock_path)
+        .map_err(unwritable(&lock_path))?;
+    let lock = nix::fcntl::Flock::lock(file, nix::fcntl::FlockArg::LockExclusiveNonblock).map_err(
+        |(_, errno)| match errno {
+            nix::errno::Errno::EWOULDBLOCK => OutError::Busy {
+                path: out.to_path_buf(),
+            },
+            e => OutError::Unwritable {
+                path: lock_path.clone(),
+                source: e.into(),
+            },
+        },
+    )?;
+    // A probe: a folder can take a lock file and still refuse new files (a full disk).
+    write_atomic(out, ".fimrh.probe", "").map_err(|e| match e {
+        DirError::Io { path, source } => OutError::Unwritable { path, source },
+        other => OutError::Unwritable {
+            path: out.to_path_buf(),
+            source: std::io::Error::other(other.to_string()),
+        },
+    })?;
+    let _ = std::fs::remove_file(out.join(".fimrh.probe"));
+    let stale_tmp = |name: &str| {
+        name.starts_with('.')
+            && name.contains(".tmp")
+            && finals.iter().any(|f| name.starts_with(&format!(".{f}.")))
+    };
+    if let Ok(entries) = std::fs::read_dir(out) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if finals.contains(&name.as_str()) || stale_tmp(&name) {
+                std::fs::remove_file(e.path()).map_err(unwritable(&e.path()))?;
+            }
+        }
+    }
+    Ok(Claim {
+        _lock: lock,
+        path: out.to_path_buf(),
+    })
+}
 
 /// A run folder file that cannot be written or read.
 #[derive(Debug, thiserror::Error)]
@@ -95,14 +237,34 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DirError + '_ {
     }
 }
 
-/// Write `contents` to `dir/name` atomically: to a temporary name in `dir` first, then renamed,
-/// so `dir/name` is either absent, the old file, or the whole new one. Creates `dir`.
+/// Write `contents` to `dir/name` atomically: to a temporary name in `dir` first, synced (a full
+/// disk shows here at the latest), then renamed, so `dir/name` is either absent, the old file,
+/// or the whole new one. Creates `dir`.
 pub fn write_atomic(dir: &Path, name: &str, contents: &str) -> Result<(), DirError> {
+    write_atomic_with(dir, name, |tmp| {
+        File::create(tmp).and_then(|mut f| {
+            f.write_all(contents.as_bytes())?;
+            f.sync_all()
+        })
+    })
+}
+
+/// Like [`write_atomic`], for a writer that writes the file itself: `write` gets the temporary
+/// path to write (its extension is that of `name`), which is renamed to `dir/name` if it
+/// succeeds and removed if it fails.
+pub fn write_atomic_with(
+    dir: &Path,
+    name: &str,
+    write: impl FnOnce(&Path) -> std::io::Result<()>,
+) -> Result<(), DirError> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let path = dir.join(name);
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let written = File::create(&tmp).and_then(|mut f| f.write_all(contents.as_bytes()));
-    if let Err(e) = written.and_then(|()| std::fs::rename(&tmp, &path)) {
+    let ext = Path::new(name)
+        .extension()
+        .map(|e| format!(".{}", e.to_string_lossy()))
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.{}.tmp{ext}", std::process::id()));
+    if let Err(e) = write(&tmp).and_then(|()| std::fs::rename(&tmp, &path)) {
         let _ = std::fs::remove_file(&tmp);
         return Err(DirError::Io { path, source: e });
     }

@@ -13,6 +13,11 @@ use std::path::Path;
 
 /// `summary.json`: the final errors per sensor, tr F⁻¹ of the final information at the estimate
 /// and at the truth, timings and search counts.
+///
+/// JSON has no NaN or infinity (serde_json would write `null` for both): a number that is not
+/// finite is written as the string `"inf"`, `"-inf"` or `"nan"`, so it is neither lost nor
+/// silent; [`Summary::non_finite`] names such fields. (tr F⁻¹ is +∞ when the information is
+/// singular, which `estimator.prior = false` allows.)
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     /// The planner method.
@@ -28,14 +33,19 @@ pub struct Summary {
     /// Sensors.
     pub sensors: usize,
     /// ‖ŝ − s‖ per sensor.
+    #[serde(with = "numbers")]
     pub loc_error: Vec<f64>,
     /// |γ̂ − γ| per sensor.
+    #[serde(with = "numbers")]
     pub gamma_error: Vec<f64>,
     /// |K̂ − K| per sensor.
+    #[serde(with = "numbers")]
     pub k_error: Vec<f64>,
     /// tr F⁻¹ of the final information at the final estimate.
+    #[serde(with = "number")]
     pub trace_crlb_at_estimate: f64,
     /// tr F⁻¹ of the final information at the truth.
+    #[serde(with = "number")]
     pub trace_crlb_at_truth: f64,
     /// Seconds spent planning and estimating.
     pub timings: Timings,
@@ -47,12 +57,16 @@ pub struct Summary {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Timings {
     /// Planning seconds over the run.
+    #[serde(with = "number")]
     pub plan_seconds_total: f64,
     /// Median planning seconds of a step.
+    #[serde(with = "number")]
     pub plan_seconds_median: f64,
     /// Estimation seconds over the run.
+    #[serde(with = "number")]
     pub estimate_seconds_total: f64,
     /// Median estimation seconds of a step.
+    #[serde(with = "number")]
     pub estimate_seconds_median: f64,
 }
 
@@ -85,9 +99,10 @@ impl Summary {
             trace_crlb_at_truth: r.trace_crlb_at_truth,
             timings: Timings {
                 plan_seconds_total: r.plan_seconds.iter().sum(),
-                plan_seconds_median: median(&r.plan_seconds),
+                // A run of one step plans nothing.
+                plan_seconds_median: median_or_zero(&r.plan_seconds),
                 estimate_seconds_total: r.estimate_seconds.iter().sum(),
-                estimate_seconds_median: median(&r.estimate_seconds),
+                estimate_seconds_median: median_or_zero(&r.estimate_seconds),
             },
             search: Search {
                 leaves_evaluated: r.search.leaves,
@@ -95,6 +110,34 @@ impl Summary {
                 subtrees_pruned: r.search.subtrees_pruned,
             },
         }
+    }
+
+    /// The fields that hold a number that is not finite (written as a string).
+    pub fn non_finite(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for (name, v) in [
+            ("loc_error", &self.loc_error),
+            ("gamma_error", &self.gamma_error),
+            ("k_error", &self.k_error),
+        ] {
+            if let Some(j) = v.iter().position(|x| !x.is_finite()) {
+                out.push(format!("{name}[{j}] = {}", v[j]));
+            }
+        }
+        let t = &self.timings;
+        for (name, v) in [
+            ("trace_crlb_at_estimate", self.trace_crlb_at_estimate),
+            ("trace_crlb_at_truth", self.trace_crlb_at_truth),
+            ("timings.plan_seconds_total", t.plan_seconds_total),
+            ("timings.plan_seconds_median", t.plan_seconds_median),
+            ("timings.estimate_seconds_total", t.estimate_seconds_total),
+            ("timings.estimate_seconds_median", t.estimate_seconds_median),
+        ] {
+            if !v.is_finite() {
+                out.push(format!("{name} = {v}"));
+            }
+        }
+        out
     }
 
     /// The JSON text (pretty, with a final line end).
@@ -127,16 +170,157 @@ impl Summary {
     }
 }
 
+fn median_or_zero(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        median(v)
+    }
+}
+
+/// How a number of [`Summary`] is written: as a JSON number when finite, else as `"inf"`,
+/// `"-inf"` or `"nan"`.
+mod number {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else if v.is_nan() {
+            s.serialize_str("nan")
+        } else if *v > 0.0 {
+            s.serialize_str("inf")
+        } else {
+            s.serialize_str("-inf")
+        }
+    }
+
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    pub enum Number {
+        Plain(f64),
+        Word(String),
+    }
+
+    impl Number {
+        pub fn value<E: serde::de::Error>(self) -> Result<f64, E> {
+            match self {
+                Number::Plain(v) => Ok(v),
+                Number::Word(w) => match w.as_str() {
+                    "inf" => Ok(f64::INFINITY),
+                    "-inf" => Ok(f64::NEG_INFINITY),
+                    "nan" => Ok(f64::NAN),
+                    other => Err(E::custom(format!(
+                        "expected a number, \"inf\", \"-inf\" or \"nan\", got \"{other}\""
+                    ))),
+                },
+            }
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Number::deserialize(d)?.value()
+    }
+}
+
+/// [`number`] for each element of a list.
+mod numbers {
+    use super::number::Number;
+    use serde::ser::SerializeSeq;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    struct One(f64);
+
+    impl serde::Serialize for One {
+        fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+            super::number::serialize(&self.0, s)
+        }
+    }
+
+    pub fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        let mut seq = s.serialize_seq(Some(v.len()))?;
+        for x in v {
+            seq.serialize_element(&One(*x))?;
+        }
+        seq.end()
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        Vec::<Number>::deserialize(d)?
+            .into_iter()
+            .map(Number::value)
+            .collect()
+    }
+}
+
 /// Write the four files of a finished run into `dir`: trajectory.csv, estimates.csv,
-/// truth.csv and summary.json.
+/// truth.csv and summary.json (last: it is there only if the others are). Returns the summary.
 pub fn write_sim(
     dir: &Path,
     config: &Config,
     realization: usize,
     r: &SimResult,
-) -> Result<(), DirError> {
+) -> Result<Summary, DirError> {
     write_table(dir, TRAJECTORY, &r.trajectory)?;
     write_table(dir, ESTIMATES, &EstimateRow::of(&r.estimates))?;
     write_table(dir, TRUTH, &TruthRow::of(&r.truth))?;
-    Summary::of(config, realization, r).write(dir)
+    let summary = Summary::of(config, realization, r);
+    summary.write(dir)?;
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// ±∞ and NaN are written as words, read back as themselves, and named; finite numbers stay
+    /// numbers.
+    #[test]
+    fn non_finite_numbers_are_written_as_words_and_read_back() {
+        let mut s = Summary {
+            method: "dp".into(),
+            seed: 1,
+            realization: 0,
+            steps: 1,
+            agents: 1,
+            sensors: 2,
+            loc_error: vec![1.5, f64::NAN],
+            gamma_error: vec![0.0, 1.0],
+            k_error: vec![2.0, 3.0],
+            trace_crlb_at_estimate: f64::INFINITY,
+            trace_crlb_at_truth: 4.25,
+            timings: Timings {
+                plan_seconds_total: 0.0,
+                plan_seconds_median: 0.0,
+                estimate_seconds_total: 0.5,
+                estimate_seconds_median: f64::NEG_INFINITY,
+            },
+            search: Search {
+                leaves_evaluated: 0,
+                leaves_skipped: 0,
+                subtrees_pruned: 0,
+            },
+        };
+        let text = s.to_json().expect("json");
+        let v: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
+        assert_eq!(v["trace_crlb_at_estimate"], "inf");
+        assert_eq!(v["loc_error"][1], "nan");
+        assert_eq!(v["loc_error"][0], 1.5);
+        assert_eq!(v["timings"]["estimate_seconds_median"], "-inf");
+        assert_eq!(v["trace_crlb_at_truth"], 4.25);
+        assert!(!text.contains("null"), "{text}");
+        let back: Summary = serde_json::from_str(&text).expect("read back");
+        assert!(back.loc_error[1].is_nan());
+        assert_eq!(back.trace_crlb_at_estimate, f64::INFINITY);
+        assert_eq!(
+            s.non_finite().len(),
+            3,
+            "loc_error, tr F⁻¹ at the estimate, a median: {:?}",
+            s.non_finite()
+        );
+        s.loc_error[1] = 0.25;
+        s.trace_crlb_at_estimate = 1.0;
+        s.timings.estimate_seconds_median = 0.5;
+        assert!(s.non_finite().is_empty());
+    }
 }
