@@ -1,6 +1,10 @@
 //! The JSON problem file of `fimrh plan`: one planning step (state, estimates, information and
 //! planner settings), parsed strictly and validated, every error naming the field.
 
+use crate::config::{
+    check_penalty, MAX_ABS_K, MAX_COORDINATE, MAX_DEADLINE_MS, MAX_GAMMA, MAX_MOVE, MAX_NOISE_VAR,
+    MAX_SENSORS, MAX_STEPS, MIN_NOISE_VAR,
+};
 use crate::fisher::{self, Block, Criterion};
 use crate::model::NodeParams;
 use crate::plan::{Envelope, Method, MoveSet, PlanNode, PlanProblem, PlannerSettings, MAX_HORIZON};
@@ -109,19 +113,41 @@ fn yes() -> bool {
     true
 }
 
-fn finite3(v: &[f64; 3], what: &str) -> Result<Vector3<f64>, ProblemFileError> {
-    if v.iter().all(|x| x.is_finite()) {
-        Ok(Vector3::from(*v))
-    } else {
-        Err(err!("{what} must be three finite numbers, got {v:?}"))
+/// Largest size of a coordinate (m) of the agent's position: a sensor's bound, plus the most
+/// steps of the longest moves.
+pub const MAX_POSITION: f64 = MAX_COORDINATE + MAX_STEPS as f64 * MAX_MOVE;
+/// Largest size of an entry of an information block: far above what a run accumulates, far
+/// below what overflows when moves add to it.
+pub const MAX_INFORMATION: f64 = 1e100;
+/// Largest problem file read (bytes): far more than the most sensors take.
+pub const MAX_FILE_BYTES: u64 = 16 * 1024 * 1024;
+
+fn finite3(v: &[f64; 3], what: &str, most: f64) -> Result<Vector3<f64>, ProblemFileError> {
+    if !v.iter().all(|x| x.is_finite()) {
+        return Err(err!("{what} must be three finite numbers, got {v:?}"));
     }
+    if v.iter().any(|x| x.abs() > most) {
+        return Err(err!(
+            "{what}: every coordinate must be in [-{most}, {most}] m, got {v:?}"
+        ));
+    }
+    Ok(Vector3::from(*v))
 }
 
 /// Validate a parsed problem file and turn it into a planning problem.
 pub fn to_problem(f: ProblemFile) -> Result<(PlanProblem, u64), ProblemFileError> {
-    let position = finite3(&f.position, "position")?;
+    let position = finite3(&f.position, "position", MAX_POSITION)?;
     if f.sensors.is_empty() {
         return Err(err!("sensors must list at least one sensor"));
+    }
+    if f.sensors.len() > MAX_SENSORS {
+        return Err(err!(
+            "sensors must list at most {MAX_SENSORS} sensors (as a config may), got {}",
+            f.sensors.len()
+        ));
+    }
+    if f.step > MAX_STEPS {
+        return Err(err!("step must be at most {MAX_STEPS}, got {}", f.step));
     }
     let mut nodes = Vec::with_capacity(f.sensors.len());
     for (j, s) in f.sensors.iter().enumerate() {
@@ -133,10 +159,28 @@ pub fn to_problem(f: ProblemFile) -> Result<(PlanProblem, u64), ProblemFileError
                 s.k
             ));
         }
-        let pos = finite3(&s.position, &format!("{name}.position"))?;
+        if !(s.gamma > 0.0 && s.gamma <= MAX_GAMMA) {
+            return Err(err!(
+                "{name}.gamma must be in (0, {MAX_GAMMA}] (as in a config), got {}",
+                s.gamma
+            ));
+        }
+        if s.k.abs() > MAX_ABS_K {
+            return Err(err!(
+                "{name}.k must be in [-{MAX_ABS_K}, {MAX_ABS_K}] dB, got {}",
+                s.k
+            ));
+        }
+        let pos = finite3(&s.position, &format!("{name}.position"), MAX_COORDINATE)?;
         if !(s.noise_var.is_finite() && s.noise_var > 0.0) {
             return Err(err!(
                 "{name}.noise_var must be a positive finite number, got {}",
+                s.noise_var
+            ));
+        }
+        if !(MIN_NOISE_VAR..=MAX_NOISE_VAR).contains(&s.noise_var) {
+            return Err(err!(
+                "{name}.noise_var must be in [{MIN_NOISE_VAR}, {MAX_NOISE_VAR}] dB², got {}",
                 s.noise_var
             ));
         }
@@ -176,19 +220,32 @@ pub fn to_problem(f: ProblemFile) -> Result<(PlanProblem, u64), ProblemFileError
             p.climb
         ));
     }
+    for (key, v) in [
+        ("planner.step_length", p.step_length),
+        ("planner.climb", p.climb),
+    ] {
+        if v > MAX_MOVE {
+            return Err(err!("{key} must be at most {MAX_MOVE} m, got {v}"));
+        }
+    }
     if p.beam == 0 {
         return Err(err!("planner.beam must be at least 1, got 0"));
     }
-    if p.deadline_ms == Some(0) {
-        return Err(err!(
-            "planner.deadline_ms must be at least 1 (or absent), got 0"
-        ));
+    if let Some(d) = p.deadline_ms {
+        if d == 0 || d > MAX_DEADLINE_MS {
+            return Err(err!(
+                "planner.deadline_ms must be in 1..={MAX_DEADLINE_MS} (a year), or absent, got {d}"
+            ));
+        }
     }
     if p.method == Method::DpS && !(p.beta.is_finite() && p.beta > 1.0) {
         return Err(err!(
             "planner.beta must be a finite number > 1 for dp_s, got {}",
             p.beta
         ));
+    }
+    if p.method == Method::DpS {
+        check_penalty(f.step, p.horizon, p.beta).map_err(|m| err!("planner.beta: {m}"))?;
     }
     let envelope = match &f.envelope {
         None => Envelope::UNBOUNDED,
@@ -265,6 +322,11 @@ fn information_block(rows: &[Vec<f64>]) -> Result<Block, ProblemFileError> {
     if b.iter().any(|v| !v.is_finite()) {
         return Err(err!("every entry must be a finite number"));
     }
+    if b.iter().any(|v| v.abs() > MAX_INFORMATION) {
+        return Err(err!(
+            "every entry must be at most {MAX_INFORMATION:e} in size"
+        ));
+    }
     let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     for i in 0..5 {
         for j in i + 1..5 {
@@ -277,7 +339,7 @@ fn information_block(rows: &[Vec<f64>]) -> Result<Block, ProblemFileError> {
             }
         }
     }
-    if fisher::trace_inverse(&b).is_none() {
+    if !fisher::trace_inverse(&b).is_some_and(f64::is_finite) {
         return Err(err!(
             "must be positive definite (include the prior), but it is singular or indefinite"
         ));

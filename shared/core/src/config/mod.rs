@@ -9,9 +9,11 @@ use crate::fisher::Criterion;
 use crate::plan::{Method, MAX_HORIZON};
 use serde::{Deserialize, Serialize};
 
+mod effort;
 mod envelope;
 mod runtime;
 
+pub use effort::{Effort, PLAN_LEAVES_WARNING};
 pub use envelope::EnvelopeConfig;
 pub use runtime::{
     NoWorkers, PipelineCpu, RuntimeConfig, Wait, MAX_TIMEOUT_S, MAX_WORKERS, MAX_WORKER_THREADS,
@@ -26,6 +28,56 @@ pub const MAX_SENSORS: usize = 64;
 pub const MAX_AGENTS: usize = 8;
 /// Most steps a run may have.
 pub const MAX_STEPS: usize = 1_000_000;
+
+// Limits that keep every quantity of a run finite. Each value below is legal alone far beyond
+// any physical use; together they bound what a run computes: a distance stays below 1e11 m, an
+// RSS below 1e5 dB in size, a gradient entry below 1e8, one measurement's information below
+// 1e28, and a million steps of eight agents below 1e35, all far inside f64.
+
+/// Largest size of a coordinate (m) of a sensor range or an agent start.
+pub const MAX_COORDINATE: f64 = 1e6;
+/// Longest move (m): `moves.step_length` and `moves.climb`.
+pub const MAX_MOVE: f64 = 1e4;
+/// Largest path-loss exponent γ.
+pub const MAX_GAMMA: f64 = 1e3;
+/// Largest size of K (dB).
+pub const MAX_ABS_K: f64 = 1e4;
+/// Smallest noise variance σ² (dB²): the information of a measurement grows as 1/σ².
+pub const MIN_NOISE_VAR: f64 = 1e-6;
+/// Largest noise variance σ² (dB²).
+pub const MAX_NOISE_VAR: f64 = 1e6;
+/// Narrowest range that is not a single value: the uniform prior's information is 12/width².
+pub const MIN_WIDTH: f64 = 1e-6;
+/// Longest planning deadline (ms): a year.
+pub const MAX_DEADLINE_MS: u64 = 365 * 24 * 3600 * 1000;
+/// Largest dp_s penalty weight β^(step + T), as a power of ten.
+pub const MAX_PENALTY_LOG10: f64 = 100.0;
+
+/// Why `value` of `key` is outside `[low, high]`, if it is.
+fn within(key: &str, what: &str, value: f64, low: f64, high: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && (low..=high).contains(&value) {
+        Ok(())
+    } else {
+        Err(invalid(
+            key,
+            format!("{what} must be in [{low}, {high}], got {value}"),
+        ))
+    }
+}
+
+/// Why `beta`, over `steps` steps of horizon `horizon`, gives a dp_s penalty that overflows.
+pub fn check_penalty(steps: usize, horizon: usize, beta: f64) -> Result<(), String> {
+    let power = (steps + horizon) as f64 * beta.log10();
+    if power.is_finite() && power <= MAX_PENALTY_LOG10 {
+        Ok(())
+    } else {
+        Err(format!(
+            "dp_s weighs its penalty by beta^(step + horizon), which must stay below \
+             1e{MAX_PENALTY_LOG10}: beta = {beta} over {steps} steps at horizon {horizon} gives \
+             1e{power:.0}"
+        ))
+    }
+}
 
 /// A whole run configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -317,6 +369,46 @@ impl Config {
                     format!("min must not exceed max, got [{}, {}]", r[0], r[1]),
                 ));
             }
+            let width = r[1] - r[0];
+            if !width.is_finite() {
+                return Err(invalid(
+                    key,
+                    format!(
+                        "the range [{}, {}] is too wide: its width overflows",
+                        r[0], r[1]
+                    ),
+                ));
+            }
+            if width > 0.0 && width < MIN_WIDTH {
+                return Err(invalid(
+                    key,
+                    format!(
+                        "a range must be one value or at least {MIN_WIDTH:e} wide, got width \
+                         {width:e} ([{}, {}])",
+                        r[0], r[1]
+                    ),
+                ));
+            }
+        }
+        for (key, r) in [("world.x", w.x), ("world.y", w.y), ("world.z", w.z)] {
+            for v in r {
+                within(key, "a coordinate (m)", v, -MAX_COORDINATE, MAX_COORDINATE)?;
+            }
+        }
+        for v in w.k {
+            within("world.k", "K (dB)", v, -MAX_ABS_K, MAX_ABS_K)?;
+        }
+        within("world.gamma", "the largest γ", w.gamma[1], 0.0, MAX_GAMMA)?;
+        if w.noise_var[0] > 0.0 {
+            for v in w.noise_var {
+                within(
+                    "world.noise_var",
+                    "σ² (dB²)",
+                    v,
+                    MIN_NOISE_VAR,
+                    MAX_NOISE_VAR,
+                )?;
+            }
         }
         if w.gamma[0] <= 0.0 {
             return Err(invalid(
@@ -343,11 +435,15 @@ impl Config {
             ));
         }
         for (i, a) in self.agents.iter().enumerate() {
+            let key = format!("agents[{i}].start");
             if a.start.iter().any(|v| !v.is_finite()) {
                 return Err(invalid(
-                    &format!("agents[{i}].start"),
+                    &key,
                     format!("must be three finite numbers, got {:?}", a.start),
                 ));
+            }
+            for v in a.start {
+                within(&key, "a coordinate (m)", v, -MAX_COORDINATE, MAX_COORDINATE)?;
             }
         }
         let m = &self.moves;
@@ -363,6 +459,14 @@ impl Config {
                 format!("must be a finite number ≥ 0, got {}", m.climb),
             ));
         }
+        within(
+            "moves.step_length",
+            "a move (m)",
+            m.step_length,
+            0.0,
+            MAX_MOVE,
+        )?;
+        within("moves.climb", "a move (m)", m.climb, 0.0, MAX_MOVE)?;
         let p = &self.planner;
         if p.horizon == 0 || p.horizon > MAX_HORIZON {
             return Err(invalid(
@@ -410,11 +514,13 @@ impl Config {
         if p.rounds == 0 {
             return Err(invalid("planner.rounds", "must be at least 1, got 0"));
         }
-        if p.deadline_ms == Some(0) {
-            return Err(invalid(
-                "planner.deadline_ms",
-                "must be at least 1 (or absent), got 0",
-            ));
+        if let Some(d) = p.deadline_ms {
+            if d == 0 || d > MAX_DEADLINE_MS {
+                return Err(invalid(
+                    "planner.deadline_ms",
+                    format!("must be in 1..={MAX_DEADLINE_MS} (a year), or absent, got {d}"),
+                ));
+            }
         }
         if p.methods.is_empty() {
             return Err(invalid("planner.methods", "must list at least one method"));
@@ -436,6 +542,9 @@ impl Config {
                 "planner.beta",
                 format!("must be a positive finite number, got {}", p.beta),
             ));
+        }
+        if p.method == Method::DpS {
+            self.check_penalty()?;
         }
         let e = &self.estimator;
         if e.starts == 0 || e.starts > 64 {
@@ -513,6 +622,15 @@ impl Config {
             ));
         }
         Ok(())
+    }
+
+    /// Err naming `planner.beta` if `dp_s` would weigh its penalty beyond
+    /// [`MAX_PENALTY_LOG10`] over this config's steps ([`Config::validate`] checks it when
+    /// `planner.method` is `dp_s`; an experiment that runs `dp_s` among its methods checks it
+    /// too).
+    pub fn check_penalty(&self) -> Result<(), ConfigError> {
+        let p = &self.planner;
+        check_penalty(self.steps, p.horizon, p.beta).map_err(|m| invalid("planner.beta", m))
     }
 
     /// The criteria a team experiment compares: `team_experiment.criterion`, else the planner's.

@@ -310,7 +310,11 @@ pub fn plan<R: Rng + ?Sized>(problem: &PlanProblem, rng: &mut R) -> Result<Plan,
         Method::Dp | Method::DpS => {
             let tree = SearchTree::new(problem, s.horizon)?;
             let incumbent = exact_incumbent(&tree, s)?;
-            let mut plan = match s.deadline {
+            // A deadline too far to be a time on this clock is no deadline.
+            let deadline = s
+                .deadline
+                .filter(|d| std::time::Instant::now().checked_add(*d).is_some());
+            let mut plan = match deadline {
                 None => exhaustive(&tree, incumbent.map(|b| b.0))?,
                 Some(d) => {
                     // With a deadline there must be a plan even if the search barely starts.
