@@ -10,4 +10,4 @@ mod supervisor;
 
 pub use launcher::{launch, LaunchError, Launched};
 pub use options::{child_args, Role};
-pub use supervisor::{Restart, Stop, MAX_RESTARTS};
+pub use supervisor::{Ended, Restart, Stop, RESTART_LIMIT, RESTART_WINDOW};

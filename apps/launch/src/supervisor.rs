@@ -1,30 +1,44 @@
 //! The launcher's process supervisor: starts the processes of a run, restarts the ones that
-//! may be restarted when they die, stops everything when one that may not dies, and records
-//! what happened (events.csv) and what each process used (resources.csv, sampled every second).
+//! may be restarted when they die (at most [`RESTART_LIMIT`] times in any [`RESTART_WINDOW`]),
+//! stops everything when one that may not dies before its work is done, and records what
+//! happened (events.csv) and what each process used (resources.csv, sampled every second).
 //! Both files are written as things happen, so a long run can be watched.
+//!
+//! A process's work is done once the files it writes at the end are in the run folder (the
+//! launcher removed those of any earlier run before it started): a death after that is not a
+//! failure, and nothing is restarted once the run's work is done.
 
 use crate::options::Role;
-use fimrh_ipc::Node;
+use fimrh_ipc::{signals, Control, Node, ServiceNames};
 use fimrh_run::dir::{self, DirError, EventRow, LiveTable, ResourceRow};
+use fimrh_run::say;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
 use std::time::{Duration, Instant};
 
-/// Restarts one process may use over a run; past that a death ends the run.
-pub const MAX_RESTARTS: usize = 5;
-/// How long non-essential processes (workers) get to leave once the run is over.
+/// Most restarts of one process within [`RESTART_WINDOW`]. A worker that dies more often is
+/// dropped from the pool (the run goes on without it); the estimator's run ends.
+pub const RESTART_LIMIT: usize = 5;
+/// See [`RESTART_LIMIT`].
+pub const RESTART_WINDOW: Duration = Duration::from_secs(60);
+/// How long the processes still running get to leave once the run's work is done.
 const GRACE: Duration = Duration::from_secs(5);
 /// How often resources are sampled.
 const SAMPLE_EVERY: Duration = Duration::from_secs(1);
+/// How often the processes' states (running or stopped) and the run's files are looked at.
+const LOOK_EVERY: Duration = Duration::from_millis(100);
+/// How long a process must have been stopped before the launcher says so.
+const STOPPED_NOTICE: Duration = Duration::from_secs(1);
 
 /// Whether a process is restarted when it dies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Restart {
-    /// Its death ends the run.
+    /// Its death ends the run (a worker's: the run goes on without it).
     Never,
-    /// Restarted up to [`MAX_RESTARTS`] times.
+    /// Restarted, at most [`RESTART_LIMIT`] times in any [`RESTART_WINDOW`].
     Allowed,
 }
 
@@ -40,18 +54,29 @@ impl Restart {
 }
 
 /// Why supervision ended.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Stop {
-    /// Every essential process finished its work.
+    /// The run's work is done.
     Done,
-    /// A process whose death ends the run died.
+    /// A process whose death ends the run died before its work was done.
     Failed {
         /// The process.
         role: Role,
         /// How it ended.
         status: ExitStatus,
-        /// Restarts it had used (it ran out if this is [`MAX_RESTARTS`]).
-        restarts: usize,
+        /// True if it died more than [`RESTART_LIMIT`] times within [`RESTART_WINDOW`].
+        too_often: bool,
+    },
+    /// A process stayed stopped (SIGSTOP, Ctrl-Z) and another gave up waiting for it.
+    Stalled {
+        /// The stopped process.
+        stopped: Role,
+        /// For how long it had been stopped.
+        seconds: f64,
+        /// The process that gave up.
+        gave_up: Role,
+        /// How that one ended.
+        status: ExitStatus,
     },
     /// A process could not be watched or restarted.
     Unwatchable {
@@ -60,8 +85,11 @@ pub enum Stop {
         /// Why.
         why: String,
     },
-    /// A termination signal arrived.
-    Terminated,
+    /// A termination signal arrived (SIGINT, SIGTERM, SIGHUP or SIGQUIT).
+    Terminated {
+        /// The signal.
+        signal: Signal,
+    },
 }
 
 impl std::fmt::Display for Stop {
@@ -71,17 +99,52 @@ impl std::fmt::Display for Stop {
             Stop::Failed {
                 role,
                 status,
-                restarts,
+                too_often,
             } => {
                 write!(f, "the {role} process failed ({status})")?;
-                if *restarts >= MAX_RESTARTS {
-                    write!(f, " after {MAX_RESTARTS} restarts")?;
+                if *too_often {
+                    write!(
+                        f,
+                        " after {RESTART_LIMIT} restarts within {} s",
+                        RESTART_WINDOW.as_secs()
+                    )?;
                 }
                 Ok(())
             }
+            Stop::Stalled {
+                stopped,
+                seconds,
+                gave_up,
+                status,
+            } => write!(
+                f,
+                "the {stopped} process has been stopped (SIGSTOP or Ctrl-Z) for {seconds:.1} s, \
+                 and the run cannot go on without it: the {gave_up} process gave up waiting \
+                 ({status})"
+            ),
             Stop::Unwatchable { role, why } => write!(f, "the {role} process: {why}"),
-            Stop::Terminated => f.write_str("stopped by a termination signal"),
+            Stop::Terminated { signal } => write!(f, "stopped by {signal}"),
         }
+    }
+}
+
+/// How a process ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Ended {
+    /// Its exit status.
+    pub status: ExitStatus,
+    /// True if it had done its work (exited with success, or died after its files were
+    /// written).
+    pub finished: bool,
+}
+
+impl std::fmt::Display for Ended {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.status)?;
+        if self.finished && !self.status.success() {
+            f.write_str(" after its work was done")?;
+        }
+        Ok(())
     }
 }
 
@@ -93,9 +156,20 @@ pub struct Proc {
     args: Vec<String>,
     restart: Restart,
     child: Child,
-    /// Its exit status once it has exited for good.
-    pub status: Option<ExitStatus>,
+    /// How it ended, once it has ended for good.
+    pub ended: Option<Ended>,
+    /// When it was restarted, within the last [`RESTART_WINDOW`].
+    recent: VecDeque<Instant>,
+    /// Restarts over the run.
     restarts: usize,
+    /// Since when it has been seen stopped, and whether that was said.
+    stopped: Option<(Instant, bool)>,
+}
+
+impl Proc {
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
 }
 
 /// The launcher's children.
@@ -106,6 +180,8 @@ pub struct Supervisor {
     /// When the first process started.
     pub started: Instant,
     exe: PathBuf,
+    out: PathBuf,
+    names: ServiceNames,
     events: LiveTable<EventRow>,
     resources: LiveTable<ResourceRow>,
     last_sample: Option<Instant>,
@@ -113,8 +189,8 @@ pub struct Supervisor {
 }
 
 impl Supervisor {
-    /// A supervisor that starts copies of `exe` and writes its logs into `out`.
-    pub fn new(out: &Path, exe: PathBuf) -> Result<Self, DirError> {
+    /// A supervisor of run `names` that starts copies of `exe` and writes its logs into `out`.
+    pub fn new(out: &Path, exe: PathBuf, names: ServiceNames) -> Result<Self, DirError> {
         let ticks = nix::unistd::sysconf(nix::unistd::SysconfVar::CLK_TCK)
             .ok()
             .flatten()
@@ -124,6 +200,8 @@ impl Supervisor {
             procs: Vec::new(),
             started: Instant::now(),
             exe,
+            out: out.to_path_buf(),
+            names,
             events: LiveTable::create(out, dir::EVENTS)?,
             resources: LiveTable::create(out, dir::RESOURCES)?,
             last_sample: None,
@@ -139,7 +217,7 @@ impl Supervisor {
             event: what.to_string(),
         };
         if let Err(e) = self.events.push(&row) {
-            eprintln!("fimrh run: {e}");
+            say!("{e}");
         }
     }
 
@@ -162,54 +240,148 @@ impl Supervisor {
             args,
             restart,
             child,
-            status: None,
+            ended: None,
+            recent: VecDeque::new(),
             restarts: 0,
+            stopped: None,
         });
         Ok(())
     }
 
+    /// True if the files `role` writes at the end of its work are all in the run folder. The
+    /// estimator's work is done once the coordinator has its last estimate too (the coordinator
+    /// writes planner.csv after it).
+    fn work_done(&self, role: Role) -> bool {
+        let there = |files: &[&str]| files.iter().all(|f| self.out.join(f).is_file());
+        match role {
+            Role::World => there(&[dir::TRAJECTORY, dir::TRUTH, dir::WORLD_LOG]),
+            Role::Estimator => there(&[dir::ESTIMATES, dir::ESTIMATOR_LOG, dir::PLANNER_LOG]),
+            Role::Coordinator => there(&[dir::PLANNER_LOG]),
+            Role::Worker(_) => false,
+        }
+    }
+
+    /// True once every essential process has done its work.
+    fn run_work_done(&self) -> bool {
+        [Role::World, Role::Estimator, Role::Coordinator]
+            .into_iter()
+            .all(|r| self.work_done(r))
+    }
+
     /// Watch until the run is over ([`Stop::Done`]) or must end: a process that may not be
-    /// restarted failed, one ran out of restarts, or a termination signal arrived.
+    /// restarted failed, one died too often, or a termination signal arrived.
     pub fn supervise(&mut self, node: &Node) -> Stop {
         let mut over_since: Option<Instant> = None;
+        let mut last_look: Option<Instant> = None;
         loop {
-            if let Some(stop) = self.reap() {
+            if let Some(signal) = signals::termination() {
+                return Stop::Terminated { signal };
+            }
+            let look = last_look.is_none_or(|t| t.elapsed() >= LOOK_EVERY);
+            if look {
+                last_look = Some(Instant::now());
+                self.look_for_stopped();
+            }
+            if over_since.is_none() && look && self.run_work_done() {
+                over_since = Some(Instant::now());
+                // Everyone may leave now: those that missed the coordinator's shutdown (a
+                // process restarted after it, or a coordinator that died right after its last
+                // file) hear it again, and a stopped one is continued to hear it.
+                if let Ok(control) = Control::open(node, &self.names.control()) {
+                    let _ = control.shutdown();
+                }
+                self.signal_running(Signal::SIGCONT);
+            }
+            if let Some(stop) = self.reap(over_since.is_some()) {
                 return stop;
             }
-            let essential_done = self
-                .procs
-                .iter()
-                .filter(|p| p.role.essential())
-                .all(|p| p.status.is_some_and(|s| s.success()));
-            if self.procs.iter().all(|p| p.status.is_some()) {
-                return Stop::Done;
+            if self.procs.iter().all(|p| p.ended.is_some()) {
+                return match over_since {
+                    Some(_) => Stop::Done,
+                    None => self.outcome(),
+                };
             }
-            if essential_done {
-                if over_since.is_none() {
-                    // A stopped worker (SIGSTOP) would sit out the grace: let it hear the end.
-                    self.signal_running(Signal::SIGCONT);
-                }
-                // Workers that were restarted after the coordinator's shutdown never hear it.
-                let since = *over_since.get_or_insert_with(Instant::now);
-                if since.elapsed() > GRACE {
-                    self.stop_all();
-                    return Stop::Done;
-                }
+            if over_since.is_some_and(|t| t.elapsed() > GRACE) {
+                self.stop_all();
+                return Stop::Done;
             }
             if self.last_sample.is_none_or(|t| t.elapsed() >= SAMPLE_EVERY) {
                 self.sample();
                 self.last_sample = Some(Instant::now());
             }
-            if node.wait(Duration::from_millis(10)).is_err() {
-                return Stop::Terminated;
+            // Interrupted by a signal or not: the loop looks at the signals itself.
+            let _ = node.wait(Duration::from_millis(10));
+        }
+    }
+
+    /// Every process has ended: done if each essential one finished its work.
+    fn outcome(&self) -> Stop {
+        for p in self.procs.iter().filter(|p| p.role.essential()) {
+            if let Some(e) = p.ended.filter(|e| !e.finished) {
+                return Stop::Failed {
+                    role: p.role,
+                    status: e.status,
+                    too_often: false,
+                };
+            }
+        }
+        Stop::Done
+    }
+
+    /// Note the processes that are stopped (SIGSTOP, Ctrl-Z) or continued, and say so once a
+    /// process has been stopped for [`STOPPED_NOTICE`].
+    fn look_for_stopped(&mut self) {
+        let mut notes = Vec::new();
+        for p in self.procs.iter_mut().filter(|p| p.ended.is_none()) {
+            let stopped = is_stopped(p.pid());
+            match (&mut p.stopped, stopped) {
+                (None, true) => p.stopped = Some((Instant::now(), false)),
+                (Some((since, said)), true) if !*said && since.elapsed() >= STOPPED_NOTICE => {
+                    *said = true;
+                    notes.push((p.role, p.pid(), true));
+                }
+                (Some((_, said)), false) => {
+                    if *said {
+                        notes.push((p.role, p.pid(), false));
+                    }
+                    p.stopped = None;
+                }
+                _ => {}
+            }
+        }
+        for (role, pid, stopped) in notes {
+            if stopped {
+                let what = if role.essential() {
+                    "the run waits for it (send it SIGCONT to go on)"
+                } else {
+                    "the other workers take its jobs"
+                };
+                say!("the {role} process (pid {pid}) is stopped (SIGSTOP or Ctrl-Z); {what}");
+                self.event(role, pid, "stopped");
+            } else {
+                say!("the {role} process (pid {pid}) continues");
+                self.event(role, pid, "continued");
             }
         }
     }
 
+    /// The essential process that is stopped right now (other than `but`), and for how long.
+    fn stopped_essential(&self, but: usize) -> Option<(Role, f64)> {
+        self.procs
+            .iter()
+            .enumerate()
+            .filter(|(j, p)| *j != but && p.role.essential() && p.ended.is_none())
+            .find_map(|(_, p)| {
+                let since = p.stopped.map(|s| s.0);
+                (since.is_some() || is_stopped(p.pid()))
+                    .then(|| (p.role, since.map_or(0.0, |t| t.elapsed().as_secs_f64())))
+            })
+    }
+
     /// Collect exits; restart what may be restarted.
-    fn reap(&mut self) -> Option<Stop> {
+    fn reap(&mut self, over: bool) -> Option<Stop> {
         for i in 0..self.procs.len() {
-            if self.procs[i].status.is_some() {
+            if self.procs[i].ended.is_some() {
                 continue;
             }
             let status = match self.procs[i].child.try_wait() {
@@ -222,10 +394,15 @@ impl Supervisor {
                     })
                 }
             };
-            let (role, pid) = (self.procs[i].role, self.procs[i].child.id());
-            self.event(role, pid, &format!("exited ({status})"));
-            if status.success() {
-                self.procs[i].status = Some(status);
+            let (role, pid) = (self.procs[i].role, self.procs[i].pid());
+            let done = status.success() || self.work_done(role);
+            let ended = Ended {
+                status,
+                finished: done,
+            };
+            self.event(role, pid, &format!("exited ({ended})"));
+            if done || over {
+                self.procs[i].ended = Some(ended);
                 continue;
             }
             // Restart only while the run goes on: some other essential process still runs.
@@ -233,25 +410,33 @@ impl Supervisor {
                 .procs
                 .iter()
                 .enumerate()
-                .any(|(j, p)| j != i && p.role.essential() && p.status.is_none());
-            let p = &self.procs[i];
-            if p.restart == Restart::Allowed && p.restarts < MAX_RESTARTS && run_goes_on {
-                eprintln!("fimrh run: the {role} process died ({status}); restarting it");
-                match self.start(&p.args) {
+                .any(|(j, p)| j != i && p.role.essential() && p.ended.is_none());
+            let now = Instant::now();
+            let p = &mut self.procs[i];
+            while p.recent.front().is_some_and(|t| now - *t > RESTART_WINDOW) {
+                p.recent.pop_front();
+            }
+            let too_often = p.recent.len() >= RESTART_LIMIT;
+            if p.restart == Restart::Allowed && !too_often && run_goes_on {
+                say!("the {role} process died ({status}); restarting it");
+                match self.start(&self.procs[i].args) {
                     Ok(child) => {
-                        let n = p.restarts + 1;
-                        self.event(
-                            role,
-                            child.id(),
-                            &format!("restarted ({n} of {MAX_RESTARTS})"),
-                        );
                         let p = &mut self.procs[i];
+                        p.recent.push_back(now);
+                        p.restarts += 1;
+                        let what = format!(
+                            "restarted ({} of {RESTART_LIMIT} in {} s; {} in all)",
+                            p.recent.len(),
+                            RESTART_WINDOW.as_secs(),
+                            p.restarts
+                        );
                         p.child = child;
-                        p.restarts = n;
+                        let pid = p.pid();
+                        self.event(role, pid, &what);
                         continue;
                     }
                     Err(e) => {
-                        self.procs[i].status = Some(status);
+                        self.procs[i].ended = Some(ended);
                         return Some(Stop::Unwatchable {
                             role,
                             why: format!("it died ({status}) and cannot be restarted: {e}"),
@@ -259,20 +444,37 @@ impl Supervisor {
                     }
                 }
             }
-            let p = &mut self.procs[i];
-            p.status = Some(status);
-            if !p.role.essential() && (p.restart == Restart::Never || !run_goes_on) {
+            self.procs[i].ended = Some(ended);
+            if !role.essential() {
                 // A lost worker: the coordinator deals its jobs to the others (or searches
                 // them itself).
                 if run_goes_on {
-                    eprintln!("fimrh run: the {role} process died ({status}); going on without it");
+                    if too_often && self.procs[i].restart == Restart::Allowed {
+                        say!(
+                            "the {role} process died ({status}) {} times within {} s; dropped \
+                             from the pool, the run goes on without it",
+                            RESTART_LIMIT + 1,
+                            RESTART_WINDOW.as_secs()
+                        );
+                        self.event(role, pid, "dropped from the pool");
+                    } else {
+                        say!("the {role} process died ({status}); going on without it");
+                    }
                 }
                 continue;
+            }
+            if let Some((stopped, seconds)) = self.stopped_essential(i) {
+                return Some(Stop::Stalled {
+                    stopped,
+                    seconds,
+                    gave_up: role,
+                    status,
+                });
             }
             return Some(Stop::Failed {
                 role,
                 status,
-                restarts: p.restarts,
+                too_often: too_often && self.procs[i].restart == Restart::Allowed,
             });
         }
         None
@@ -281,8 +483,8 @@ impl Supervisor {
     /// Record every running process's resident memory and CPU time.
     fn sample(&mut self) {
         let t = self.started.elapsed().as_secs_f64();
-        for p in self.procs.iter().filter(|p| p.status.is_none()) {
-            let pid = p.child.id();
+        for p in self.procs.iter().filter(|p| p.ended.is_none()) {
+            let pid = p.pid();
             if let Some((rss_kib, cpu_seconds)) = usage(pid, self.ticks_per_second) {
                 let row = ResourceRow {
                     seconds: t,
@@ -292,7 +494,7 @@ impl Supervisor {
                     cpu_seconds,
                 };
                 if let Err(e) = self.resources.push(&row) {
-                    eprintln!("fimrh run: {e}");
+                    say!("{e}");
                 }
             }
         }
@@ -300,30 +502,54 @@ impl Supervisor {
 
     /// Send `signal` to every process of the run that is still running.
     fn signal_running(&self, signal: Signal) {
-        for p in self.procs.iter().filter(|p| p.status.is_none()) {
-            if let Ok(pid) = i32::try_from(p.child.id()) {
+        for p in self.procs.iter().filter(|p| p.ended.is_none()) {
+            if let Ok(pid) = i32::try_from(p.pid()) {
                 let _ = kill(Pid::from_raw(pid), signal);
             }
         }
     }
 
     /// SIGTERM every running process (and SIGCONT, so that a stopped one sees it), give them
-    /// a moment, then SIGKILL what is left.
+    /// a moment, then SIGKILL what is left; every exit goes into events.csv.
     pub fn stop_all(&mut self) {
         self.signal_running(Signal::SIGTERM);
         self.signal_running(Signal::SIGCONT);
         let deadline = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < deadline && self.procs.iter().any(|p| p.status.is_none()) {
-            for p in self.procs.iter_mut().filter(|p| p.status.is_none()) {
-                if let Ok(Some(s)) = p.child.try_wait() {
-                    p.status = Some(s);
+        let mut ended = Vec::new();
+        while Instant::now() < deadline && self.procs.iter().any(|p| p.ended.is_none()) {
+            for (i, p) in self.procs.iter_mut().enumerate() {
+                if p.ended.is_none() {
+                    if let Ok(Some(status)) = p.child.try_wait() {
+                        p.ended = Some(Ended {
+                            status,
+                            finished: status.success(),
+                        });
+                        ended.push((i, "exited"));
+                    }
                 }
             }
             std::thread::sleep(Duration::from_millis(10));
         }
-        for p in self.procs.iter_mut().filter(|p| p.status.is_none()) {
-            let _ = p.child.kill();
-            p.status = p.child.wait().ok();
+        for (i, p) in self.procs.iter_mut().enumerate() {
+            if p.ended.is_none() {
+                let _ = p.child.kill();
+                if let Ok(status) = p.child.wait() {
+                    p.ended = Some(Ended {
+                        status,
+                        finished: false,
+                    });
+                    ended.push((i, "killed, as it did not leave when told"));
+                }
+            }
+        }
+        for (i, what) in ended {
+            let p = &self.procs[i];
+            let (role, pid) = (p.role, p.pid());
+            let text = match p.ended {
+                Some(e) => format!("{what} ({})", e.status),
+                None => what.to_string(),
+            };
+            self.event(role, pid, &text);
         }
     }
 
@@ -331,6 +557,17 @@ impl Supervisor {
     pub fn finish(&mut self) {
         self.sample();
     }
+}
+
+/// True if process `pid` is stopped (state T, or t when traced), from /proc.
+fn is_stopped(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|stat| {
+            let rest = stat.rsplit_once(')')?.1;
+            rest.split_whitespace().next().map(|s| s == "T" || s == "t")
+        })
+        .unwrap_or(false)
 }
 
 /// Resident memory (KiB) and CPU seconds (user + system) of process `pid`, from /proc.
