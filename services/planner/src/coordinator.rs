@@ -13,12 +13,12 @@ use fimrh_core::plan::{
 use fimrh_core::team::{self, TeamSolver};
 use fimrh_ipc::wire::nodes_from_wire;
 use fimrh_ipc::{
-    cleanup_dead_nodes, clock_ns, latency_s, node, open_node, wait_until, Backlog, Control,
-    Estimate, IpcError, Job, JobResult, LiveNodes, Move, Polling, Problem, Receiver, Sender,
-    UniqueNodeId, WirePlan, MAX_AGENTS, MAX_DEPTH, MAX_SENSORS,
+    check_signal, cleanup_dead_nodes, clock_ns, latency_s, node, open_node, wait_until, Backlog,
+    Control, Estimate, IpcError, Job, JobResult, LiveNodes, Move, Polling, Problem, Receiver,
+    Sender, UniqueNodeId, WirePlan, MAX_AGENTS, MAX_DEPTH, MAX_SENSORS,
 };
 use fimrh_run::dir::{self, PlannerRow};
-use fimrh_run::{RunContext, ServiceError};
+use fimrh_run::{say, RunContext, ServiceError};
 use rand_chacha::ChaCha8Rng;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
@@ -389,9 +389,12 @@ fn distributed(
     let mut dealt: Vec<Option<Instant>> = vec![None; prefixes.len()];
     let mut copied = vec![false; prefixes.len()];
     let mut longest = Duration::ZERO;
-    let mut last_progress = Instant::now();
     let mut silent = false;
+    let mut patience = fimrh_ipc::Patience::new(ctx.timeout());
     loop {
+        // A run that is told to stop stops searching (its workers leave too, and are not
+        // lost workers to work around).
+        check_signal(node)?;
         // Liveness is looked at when no answer came for SCAN_EVERY, and at least every
         // FULL_SCAN_EVERY (a scan lists every node on the host: about 1.4 ms here).
         if silent
@@ -422,9 +425,9 @@ fn distributed(
                 if !slot.slow {
                     slot.slow = true;
                     report.slow_workers += 1;
-                    eprintln!(
-                        "coordinator: planner worker {k} has not answered for {:.0} ms; \
-                         dealing its {} job(s) again",
+                    say!(
+                        "planner worker {k} has not answered for {:.0} ms; dealing its {} \
+                         job(s) again",
                         limit.as_secs_f64() * 1e3,
                         late.len()
                     );
@@ -485,6 +488,7 @@ fn distributed(
                         }
                     };
                     while let Some(id) = pending.pop_front() {
+                        check_signal(node)?;
                         let (b, s) = tree.best_in_subtree(&prefixes[id], best)?;
                         done[id] = true;
                         best = better(best, b);
@@ -499,7 +503,7 @@ fn distributed(
             Ok(r) => r,
             Err(IpcError::Timeout { .. }) => {
                 silent = true;
-                if last_progress.elapsed() > ctx.timeout() {
+                if patience.exhausted() {
                     return Err(IpcError::Timeout {
                         service: pool.results.name().to_string(),
                         timeout: ctx.timeout(),
@@ -514,7 +518,7 @@ fn distributed(
         if let Some(slot) = slots.get_mut(r.worker as usize) {
             if slot.slow {
                 slot.slow = false;
-                eprintln!("coordinator: planner worker {} answers again", r.worker);
+                say!("planner worker {} answers again", r.worker);
             }
         }
         if r.seq != seq {
@@ -541,7 +545,7 @@ fn distributed(
         for slot in slots.iter_mut() {
             slot.in_flight.retain(|&j| j != id);
         }
-        last_progress = Instant::now();
+        patience.reset();
         best = better(best, r.best.to_best());
         stats.merge(&SearchStats {
             leaves: r.leaves,
@@ -586,12 +590,12 @@ fn scan(
             } else {
                 ""
             };
-            eprintln!(
-                "coordinator: planner worker {k} died{how}; dealing its {} job(s) again",
+            say!(
+                "planner worker {k} died{how}; dealing its {} job(s) again",
                 slot.in_flight.len()
             );
         } else if report.worker_losses > 0 {
-            eprintln!("coordinator: planner worker {k} is back");
+            say!("planner worker {k} is back");
         }
         for id in slot.in_flight.drain(..).rev() {
             if !pending.contains(&id) {

@@ -83,7 +83,7 @@ pub fn run(
     let mut report = WorkerReport::default();
     let mut current: Option<Prepared> = None;
     let mut latest: Option<Problem> = None;
-    let mut idle = Instant::now();
+    let mut idle = fimrh_ipc::Patience::new(ctx.timeout());
     loop {
         if control.shutdown_requested() {
             return Ok(report);
@@ -95,7 +95,7 @@ pub fn run(
         match woken {
             Ok(()) => {}
             Err(IpcError::Timeout { .. }) => {
-                if idle.elapsed() > ctx.timeout() {
+                if idle.exhausted() {
                     return Err(IpcError::Timeout {
                         service: jobs.name().to_string(),
                         timeout: ctx.timeout(),
@@ -106,7 +106,7 @@ pub fn run(
             }
             Err(e) => return Err(e.into()),
         }
-        idle = Instant::now();
+        idle.reset();
         while let Some(p) = problems.try_recv()? {
             latest = Some(p);
         }
