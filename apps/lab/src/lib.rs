@@ -53,6 +53,47 @@ pub enum LabError {
     ThreadPool(String),
 }
 
+/// The files `fimrh experiment` writes for `config` (what a new experiment removes from its
+/// folder first, so that no file of an earlier one stays beside the new ones).
+pub fn output_files(config: &Config) -> Vec<String> {
+    let mut v: Vec<String> = [
+        "runs.csv",
+        "costs.csv",
+        "timing.csv",
+        "cost_per_step.csv",
+        "report.md",
+    ]
+    .map(String::from)
+    .to_vec();
+    let stems: Vec<String> = match &config.team_experiment {
+        None => [
+            "trajectories",
+            "costs",
+            "location_error",
+            "gamma_error",
+            "k_error",
+        ]
+        .map(String::from)
+        .to_vec(),
+        Some(t) => {
+            let mut stems = Vec::new();
+            for criterion in config.team_criteria() {
+                for &budget in &t.budget {
+                    for what in ["location_error", "gamma_error", "costs"] {
+                        stems.push(format!("{what}_{budget}_{}", criterion.name()));
+                    }
+                }
+            }
+            stems
+        }
+    };
+    for s in stems {
+        v.push(format!("{s}.svg"));
+        v.push(format!("{s}.png"));
+    }
+    v
+}
+
 /// Run `fimrh experiment` on `config` into `out`: the team sweep if the config has a
 /// `[team_experiment]` section, the method sweep otherwise. `jobs`: runs in parallel (one per
 /// core by default). Returns the summary line printed at the end.

@@ -182,11 +182,24 @@ fn write_figure<F: Figure>(dir: &Path, stem: &str, fig: &F) -> Result<()> {
     })?;
     let size = fig.size();
     let in_file = |path: &Path, e: FigureError| FigureError(format!("{}: {e}", path.display()));
-    let svg = dir.join(format!("{stem}.svg"));
-    render(SVGBackend::new(&svg, size).into_drawing_area(), fig).map_err(|e| in_file(&svg, e))?;
-    let png = dir.join(format!("{stem}.png"));
-    render(BitMapBackend::new(&png, size).into_drawing_area(), fig)
-        .map_err(|e| in_file(&png, e))?;
+    // Each file is drawn under a temporary name (with the same extension, which picks the
+    // format) and renamed once whole.
+    for ext in ["svg", "png"] {
+        let path = dir.join(format!("{stem}.{ext}"));
+        let tmp = dir.join(format!(".{stem}.{ext}.{}.tmp.{ext}", std::process::id()));
+        let drawn = if ext == "svg" {
+            render(SVGBackend::new(&tmp, size).into_drawing_area(), fig)
+        } else {
+            render(BitMapBackend::new(&tmp, size).into_drawing_area(), fig)
+        };
+        let done = drawn.and_then(|()| {
+            std::fs::rename(&tmp, &path).map_err(|e| FigureError(format!("cannot rename: {e}")))
+        });
+        if let Err(e) = done {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(in_file(&path, e));
+        }
+    }
     Ok(())
 }
 
