@@ -117,6 +117,33 @@ pub fn allowed_cpu(what: &str, cpu: usize) -> Result<usize, CliError> {
     }
 }
 
+/// Most threads a command may be given (`plan --threads`, `experiment --jobs`,
+/// `--worker-threads`): more than this many can only wait for the cores.
+pub const MAX_THREADS: usize = fimrh_core::config::MAX_WORKER_THREADS;
+
+/// A thread count `n` given as `flag`: at least 1, at most [`MAX_THREADS`].
+pub fn thread_count(flag: &str, n: usize) -> Result<usize, CliError> {
+    if n == 0 {
+        return Err(user(format!("{flag} must be at least 1")));
+    }
+    if n > MAX_THREADS {
+        return Err(user(format!(
+            "{flag} must be at most {MAX_THREADS} (this machine has {} CPU(s); more threads \
+             can only wait for them), got {n}",
+            std::thread::available_parallelism().map_or(1, usize::from)
+        )));
+    }
+    Ok(n)
+}
+
+/// Say, before a run starts, what in `config` may not finish in reasonable time or memory
+/// (`runs`: realizations × methods run).
+pub fn warn_effort(config: &Config, method: Method, runs: f64) {
+    for w in fimrh_core::config::Effort::of(config, method).warnings(config, runs) {
+        fimrh_run::say!("warning: {w}");
+    }
+}
+
 /// `--workers` (a number of workers) is at most what the services are sized for.
 pub fn at_most_workers(flag: &str, workers: usize) -> Result<(), CliError> {
     let most = fimrh_core::config::MAX_WORKERS;
@@ -139,15 +166,7 @@ impl ProcessOptions {
             self.run.method.as_deref(),
         )?;
         check_realization(&config, self.realization)?;
-        if run_id.is_empty()
-            || !run_id
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-        {
-            return Err(user(format!(
-                "--run-id must be letters, digits, '-' or '_', got `{run_id}`"
-            )));
-        }
+        fimrh_ipc::ServiceNames::check_run_id(run_id).map_err(|e| user(format!("--run-id {e}")))?;
         let r = &mut config.runtime;
         if let Some(w) = self.wait {
             r.wait = w;

@@ -23,9 +23,21 @@ impl CliError {
 }
 
 impl fmt::Display for CliError {
+    /// The error and its causes, each cause once: a cause whose text the message already holds
+    /// (an error that quotes its source) is not repeated.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            CliError::User(e) | CliError::Failed(e) => write!(f, "{e:#}"),
+            CliError::User(e) | CliError::Failed(e) => {
+                let mut text = e.to_string();
+                for cause in e.chain().skip(1) {
+                    let c = cause.to_string();
+                    if !text.contains(&c) {
+                        text.push_str(": ");
+                        text.push_str(&c);
+                    }
+                }
+                f.write_str(&text)
+            }
         }
     }
 }
@@ -67,7 +79,17 @@ impl From<fimrh_lab::LabError> for CliError {
 
 impl From<fimrh_launch::LaunchError> for CliError {
     fn from(e: fimrh_launch::LaunchError) -> Self {
-        CliError::Failed(e.into())
+        if e.is_usage() {
+            CliError::User(e.into())
+        } else {
+            CliError::Failed(e.into())
+        }
+    }
+}
+
+impl From<fimrh_run::dir::OutError> for CliError {
+    fn from(e: fimrh_run::dir::OutError) -> Self {
+        CliError::User(e.into())
     }
 }
 
@@ -89,5 +111,26 @@ impl From<fimrh_bench::BenchError> for CliError {
             fimrh_bench::BenchError::Usage(m) => user(m),
             e => CliError::Failed(e.into()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A disk-full error is said once, though the error that reports it quotes its cause.
+    #[test]
+    fn a_cause_the_message_quotes_is_not_repeated() {
+        let e = fimrh_run::dir::DirError::Io {
+            path: "run/estimates.csv".into(),
+            source: std::io::Error::from_raw_os_error(28),
+        };
+        let text = CliError::from(e).to_string();
+        assert_eq!(text.matches("No space left on device").count(), 1, "{text}");
+        assert!(text.contains("run/estimates.csv"), "{text}");
+        let nested = CliError::Failed(
+            anyhow::Error::new(std::io::Error::from_raw_os_error(28)).context("cannot write"),
+        );
+        assert_eq!(nested.to_string(), "cannot write: No space left on device");
     }
 }

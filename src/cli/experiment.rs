@@ -1,8 +1,9 @@
 //! `fimrh experiment`: the method sweep, or the team sweep of a `[team_experiment]` section.
 
-use super::args::load_config;
+use super::args::{load_config, thread_count, warn_effort};
 use super::error::{user, CliError};
 use clap::Args;
+use fimrh_core::plan::Method;
 use std::path::PathBuf;
 
 /// `fimrh experiment` arguments.
@@ -34,11 +35,31 @@ impl ExperimentArgs {
             }
             config.realizations = r;
         }
-        if self.jobs == Some(0) {
-            return Err(user("--jobs must be at least 1"));
+        if let Some(j) = self.jobs {
+            thread_count("--jobs", j)?;
         }
+        if config.team_experiment.is_none() && config.planner.methods.contains(&Method::DpS) {
+            config.check_penalty()?;
+        }
+        // The folder is checked (and an earlier experiment's files removed) before minutes of
+        // computing.
+        let files = fimrh_lab::output_files(&config);
+        let names: Vec<&str> = files.iter().map(String::as_str).collect();
+        let _claim = fimrh_run::dir::claim(&self.out, &names)?;
+        let runs = match &config.team_experiment {
+            Some(_) => 1.0,
+            None => config.planner.methods.len() as f64,
+        } * config.realizations as f64;
+        let method = config
+            .planner
+            .methods
+            .iter()
+            .copied()
+            .find(|m| matches!(m, Method::Dp | Method::DpS))
+            .unwrap_or(config.planner.method);
+        warn_effort(&config, method, runs);
         let done = fimrh_lab::experiment(&config, &self.out, self.jobs)?;
-        eprintln!("{done}");
+        fimrh_run::say!("{done}");
         Ok(())
     }
 }

@@ -49,8 +49,11 @@ enum Command {
 
 /// Parse, run, and turn the outcome into an exit code.
 pub fn main() -> ExitCode {
+    use std::io::IsTerminal as _;
+    // Log records go out whole and prefixed, like every other message ([`fimrh_run::say`]).
     tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
+        .with_writer(|| fimrh_run::say::Stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
@@ -64,6 +67,7 @@ pub fn main() -> ExitCode {
             return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
         }
     };
+    fimrh_run::say::set_who(&who(&cli.command));
     let outcome = match cli.command {
         Command::Sim(a) => a.execute(),
         Command::Experiment(a) => a.execute(),
@@ -71,17 +75,25 @@ pub fn main() -> ExitCode {
         Command::Run(a) => a.execute(),
         Command::Service { role } => role.execute(),
         Command::Bench { bench } => bench.execute(),
-        Command::Config => {
-            print!("{}", fimrh_core::config::PAPER_TOML);
-            Ok(())
-        }
+        Command::Config => fimrh_run::say::stdout(fimrh_core::config::PAPER_TOML)
+            .map_err(|e| error::CliError::Failed(anyhow::anyhow!("cannot write the config: {e}"))),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            fimrh_run::say!("error: {e}");
             ExitCode::from(e.code())
         }
+    }
+}
+
+/// The name that starts every message of this process: the role of a service process, `fimrh
+/// run` for the launcher, `fimrh` otherwise.
+fn who(command: &Command) -> String {
+    match command {
+        Command::Run(_) => "fimrh run".into(),
+        Command::Service { role } => role.name(),
+        _ => "fimrh".into(),
     }
 }
 

@@ -1,9 +1,8 @@
 //! `fimrh run`: the multi-process runtime (the launcher is the fimrh-launch crate).
 
-use super::args::{at_most_workers, ProcessOptions};
-use super::error::{user, CliError};
+use super::args::{at_most_workers, thread_count, warn_effort, ProcessOptions};
+use super::error::CliError;
 use clap::Args;
-use fimrh_core::config::MAX_WORKER_THREADS;
 
 /// `fimrh run` arguments: the process options, and what only the launcher uses. Each flag
 /// overrides its key of the config's `[runtime]`.
@@ -45,14 +44,7 @@ impl RunArgs {
     pub fn execute(self) -> Result<(), CliError> {
         let run_id = self.run_id.clone().unwrap_or_else(fresh_run_id);
         if let Some(t) = self.worker_threads {
-            if t == 0 {
-                return Err(user("--worker-threads must be at least 1"));
-            }
-            if t > MAX_WORKER_THREADS {
-                return Err(user(format!(
-                    "--worker-threads must be at most {MAX_WORKER_THREADS}, got {t}"
-                )));
-            }
+            thread_count("--worker-threads", t)?;
         }
         if let Some(w) = self.workers {
             at_most_workers("--workers", w)?;
@@ -65,8 +57,9 @@ impl RunArgs {
         r.restart_estimator = self.restart_estimator.unwrap_or(r.restart_estimator);
         r.pin_workers = self.pin_workers.unwrap_or(r.pin_workers);
         ctx.config.validate()?;
+        warn_effort(&ctx.config, ctx.config.planner.method, 1.0);
         let done = fimrh_launch::launch(&ctx)?;
-        eprintln!(
+        fimrh_run::say!(
             "{}: {} steps with {} worker(s) in {:.2} s; wrote {}",
             ctx.config.planner.method,
             ctx.config.steps,

@@ -1,10 +1,11 @@
 //! `fimrh service <role>`: one process of the runtime.
 
-use super::args::{allowed_cpu, at_most_workers, ProcessOptions};
+use super::args::{allowed_cpu, at_most_workers, thread_count, ProcessOptions};
 use super::error::{user, CliError};
 use clap::{Args, Subcommand};
-use fimrh_core::config::{MAX_WORKERS, MAX_WORKER_THREADS};
+use fimrh_core::config::MAX_WORKERS;
 use fimrh_ipc::WaitMode;
+use fimrh_run::say;
 
 /// `fimrh service` roles.
 #[derive(Debug, Subcommand)]
@@ -61,29 +62,56 @@ pub struct ServiceArgs {
     /// The run id shared by every process of the run.
     #[arg(long)]
     pub run_id: String,
+    /// The pid of the launcher that started this process: the process leaves when it ends.
+    #[arg(long, hide = true)]
+    pub launcher: Option<u32>,
 }
 
 impl Role {
+    /// The process's name in messages: its role, and a worker's index.
+    pub fn name(&self) -> String {
+        match self {
+            Role::World(_) => "world".into(),
+            Role::Estimator(_) => "estimator".into(),
+            Role::Coordinator { .. } => "coordinator".into(),
+            Role::Worker { index, .. } => format!("worker-{index}"),
+            Role::Echo { .. } => "echo".into(),
+        }
+    }
+
+    /// The launcher this process was started by, if any.
+    fn launcher(&self) -> Option<u32> {
+        match self {
+            Role::World(a) | Role::Estimator(a) => a.launcher,
+            Role::Coordinator { args, .. } | Role::Worker { args, .. } => args.launcher,
+            Role::Echo { .. } => None,
+        }
+    }
+
     /// Run this process of the runtime.
     pub fn execute(self) -> Result<(), CliError> {
+        if let Some(pid) = self.launcher() {
+            fimrh_run::follow_launcher(pid)?;
+        }
         match self {
             Role::World(a) => {
                 let ctx = a.process.context(&a.run_id)?;
                 let r = fimrh_world::run(&ctx)?;
                 if r.rejected_moves > 0 {
-                    eprintln!("world: rejected {} move message(s)", r.rejected_moves);
+                    say!("rejected {} move message(s)", r.rejected_moves);
                 }
             }
             Role::Estimator(a) => {
                 let ctx = a.process.context(&a.run_id)?;
                 let r = fimrh_estimator::run(&ctx)?;
                 if r.rejected > 0 {
-                    eprintln!("estimator: rejected {} measurement(s)", r.rejected);
+                    say!("rejected {} measurement(s)", r.rejected);
                 }
                 if r.restarted {
-                    eprintln!(
-                        "estimator: recovered {} step(s) from the measurement log in {:.3} s",
-                        r.replayed_steps, r.replay_seconds
+                    say!(
+                        "recovered {} step(s) from the measurement log in {:.3} s",
+                        r.replayed_steps,
+                        r.replay_seconds
                     );
                 }
             }
@@ -97,25 +125,27 @@ impl Role {
                 }
                 let r = fimrh_planner::run_coordinator(&ctx)?;
                 if r.rejected > 0 {
-                    eprintln!("coordinator: rejected {} message(s)", r.rejected);
+                    say!("rejected {} message(s)", r.rejected);
                 }
                 if r.worker_losses > 0 || r.searched_in_place > 0 {
-                    eprintln!(
-                        "coordinator: lost a worker {} time(s), dealt {} job(s) again, searched \
-                         {} subtree(s) itself",
-                        r.worker_losses, r.reassigned, r.searched_in_place
+                    say!(
+                        "lost a worker {} time(s), dealt {} job(s) again, searched {} \
+                         subtree(s) itself",
+                        r.worker_losses,
+                        r.reassigned,
+                        r.searched_in_place
                     );
                 }
                 if r.slow_workers > 0 {
-                    eprintln!(
-                        "coordinator: found a worker not answering {} time(s), dealt {} of its \
-                         job(s) again",
-                        r.slow_workers, r.redealt
+                    say!(
+                        "found a worker not answering {} time(s), dealt {} of its job(s) again",
+                        r.slow_workers,
+                        r.redealt
                     );
                 }
                 let (wait, step) = r.longest_estimate_wait;
                 if wait > 1.0 {
-                    eprintln!("coordinator: waited {wait:.2} s for the estimate of step {step}");
+                    say!("waited {wait:.2} s for the estimate of step {step}");
                 }
             }
             Role::Worker {
@@ -125,14 +155,7 @@ impl Role {
                 cpu,
             } => {
                 if let Some(t) = threads {
-                    if t == 0 {
-                        return Err(user("--threads must be at least 1"));
-                    }
-                    if t > MAX_WORKER_THREADS {
-                        return Err(user(format!(
-                            "--threads must be at most {MAX_WORKER_THREADS}, got {t}"
-                        )));
-                    }
+                    thread_count("--threads", t)?;
                 }
                 if index >= MAX_WORKERS {
                     return Err(user(format!(

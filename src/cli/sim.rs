@@ -1,10 +1,11 @@
 //! `fimrh sim`: one realization in process.
 
-use super::args::{check_realization, load_config, RunOptions};
+use super::args::{check_realization, load_config, warn_effort, RunOptions};
 use super::error::CliError;
 use clap::Args;
 use fimrh_core::closed_loop;
 use fimrh_core::stats::median;
+use fimrh_run::say;
 
 /// `fimrh sim` arguments.
 #[derive(Debug, Args)]
@@ -25,12 +26,18 @@ impl SimArgs {
             self.run.method.as_deref(),
         )?;
         check_realization(&config, self.realization)?;
+        let out = &self.run.out;
+        // Checked, locked and emptied of an earlier run's files before any computing.
+        let _claim = fimrh_run::dir::claim(out, &fimrh_run::dir::RUN_FILES)?;
+        warn_effort(&config, config.planner.method, 1.0);
         let result = closed_loop::simulate(&config, config.planner.method, self.realization)
             .map_err(|e| CliError::User(anyhow::Error::new(e).context("cannot plan")))?;
-        let out = &self.run.out;
-        fimrh_run::dir::write_sim(out, &config, self.realization, &result)?;
+        let summary = fimrh_run::dir::write_sim(out, &config, self.realization, &result)?;
+        for what in summary.non_finite() {
+            say!("summary.json: {what} (written as a string: JSON has no such number)");
+        }
         let loc: Vec<f64> = result.errors().iter().map(|e| e.0).collect();
-        eprintln!(
+        say!(
             "{}: {} steps, median location error {:.2} m, tr(F⁻¹) at the truth {:.3}; wrote {}",
             result.method,
             config.steps,

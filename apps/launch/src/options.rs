@@ -2,8 +2,9 @@
 //!
 //! Every process reads the run's one description, the run folder's `config.toml` (the config
 //! with `[runtime]` resolved, written by the launcher before anything starts), and is told on its
-//! command line only what is its own: the run id and folder, the realization where the role uses
-//! it (the world and the coordinator), and a worker's index and CPU.
+//! command line only what is its own: the run id and folder, the launcher's pid (every process
+//! leaves when the launcher dies), the realization where the role uses it (the world and the
+//! coordinator), and a worker's index and CPU.
 
 use fimrh_run::dir;
 use fimrh_run::RunContext;
@@ -69,6 +70,8 @@ pub fn child_args(role: Role, ctx: &RunContext, cpu: Option<usize>) -> Vec<Strin
         ctx.out.display().to_string(),
         "--run-id".into(),
         ctx.run_id.clone(),
+        "--launcher".into(),
+        std::process::id().to_string(),
     ];
     match role {
         Role::World | Role::Coordinator => {
