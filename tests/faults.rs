@@ -343,10 +343,10 @@ fn a_run_starts_cleanly_after_the_whole_group_was_killed() {
     );
 }
 
-/// A process that cannot open its services says which and why; the launcher stops the others
-/// and exits 1 naming it.
+/// A process that cannot open its services says which and why (exit 1); `fimrh run` with a run
+/// id whose services a running process holds is refused at once, naming the id (exit 2).
 #[test]
-fn a_service_that_cannot_be_opened_fails_the_run_with_its_name() {
+fn a_service_that_cannot_be_opened_is_named_and_a_run_id_in_use_is_refused() {
     let _lock = runtime_lock();
     let dir = scratch("fault-open");
     let (cfg, _) = reference(&dir, 5, 3);
@@ -356,6 +356,27 @@ fn a_service_that_cannot_be_opened_fails_the_run_with_its_name() {
     let node = fimrh_ipc::open_node("fimrh-test-squatter").expect("node");
     let _squat = fimrh_ipc::Sender::<fimrh_ipc::Move>::open(&node, &names.measurements())
         .expect("squat the service");
+    let o = fimrh(&[
+        "service",
+        "world",
+        cfg.to_str().expect("utf-8"),
+        "--out",
+        dir.join("by-hand").to_str().expect("utf-8"),
+        "--run-id",
+        &run_id,
+        "--timeout-s",
+        "20",
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!("cannot open service `{}`", names.measurements())),
+        "the process names the service: {err}"
+    );
+    assert!(
+        err.starts_with("world: "),
+        "the line names the process: {err}"
+    );
     let child = start_run(
         &cfg,
         &dir.join("run"),
@@ -363,13 +384,514 @@ fn a_service_that_cannot_be_opened_fails_the_run_with_its_name() {
         false,
     );
     let (o, err) = finish(child);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains(&format!("--run-id {run_id}")), "{err}");
+    assert!(
+        err.contains(&names.measurements()),
+        "names what holds it: {err}"
+    );
+    assert!(
+        !dir.join("run").join("events.csv").exists(),
+        "nothing was started"
+    );
+}
+
+/// A config of a run that goes on until it is stopped (100,000 steps), in `dir`.
+fn long_config(dir: &Path) -> PathBuf {
+    quick_config(dir, |c| {
+        c.steps = 100_000;
+        c.planner.horizon = 4;
+    })
+}
+
+/// True if process `pid` exists and is not a zombie.
+fn alive(pid: Pid) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| s.rsplit_once(')').map(|(_, r)| r.trim_start().to_string()))
+        .is_some_and(|r| !r.starts_with('Z'))
+}
+
+/// Every process the launcher started (and restarted), from events.csv.
+fn processes(out: &Path) -> Vec<(String, Pid)> {
+    read(&out.join("events.csv"))
+        .lines()
+        .skip(1)
+        .filter(|l| l.contains("started") || l.contains("restarted"))
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            Some((
+                f.get(1)?.to_string(),
+                Pid::from_raw(f.get(2)?.parse().ok()?),
+            ))
+        })
+        .collect()
+}
+
+/// Wait (for at most `PATIENCE`) until none of the run's processes is alive; the ones still
+/// alive then.
+fn wait_until_gone(out: &Path) -> Vec<String> {
+    let start = Instant::now();
+    loop {
+        let left: Vec<String> = processes(out)
+            .into_iter()
+            .filter(|(_, pid)| alive(*pid))
+            .map(|(role, pid)| format!("{role} ({pid})"))
+            .collect();
+        if left.is_empty() || start.elapsed() > PATIENCE {
+            return left;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// SIGCONT to the launcher alone, the launcher stopped (SIGSTOP) for a while and continued,
+/// and the whole group stopped with SIGTSTP (Ctrl-Z) and continued: each run finishes with exit
+/// 0 and the output of an unfaulted run.
+#[test]
+fn job_control_is_harmless() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-job-control");
+    let (cfg, sim) = reference(&dir, 120, 3);
+    let cases: [(&str, bool); 3] = [("cont", false), ("stop", false), ("tstp", true)];
+    for (case, group) in cases {
+        let out = dir.join(case);
+        let child = start_run(&cfg, &out, &["--workers", "2"], group);
+        let launcher = Pid::from_raw(i32::try_from(child.id()).expect("pid"));
+        wait_for_steps(&out, 3);
+        match case {
+            "cont" => {
+                let _ = kill(launcher, Signal::SIGCONT);
+            }
+            "stop" => {
+                let _ = kill(launcher, Signal::SIGSTOP);
+                let _resume = Resume(launcher);
+                std::thread::sleep(Duration::from_secs(2));
+            }
+            _ => {
+                let _ = killpg(launcher, Signal::SIGTSTP);
+                std::thread::sleep(Duration::from_secs(2));
+                let _ = killpg(launcher, Signal::SIGCONT);
+            }
+        }
+        let (o, err) = finish(child);
+        assert!(o.status.success(), "{case}: {err}");
+        assert_same_as_sim(&sim, &out, case);
+        assert!(out.join("summary.json").exists(), "{case}");
+    }
+}
+
+/// SIGHUP to the launcher alone, and SIGQUIT to the whole group: the run stops cleanly, as with
+/// Ctrl-C. Nothing is left running, none of the run's services is left, every exit is in
+/// events.csv, and the coordinator does not search on for workers that were told to leave.
+#[test]
+fn hangup_and_quit_stop_the_run_cleanly() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-hangup");
+    let cfg = long_config(&dir);
+    for (signal, group) in [(Signal::SIGHUP, false), (Signal::SIGQUIT, true)] {
+        let out = dir.join(signal.as_str());
+        let run_id = format!("test-{}-{}", signal.as_str(), std::process::id());
+        let child = start_run(&cfg, &out, &["--workers", "2", "--run-id", &run_id], group);
+        let launcher = Pid::from_raw(i32::try_from(child.id()).expect("pid"));
+        wait_for_steps(&out, 3);
+        if group {
+            killpg(launcher, signal).expect("signal the group");
+        } else {
+            kill(launcher, signal).expect("signal the launcher");
+        }
+        let (o, err) = finish(child);
+        assert_eq!(o.status.code(), Some(1), "{signal}: {err}");
+        assert!(err.contains(&format!("stopped by {signal}")), "{err}");
+        assert!(!err.contains("no worker alive"), "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+        assert_eq!(wait_until_gone(&out), Vec::<String>::new(), "{signal}");
+        assert_eq!(
+            fimrh_ipc::services_of_run(&run_id),
+            Vec::<String>::new(),
+            "{signal}: services left behind"
+        );
+        let events = read(&out.join("events.csv"));
+        for (role, pid) in processes(&out) {
+            assert!(
+                events
+                    .lines()
+                    .any(|l| l.contains(&format!(",{role},{pid},")) && l.contains("exited")),
+                "{signal}: the exit of {role} is logged: {events}"
+            );
+        }
+    }
+}
+
+/// A launcher killed with SIGKILL takes its processes with it: each notices, leaves, and
+/// removes its resources, so none of the run's services is left; the run id is free again.
+#[test]
+fn a_killed_launcher_takes_its_processes_with_it() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-launcher");
+    let cfg = long_config(&dir);
+    let out = dir.join("run");
+    let run_id = format!("test-launcher-{}", std::process::id());
+    let mut child = start_run(&cfg, &out, &["--workers", "2", "--run-id", &run_id], false);
+    wait_for_steps(&out, 3);
+    child.kill().expect("SIGKILL the launcher");
+    let _ = child.wait();
+    assert_eq!(wait_until_gone(&out), Vec::<String>::new(), "orphans");
+    assert_eq!(
+        fimrh_ipc::services_of_run(&run_id),
+        Vec::<String>::new(),
+        "services left behind"
+    );
+}
+
+/// The coordinator, the world or the estimator stopped with SIGSTOP: the launcher says at once
+/// which process is stopped, and when a peer gives up waiting, the failure names the stopped
+/// process, not the one that gave up.
+#[test]
+fn a_stopped_pipeline_process_is_found_and_named() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-silent");
+    let cfg = quick_config(&dir, |c| {
+        c.steps = 100_000;
+        c.planner.horizon = 3;
+        c.runtime.timeout_s = 4.0;
+    });
+    for role in ["coordinator", "world", "estimator"] {
+        let out = dir.join(role);
+        let (o, err) = run_signalling(
+            &cfg,
+            &out,
+            &["--workers", "1", "--restart-estimator", "false"],
+            3,
+            role,
+            Signal::SIGSTOP,
+        );
+        assert_eq!(o.status.code(), Some(1), "{role}: {err}");
+        assert!(
+            err.contains(&format!("the {role} process (pid"))
+                && err.contains("is stopped (SIGSTOP or Ctrl-Z)"),
+            "{role}: found: {err}"
+        );
+        assert!(
+            err.contains(&format!("the {role} process has been stopped")),
+            "{role}: named in the failure: {err}"
+        );
+    }
+}
+
+/// A worker killed again and again is restarted up to the limit, then dropped from the pool:
+/// the run goes on without it and gives the output of an unfaulted run.
+#[test]
+fn a_worker_that_keeps_dying_is_dropped_and_the_run_goes_on() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-worker-dies");
+    let (cfg, sim) = reference(&dir, 300, 4);
+    let out = dir.join("run");
+    let mut child = start_run(&cfg, &out, &["--workers", "2"], false);
+    wait_for_steps(&out, 2);
+    let mut killed = Vec::new();
+    for _ in 0..=fimrh_launch::RESTART_LIMIT {
+        let start = Instant::now();
+        let pid = loop {
+            let pid = pid_of(&out, "worker-1");
+            if !killed.contains(&pid) {
+                break pid;
+            }
+            assert!(
+                child.try_wait().expect("launcher").is_none(),
+                "the run ended before worker-1 was killed {} times",
+                fimrh_launch::RESTART_LIMIT + 1
+            );
+            assert!(start.elapsed() < PATIENCE, "worker-1 was not restarted");
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        kill(pid, Signal::SIGKILL).expect("kill worker-1");
+        killed.push(pid);
+    }
+    let (o, err) = finish(child);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("dropped from the pool"), "{err}");
+    let events = read(&out.join("events.csv"));
+    assert!(events.contains("dropped from the pool"), "{events}");
+    assert_same_as_sim(&sim, &out, "worker dropped");
+}
+
+/// The estimator killed as the run ends (its files are written; the coordinator may or may not
+/// have its last estimate yet): whether it is restarted or not, the run finishes with exit 0
+/// and the output of an unfaulted run, without waiting out a timeout.
+#[test]
+fn an_estimator_killed_as_the_run_ends_is_not_a_failure() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-estimator-end");
+    let (cfg, sim) = reference(&dir, 40, 4);
+    let out = dir.join("run");
+    let child = start_run(&cfg, &out, &["--workers", "2", "--timeout-s", "30"], false);
+    let start = Instant::now();
+    while !out.join("estimates.csv").exists() {
+        assert!(start.elapsed() < PATIENCE, "estimates.csv never came");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let _ = kill(pid_of(&out, "estimator"), Signal::SIGKILL);
+    let (o, err) = finish(child);
+    assert!(o.status.success(), "{err}");
+    assert!(!err.contains("nothing arrived"), "{err}");
+    assert_same_as_sim(&sim, &out, "estimator killed at the end");
+}
+
+/// A second run with the id of a running one, or into its folder, is refused at once (exit 2),
+/// naming the id or the folder; the first goes on.
+#[test]
+fn a_busy_run_id_or_folder_is_refused_at_once() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-busy");
+    let cfg = long_config(&dir);
+    let first = dir.join("first");
+    let run_id = format!("test-busy-{}", std::process::id());
+    let child = start_run(
+        &cfg,
+        &first,
+        &["--workers", "1", "--run-id", &run_id],
+        false,
+    );
+    wait_for_steps(&first, 2);
+    let c = cfg.to_str().expect("utf-8");
+    let other = dir.join("other");
+    let o = fimrh(&[
+        "run",
+        c,
+        "--out",
+        other.to_str().expect("utf-8"),
+        "--run-id",
+        &run_id,
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(&format!("--run-id {run_id}")),
+        "{}",
+        stderr(&o)
+    );
+    let f = first.to_str().expect("utf-8");
+    for args in [
+        vec!["run", c, "--out", f, "--workers", "1"],
+        vec!["sim", c, "--out", f],
+    ] {
+        let o = fimrh(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("another fimrh process is writing into this folder"),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+    }
+    let pid = Pid::from_raw(i32::try_from(child.id()).expect("pid"));
+    kill(pid, Signal::SIGINT).expect("stop the first run");
+    let (o, err) = finish(child);
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "the first run was stopped, not broken: {err}"
+    );
+    assert!(err.contains("stopped by SIGINT"), "{err}");
+    assert!(logged_steps(&first) >= 2, "the first run's log is its own");
+}
+
+/// A new run into a folder of an earlier one removes the earlier one's files first: a run that
+/// then fails leaves no summary.json (or other final file) that looks like its own. An --out
+/// that is a file, or cannot be written, is refused (exit 2) before anything runs.
+#[test]
+fn a_run_never_leaves_an_earlier_runs_files_and_refuses_an_unusable_folder() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-old-files");
+    let (cfg, sim) = reference(&dir, 400, 4);
+    // The sim's folder: every final file of a run is there.
+    let (o, err) = run_killing(&cfg, &sim, &["--workers", "1"], 2, "world");
     assert_eq!(o.status.code(), Some(1), "{err}");
+    for f in [
+        "summary.json",
+        "trajectory.csv",
+        "estimates.csv",
+        "truth.csv",
+    ] {
+        assert!(
+            !sim.join(f).exists(),
+            "{f} of the earlier run is still there"
+        );
+    }
+    let file = dir.join("a-file");
+    std::fs::write(&file, "x").expect("write");
+    let c = cfg.to_str().expect("utf-8");
+    let under = file.join("sub");
+    for out in [
+        &file,
+        &under,
+        &PathBuf::from("/proc/fimrh-cannot-write-here"),
+    ] {
+        let o = out.to_str().expect("utf-8");
+        for args in [
+            vec!["run", c, "--out", o],
+            vec!["sim", c, "--out", o],
+            vec!["experiment", c, "--out", o, "--realizations", "1"],
+        ] {
+            let r = fimrh(&args);
+            let err = stderr(&r);
+            assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+            assert!(err.contains(&format!("--out {o}")), "{args:?}: {err}");
+        }
+    }
+}
+
+/// A closed stderr (a reader that left) does not end a run: it completes with exit 0 and its
+/// files; a closed stdout makes `plan` fail with exit 1, not a panic.
+#[test]
+fn closed_output_does_not_panic_or_fail_a_run() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-closed-stderr");
+    let (cfg, sim) = reference(&dir, 20, 3);
+    let out = dir.join("run");
+    // A pipe whose reader is gone before the process starts: every write fails (EPIPE).
+    let closed = || {
+        let (reader, writer) = nix::unistd::pipe().expect("pipe");
+        drop(reader);
+        Stdio::from(writer)
+    };
+    let status = Command::new(env!("CARGO_BIN_EXE_fimrh"))
+        .arg("run")
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out)
+        .args(["--workers", "2"])
+        .current_dir(root())
+        .stdout(closed())
+        .stderr(closed())
+        .status()
+        .expect("runs");
+    assert_eq!(status.code(), Some(0));
+    assert_same_as_sim(&sim, &out, "closed stderr");
+    let o = Command::new(env!("CARGO_BIN_EXE_fimrh"))
+        .args(["plan", "--problem", "tests/fixtures/problem-dp-t3.json"])
+        .current_dir(root())
+        .stdout(closed())
+        .output()
+        .expect("runs");
     assert!(
-        err.contains(&format!("cannot open service `{}`", names.measurements())),
-        "the process names the service: {err}"
+        stderr(&o).contains("cannot write the answer"),
+        "{}",
+        stderr(&o)
     );
-    assert!(
-        err.contains("process failed"),
-        "the launcher names the process: {err}"
-    );
+}
+
+/// What a process killed while it creates its iceoryx2 resources leaves, and iceoryx2 never
+/// removes: a dead node whose folder holds an unfinished (0600) service tag, a zero-length shared
+/// memory segment still in its creation mode (0200), and an unfinished (0600) service config.
+/// The next `fimrh run` removes them and runs cleanly. Everything here lives under a private
+/// iceoryx2 root and prefix (iceoryx2 reads `config/iceoryx2.toml` from the working directory
+/// first), so the host's own iceoryx2 files are never touched.
+#[test]
+fn leftovers_of_killed_iceoryx2_processes_are_removed_at_start() {
+    use std::os::unix::fs::PermissionsExt;
+    let _lock = runtime_lock();
+    let dir = scratch("fault-leftovers");
+    let (cfg, sim) = reference(&dir, 6, 3);
+    let here = dir.join("cwd");
+    let iox = dir.join("iceoryx2");
+    let prefix = format!("fimrhtest{}_", std::process::id());
+    std::fs::create_dir_all(here.join("config")).expect("cwd");
+    std::fs::write(
+        here.join("config/iceoryx2.toml"),
+        format!(
+            "[global]\nroot-path = \"{}/\"\nprefix = \"{prefix}\"\n",
+            iox.display()
+        ),
+    )
+    .expect("iceoryx2 config");
+    let fimrh_in = |args: &[&str]| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_fimrh"));
+        c.args(args).current_dir(&here);
+        c
+    };
+    // A dead node: a world started by hand, killed once its node holds services.
+    let c = cfg.to_str().expect("utf-8");
+    let w = dir.join("world");
+    let mut world = fimrh_in(&[
+        "service",
+        "world",
+        c,
+        "--out",
+        w.to_str().expect("utf-8"),
+        "--run-id",
+        "leftover",
+    ])
+    .stderr(Stdio::null())
+    .spawn()
+    .expect("world starts");
+    let nodes = iox.join("nodes");
+    let start = Instant::now();
+    let node_dir = loop {
+        let found = std::fs::read_dir(&nodes).ok().and_then(|rd| {
+            rd.flatten().map(|e| e.path()).find(|p| {
+                p.is_dir()
+                    && std::fs::read_dir(p).is_ok_and(|mut f| {
+                        f.any(|e| {
+                            e.is_ok_and(|e| e.path().to_string_lossy().ends_with(".service_tag"))
+                        })
+                    })
+            })
+        });
+        if let Some(d) = found {
+            break d;
+        }
+        assert!(
+            start.elapsed() < PATIENCE,
+            "the world never opened its services"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    std::thread::sleep(Duration::from_millis(200));
+    world.kill().expect("SIGKILL the world");
+    let _ = world.wait();
+    let plant = |path: &Path, mode: u32| {
+        std::fs::write(path, "").expect("plant");
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)).expect("mode");
+    };
+    let tag = node_dir.join(format!("{prefix}00ff00ff.service_tag"));
+    plant(&tag, 0o600);
+    let segment = PathBuf::from(format!("/dev/shm/{prefix}0123abcd.dynamic"));
+    plant(&segment, 0o200);
+    std::fs::create_dir_all(iox.join("services")).expect("services");
+    let service = iox
+        .join("services")
+        .join(format!("{prefix}feedbeef.service"));
+    plant(&service, 0o600);
+    // The repair removes a file still in its creation mode only once its creator must be gone.
+    std::thread::sleep(fimrh_ipc::repair::AGE + Duration::from_millis(500));
+
+    let out = dir.join("run");
+    let mut run = fimrh_in(&[
+        "run",
+        c,
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--workers",
+        "1",
+    ])
+    .stderr(Stdio::piped())
+    .spawn()
+    .expect("run starts");
+    let start = Instant::now();
+    while run.try_wait().expect("run").is_none() {
+        if start.elapsed() > 2 * PATIENCE {
+            let _ = run.kill();
+            panic!("the run did not finish: a leftover made it wait");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let (o, err) = finish(run);
+    let _ = std::fs::remove_file(&segment);
+    assert!(o.status.success(), "{err}");
+    assert!(!err.contains("could not be removed"), "{err}");
+    assert!(err.contains("removed"), "says what it removed: {err}");
+    for p in [&tag, &segment, &service, &node_dir] {
+        assert!(!p.exists(), "{} is still there: {err}", p.display());
+    }
+    assert_same_as_sim(&sim, &out, "after the repair");
 }

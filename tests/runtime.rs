@@ -187,6 +187,66 @@ fn run_rejects_bad_options_with_code_2() {
         let r = fimrh(&args);
         assert_eq!(r.status.code(), Some(2), "{args:?}: {}", stderr(&r));
     }
+    // Each names the flag: a run id too long for iceoryx2's service names, and thread counts
+    // far beyond any machine's CPUs.
+    let long_id = "r".repeat(300);
+    for (args, flag) in [
+        (vec!["run", "--out", o, "--run-id", &long_id], "--run-id"),
+        (
+            vec!["run", "--out", o, "--worker-threads", "100000"],
+            "--worker-threads",
+        ),
+        (
+            vec![
+                "experiment",
+                "config/quick.toml",
+                "--out",
+                o,
+                "--jobs",
+                "100000",
+            ],
+            "--jobs",
+        ),
+        (
+            vec![
+                "plan",
+                "--problem",
+                "tests/fixtures/problem-dp-t3.json",
+                "--threads",
+                "2000",
+            ],
+            "--threads",
+        ),
+    ] {
+        let r = fimrh(&args);
+        let err = stderr(&r);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(flag), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
+/// A legal config that cannot finish in reasonable time says so before it starts (here T = 8
+/// `dp`, whose one step of one run is never planned: the run has one step).
+#[test]
+fn a_search_that_may_run_for_hours_is_announced() {
+    let dir = scratch("effort");
+    let cfg = quick_config(&dir, |c| {
+        c.steps = 1;
+        c.planner.horizon = 8;
+    });
+    let o = fimrh(&[
+        "sim",
+        cfg.to_str().expect("utf-8"),
+        "--out",
+        dir.join("out").to_str().expect("utf-8"),
+    ]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("warning: planner.horizon = 8") && err.contains("deadline_ms"),
+        "{err}"
+    );
 }
 
 /// The estimator, started by hand, rejects a non-finite measurement, one from a step that is

@@ -10,7 +10,10 @@ fuzz_target!(|data: &[u8]| {
         if let Ok((problem, seed)) = fimrh_core::problem_file::parse(text) {
             if problem.settings.horizon <= 2 && problem.nodes.len() <= 8 {
                 let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-                let _ = fimrh_core::plan::plan(&problem, &mut rng);
+                // An accepted problem gives a finite cost.
+                if let Ok(p) = fimrh_core::plan::plan(&problem, &mut rng) {
+                    assert!(p.cost.is_finite(), "cost {}", p.cost);
+                }
             }
         }
     }
