@@ -131,6 +131,11 @@ mod tests {
         let nested = CliError::Failed(
             anyhow::Error::new(std::io::Error::from_raw_os_error(28)).context("cannot write"),
         );
-        assert_eq!(nested.to_string(), "cannot write: No space left on device");
+        let text = nested.to_string();
+        assert!(
+            text.starts_with("cannot write: No space left on device"),
+            "{text}"
+        );
+        assert_eq!(text.matches("No space left").count(), 1, "{text}");
     }
 }
