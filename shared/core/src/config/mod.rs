@@ -60,7 +60,7 @@ fn within(key: &str, what: &str, value: f64, low: f64, high: f64) -> Result<(), 
     } else {
         Err(invalid(
             key,
-            format!("{what} must be in [{low}, {high}], got {value}"),
+            format!("{what} must be in [{low}, {high}], got {value:?}"),
         ))
     }
 }
@@ -374,7 +374,7 @@ impl Config {
                 return Err(invalid(
                     key,
                     format!(
-                        "the range [{}, {}] is too wide: its width overflows",
+                        "the range [{:?}, {:?}] is too wide: its width overflows",
                         r[0], r[1]
                     ),
                 ));
@@ -384,7 +384,7 @@ impl Config {
                     key,
                     format!(
                         "a range must be one value or at least {MIN_WIDTH:e} wide, got width \
-                         {width:e} ([{}, {}])",
+                         {width:e} ([{:?}, {:?}])",
                         r[0], r[1]
                     ),
                 ));
