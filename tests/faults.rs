@@ -886,7 +886,14 @@ fn leftovers_of_killed_iceoryx2_processes_are_removed_at_start() {
         std::thread::sleep(Duration::from_millis(20));
     }
     let (o, err) = finish(run);
-    let _ = std::fs::remove_file(&segment);
+    // iceoryx2 keeps its node counter segment for good: remove what this test's prefix made.
+    if let Ok(shm) = std::fs::read_dir("/dev/shm") {
+        for e in shm.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
     assert!(o.status.success(), "{err}");
     assert!(!err.contains("could not be removed"), "{err}");
     assert!(err.contains("removed"), "says what it removed: {err}");
