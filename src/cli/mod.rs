@@ -8,6 +8,7 @@ mod plan;
 mod run;
 mod service;
 mod sim;
+mod worker;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -33,6 +34,9 @@ enum Command {
     /// The multi-process runtime: world, estimator, planner coordinator and N workers over
     /// iceoryx2; writes the same files as `sim`.
     Run(run::RunArgs),
+    /// A planner worker on another host: joins a run's pool over the network (`[pool]` of the
+    /// run's config) and searches the jobs it is dealt.
+    Worker(worker::WorkerArgs),
     /// One process of the runtime (started by `run`, or by hand in its own terminal).
     Service {
         #[command(subcommand)]
@@ -56,7 +60,7 @@ pub fn main() -> ExitCode {
         .with_ansi(std::io::stderr().is_terminal())
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh=error")),
         )
         .init();
     let cli = match Cli::try_parse() {
@@ -74,6 +78,7 @@ pub fn main() -> ExitCode {
         Command::Plan(a) => a.execute(),
         Command::Run(a) => a.execute(),
         Command::Service { role } => role.execute(),
+        Command::Worker(a) => a.execute(),
         Command::Bench { bench } => bench.execute(),
         Command::Config => fimrh_run::say::stdout(fimrh_core::config::PAPER_TOML)
             .map_err(|e| error::CliError::Failed(anyhow::anyhow!("cannot write the config: {e}"))),
@@ -93,6 +98,7 @@ fn who(command: &Command) -> String {
     match command {
         Command::Run(_) => "fimrh run".into(),
         Command::Service { role } => role.name(),
+        Command::Worker(_) => "remote worker".into(),
         _ => "fimrh".into(),
     }
 }
@@ -112,7 +118,9 @@ mod tests {
             panic!("not a service: {args:?}");
         };
         let ctx = match &role {
-            service::Role::World(a) | service::Role::Estimator(a) => a.process.context(&a.run_id),
+            service::Role::World(a) | service::Role::Estimator(a) | service::Role::Gateway(a) => {
+                a.process.context(&a.run_id)
+            }
             service::Role::Coordinator { args, .. } | service::Role::Worker { args, .. } => {
                 args.process.context(&args.run_id)
             }

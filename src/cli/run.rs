@@ -37,6 +37,22 @@ pub struct RunArgs {
     #[arg(long, num_args = 0..=1, default_missing_value = "true",
           action = clap::ArgAction::Set, value_name = "BOOL")]
     pub restart_estimator: Option<bool>,
+    /// Most remote planner workers at once (`fimrh worker --join` on other hosts), in slots
+    /// beside the local workers; needs the `remote` feature [default: pool.remote, 0].
+    #[arg(long)]
+    pub remote: Option<usize>,
+    /// The endpoint remote workers join, `tcp/<ip address>:<port>` [default: pool.listen,
+    /// tcp/127.0.0.1:7447].
+    #[arg(long, value_name = "tcp/ADDR:PORT")]
+    pub listen: Option<String>,
+    /// Wait before the first step until every remote slot is taken [default: pool.wait, false].
+    #[arg(long, num_args = 0..=1, default_missing_value = "true",
+          action = clap::ArgAction::Set, value_name = "BOOL")]
+    pub wait_remote: Option<bool>,
+    /// A file whose first line is the secret remote workers must present [default:
+    /// pool.secret_file; without it the run writes a fresh one to `pool-secret` in --out].
+    #[arg(long)]
+    pub secret_file: Option<std::path::PathBuf>,
 }
 
 impl RunArgs {
@@ -56,7 +72,16 @@ impl RunArgs {
         r.restart_workers = self.restart_workers.unwrap_or(r.restart_workers);
         r.restart_estimator = self.restart_estimator.unwrap_or(r.restart_estimator);
         r.pin_workers = self.pin_workers.unwrap_or(r.pin_workers);
+        let p = &mut ctx.config.pool;
+        p.remote = self.remote.unwrap_or(p.remote);
+        p.listen = self.listen.clone().unwrap_or(p.listen.clone());
+        p.wait = self.wait_remote.unwrap_or(p.wait);
+        if let Some(f) = &self.secret_file {
+            // The processes of the run read it from wherever they run.
+            p.secret_file = Some(std::path::absolute(f).unwrap_or(f.clone()));
+        }
         ctx.config.validate()?;
+        super::worker::check_pool(&ctx)?;
         warn_effort(&ctx.config, ctx.config.planner.method, 1.0);
         let done = fimrh_launch::launch(&ctx)?;
         fimrh_run::say!(

@@ -36,6 +36,9 @@ pub enum Role {
         #[arg(long)]
         cpu: Option<usize>,
     },
+    /// The gateway of the remote planner workers (`[pool]`; started by `run` when
+    /// `pool.remote` > 0).
+    Gateway(ServiceArgs),
     /// The echo peer of `fimrh bench ipc`.
     #[command(hide = true)]
     Echo {
@@ -75,6 +78,7 @@ impl Role {
             Role::Estimator(_) => "estimator".into(),
             Role::Coordinator { .. } => "coordinator".into(),
             Role::Worker { index, .. } => format!("worker-{index}"),
+            Role::Gateway(_) => "gateway".into(),
             Role::Echo { .. } => "echo".into(),
         }
     }
@@ -82,7 +86,7 @@ impl Role {
     /// The launcher this process was started by, if any.
     fn launcher(&self) -> Option<u32> {
         match self {
-            Role::World(a) | Role::Estimator(a) => a.launcher,
+            Role::World(a) | Role::Estimator(a) | Role::Gateway(a) => a.launcher,
             Role::Coordinator { args, .. } | Role::Worker { args, .. } => args.launcher,
             Role::Echo { .. } => None,
         }
@@ -172,6 +176,7 @@ impl Role {
                 }
                 fimrh_planner::run_worker(&ctx, index, cpu)?;
             }
+            Role::Gateway(a) => super::worker::gateway(&a.process.context(&a.run_id)?)?,
             Role::Echo {
                 run_id,
                 payload,

@@ -176,10 +176,12 @@ pub fn launch(ctx: &RunContext) -> Result<Launched, LaunchError> {
     })?;
     let mut sup = Supervisor::new(out, exe.clone(), ctx.names())?;
     let cpus = allowed_cpus();
-    for role in Role::all(runtime.workers) {
+    for role in Role::of_run(ctx) {
         let (restart, cpu) = match role {
             Role::World | Role::Coordinator => (Restart::Never, None),
             Role::Estimator => (Restart::when(runtime.restart_estimator), None),
+            // Its remote workers rejoin a restarted gateway by themselves.
+            Role::Gateway => (Restart::when(runtime.restart_workers), None),
             Role::Worker(k) => {
                 let pin = runtime.pin_workers && runtime.wait == Wait::Spin && !cpus.is_empty();
                 (

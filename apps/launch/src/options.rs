@@ -21,6 +21,8 @@ pub enum Role {
     Coordinator,
     /// Planner worker `k`.
     Worker(usize),
+    /// The gateway of the remote planner workers (`pool.remote` > 0; fimrh-remote).
+    Gateway,
 }
 
 impl fmt::Display for Role {
@@ -30,6 +32,7 @@ impl fmt::Display for Role {
             Role::Estimator => f.write_str("estimator"),
             Role::Coordinator => f.write_str("coordinator"),
             Role::Worker(k) => write!(f, "worker-{k}"),
+            Role::Gateway => f.write_str("gateway"),
         }
     }
 }
@@ -42,10 +45,19 @@ impl Role {
         v
     }
 
-    /// True if the run is over only when this process has finished its work (the workers are
-    /// not: the run ends without them).
+    /// The roles of a run of `ctx`: [`Role::all`], and the gateway if it has remote slots.
+    pub fn of_run(ctx: &RunContext) -> Vec<Role> {
+        let mut v = Self::all(ctx.config.runtime.workers);
+        if ctx.config.pool.remote > 0 {
+            v.push(Role::Gateway);
+        }
+        v
+    }
+
+    /// True if the run is over only when this process has finished its work (the workers and
+    /// the gateway are not: the run ends without them).
     pub fn essential(self) -> bool {
-        !matches!(self, Role::Worker(_))
+        !matches!(self, Role::Worker(_) | Role::Gateway)
     }
 
     /// The `fimrh service` subcommand of the role.
@@ -55,6 +67,7 @@ impl Role {
             Role::Estimator => "estimator",
             Role::Coordinator => "coordinator",
             Role::Worker(_) => "worker",
+            Role::Gateway => "gateway",
         }
     }
 }
@@ -77,7 +90,7 @@ pub fn child_args(role: Role, ctx: &RunContext, cpu: Option<usize>) -> Vec<Strin
         Role::World | Role::Coordinator => {
             v.extend(["--realization".into(), ctx.realization.to_string()]);
         }
-        Role::Estimator => {}
+        Role::Estimator | Role::Gateway => {}
         Role::Worker(k) => {
             v.extend(["--index".into(), k.to_string()]);
             if let Some(c) = cpu {

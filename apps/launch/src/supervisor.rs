@@ -257,7 +257,7 @@ impl Supervisor {
             Role::World => there(&[dir::TRAJECTORY, dir::TRUTH, dir::WORLD_LOG]),
             Role::Estimator => there(&[dir::ESTIMATES, dir::ESTIMATOR_LOG, dir::PLANNER_LOG]),
             Role::Coordinator => there(&[dir::PLANNER_LOG]),
-            Role::Worker(_) => false,
+            Role::Worker(_) | Role::Gateway => false,
         }
     }
 

@@ -59,10 +59,20 @@ struct Pool {
 }
 
 /// Run the coordinator of `ctx` with a pool of `runtime.workers` worker processes (0: plan in
-/// place).
+/// place), and `pool.remote` slots more for workers on other hosts.
+///
+/// A remote slot is served on this host by the gateway (fimrh-remote), which holds a node with
+/// the slot's job channel while a remote worker occupies it: to the coordinator it is a worker
+/// like any other, which dies when its remote worker leaves. The coordinator waits at start for
+/// the local workers, and for the gateway when there are remote slots; for the remote workers
+/// only with `pool.wait`.
 pub fn run(ctx: &RunContext) -> Result<CoordinatorReport, ServiceError> {
     let config = &ctx.config;
-    let workers = config.runtime.workers;
+    let local = config.runtime.workers;
+    let remote = config.pool.remote;
+    let workers = local + remote;
+    // The gateway subscribes to the problems and publishes results like one more worker.
+    let peers = local + usize::from(remote > 0);
     let names = ctx.names();
     ctx.start_pool();
     ctx.pin_pipeline()?;
@@ -81,15 +91,20 @@ pub fn run(ctx: &RunContext) -> Result<CoordinatorReport, ServiceError> {
             .collect::<Result<_, _>>()?,
         results: Receiver::open(&node, &names.results())?,
     };
+    let waited_for = if config.pool.wait { workers } else { local };
     wait_until(
         &node,
-        "the world and every worker to connect",
+        if config.pool.wait {
+            "the world, every local worker and every remote worker to connect"
+        } else {
+            "the world and every worker to connect"
+        },
         ctx.timeout(),
         || {
             moves.subscribers() >= 1
-                && pool.problems.subscribers() >= workers
-                && pool.jobs.iter().all(|j| j.subscribers() >= 1)
-                && pool.results.publishers() >= workers
+                && pool.problems.subscribers() >= peers
+                && pool.jobs[..waited_for].iter().all(|j| j.subscribers() >= 1)
+                && pool.results.publishers() >= peers
         },
     )?;
 
@@ -648,6 +663,9 @@ fn scan(
             }
         }
         slot.node = now;
+        // A new process (a restarted worker, a remote worker that joined or came back) has not
+        // been slow yet: it gets jobs.
+        slot.slow = false;
     }
     if died {
         // Its subscribers would otherwise keep receiving (and fill up) until someone cleans.

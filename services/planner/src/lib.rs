@@ -11,6 +11,7 @@
 //! depend on the pool size. The other methods are cheap and planned in place.
 
 mod coordinator;
+pub mod job;
 mod worker;
 
 pub use coordinator::{run as run_coordinator, CoordinatorReport};

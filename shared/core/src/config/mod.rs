@@ -11,10 +11,12 @@ use serde::{Deserialize, Serialize};
 
 mod effort;
 mod envelope;
+mod pool;
 mod runtime;
 
 pub use effort::{Effort, PLAN_LEAVES_WARNING};
 pub use envelope::EnvelopeConfig;
+pub use pool::{parse_endpoint, PoolConfig, DEFAULT_LISTEN};
 pub use runtime::{
     NoWorkers, PipelineCpu, RuntimeConfig, Wait, MAX_TIMEOUT_S, MAX_WORKERS, MAX_WORKER_THREADS,
 };
@@ -108,6 +110,9 @@ pub struct Config {
     /// How `fimrh run` runs its processes.
     #[serde(default)]
     pub runtime: RuntimeConfig,
+    /// Planner workers on other hosts (`fimrh run` with the `remote` feature).
+    #[serde(default)]
+    pub pool: PoolConfig,
 }
 
 /// `[team_experiment]`: compare team sizes and coordination schemes at equal steps and/or equal
@@ -557,7 +562,8 @@ impl Config {
             self.validate_team_experiment(t)?;
         }
         self.validate_envelope()?;
-        self.runtime.validate()
+        self.runtime.validate()?;
+        self.pool.validate(self.runtime.workers)
     }
 
     fn validate_team_experiment(&self, t: &TeamExperimentConfig) -> Result<(), ConfigError> {

@@ -31,6 +31,11 @@ pub const N_MOVES: usize = 24;
 pub const MAX_HORIZON: usize = 8;
 /// Deepest search tree: the moves of a whole team plan (agents × horizon) in a joint search.
 pub const MAX_DEPTH: usize = 16;
+/// The version of the search's arithmetic: the tree, its bounds, the leaf kernel and the
+/// tie-break. Two builds with the same version find the same plan, bit for bit, for the same
+/// problem; a change that could alter any cost or the order of a tie must raise it. The planner
+/// pool across hosts refuses a remote worker whose version differs from the coordinator's.
+pub const KERNEL_VERSION: u32 = 1;
 
 /// The 24 moves: direction a·45° (a = 0..7, counter-clockwise from +x) of length `step_length`,
 /// combined with a vertical step −climb, 0, +climb. Move index = 3a + v.
