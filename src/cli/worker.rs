@@ -90,6 +90,15 @@ pub fn gateway(ctx: &RunContext) -> Result<(), CliError> {
     #[cfg(feature = "remote")]
     {
         let r = fimrh_remote::run_gateway(ctx).map_err(remote_error)?;
+        if let Some((over, rtt)) = r.median_overhead() {
+            fimrh_run::say!(
+                "{} job round trip(s): median {:.0} µs, of which {:.0} µs outside the worker \
+                 (the link and the forwarding)",
+                r.round_trips.len(),
+                rtt * 1e6,
+                over * 1e6
+            );
+        }
         fimrh_run::say!(
             "{} join(s), {} refused, {} answer(s) forwarded, {} malformed frame(s) dropped; {} \
              bytes out, {} bytes in",

@@ -377,8 +377,10 @@ pub fn decode_job(r: &mut Reader<'_>) -> Result<Job, Bad> {
     })
 }
 
-/// A job's answer as a frame (the worker index is the gateway's to fill in).
-pub fn encode_result(x: &JobResult) -> Vec<u8> {
+/// A job's answer as a frame (the worker index is the gateway's to fill in), with the
+/// nanoseconds the worker held the job, from its arrival to the answer's send (a duration on
+/// the worker's clock, never compared with a time of another host's).
+pub fn encode_result(x: &JobResult, held_ns: u64) -> Vec<u8> {
     let mut w = Writer::new(Kind::Result);
     w.u64(x.seq).u32(x.id);
     put_plan(&mut w, &x.best);
@@ -386,12 +388,14 @@ pub fn encode_result(x: &JobResult) -> Vec<u8> {
         .u64(x.leaves_skipped)
         .u64(x.subtrees_pruned)
         .u8(u8::from(x.finished != 0))
-        .f64(x.lower_bound);
+        .f64(x.lower_bound)
+        .u64(held_ns);
     w.finish()
 }
 
-/// A job's answer from the body of a [`Kind::Result`] frame, as worker `worker`'s.
-pub fn decode_result(r: &mut Reader<'_>, worker: u32) -> Result<JobResult, Bad> {
+/// A job's answer from the body of a [`Kind::Result`] frame, as worker `worker`'s, and the
+/// nanoseconds the worker held the job.
+pub fn decode_result(r: &mut Reader<'_>, worker: u32) -> Result<(JobResult, u64), Bad> {
     let seq = r.u64()?;
     let id = r.u32()?;
     let best = get_plan(r, "a best plan")?;
@@ -406,18 +410,22 @@ pub fn decode_result(r: &mut Reader<'_>, worker: u32) -> Result<JobResult, Bad> 
     if lower_bound == f64::INFINITY {
         return Err("a lower bound of +inf".into());
     }
+    let held_ns = r.u64()?;
     r.end()?;
-    Ok(JobResult {
-        seq,
-        id,
-        worker,
-        best,
-        leaves,
-        leaves_skipped,
-        subtrees_pruned,
-        finished: u32::from(finished),
-        lower_bound,
-    })
+    Ok((
+        JobResult {
+            seq,
+            id,
+            worker,
+            best,
+            leaves,
+            leaves_skipped,
+            subtrees_pruned,
+            finished: u32::from(finished),
+            lower_bound,
+        },
+        held_ns,
+    ))
 }
 
 #[cfg(test)]
@@ -486,10 +494,10 @@ mod tests {
             finished: 1,
             lower_bound: f64::NEG_INFINITY,
         };
-        let f = encode_result(&x);
+        let f = encode_result(&x, 5);
         let (_, mut r) = Reader::open(&f).expect("header");
-        let y = decode_result(&mut r, 3).expect("result");
-        assert_eq!((y.worker, y.best, y.leaves), (3, x.best, 10));
+        let (y, ns) = decode_result(&mut r, 3).expect("result");
+        assert_eq!((y.worker, y.best, y.leaves, ns), (3, x.best, 10, 5));
     }
 
     /// Every truncation, every single flipped byte and random garbage decode to an error or to a

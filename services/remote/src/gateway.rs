@@ -40,6 +40,23 @@ pub struct GatewayReport {
     pub bytes_out: u64,
     /// Bytes of answers received.
     pub bytes_in: u64,
+    /// Each answered job's round trip, from its send to its answer's receipt on this host
+    /// (seconds), and the time the worker held it (queued, then searched).
+    pub round_trips: Vec<(f64, f64)>,
+}
+
+impl GatewayReport {
+    /// The median round trip of a job less the time its worker held it (the link's and the
+    /// forwarding's part), and the median round trip, in seconds; None without answers.
+    pub fn median_overhead(&self) -> Option<(f64, f64)> {
+        let median = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v.get(v.len() / 2).copied()
+        };
+        let over = median(self.round_trips.iter().map(|(r, s)| r - s).collect())?;
+        let rtt = median(self.round_trips.iter().map(|(r, _)| *r).collect())?;
+        Some((over, rtt))
+    }
 }
 
 /// The file in the run folder that holds the secret the run made (when `pool.secret_file` is
@@ -51,7 +68,8 @@ const JOIN_GRACE: Duration = Duration::from_secs(10);
 
 #[derive(Debug)]
 enum Event {
-    Result(JobResult),
+    /// An answer, and the nanoseconds its worker held the job.
+    Result(JobResult, u64),
     Live {
         slot: usize,
         nonce: u64,
@@ -79,6 +97,8 @@ struct Shared {
     garbage: AtomicU64,
     bytes_out: AtomicU64,
     bytes_in: AtomicU64,
+    /// When each job in flight to a remote worker was sent, on this host's clock.
+    sent: Mutex<HashMap<(u64, u32), Instant>>,
 }
 
 impl Shared {
@@ -243,6 +263,7 @@ pub fn run(ctx: &RunContext) -> Result<GatewayReport, RemoteError> {
         garbage: AtomicU64::new(0),
         bytes_out: AtomicU64::new(0),
         bytes_in: AtomicU64::new(0),
+        sent: Mutex::new(HashMap::new()),
     });
     let node = open_node("fimrh-gateway")?;
     let control = Control::open(&node, &names.control())?;
@@ -309,8 +330,8 @@ pub fn run(ctx: &RunContext) -> Result<GatewayReport, RemoteError> {
                 frame::decode_result(&mut r, (first + slot) as u32)
             });
             match decoded {
-                Ok(r) => {
-                    let _ = t.send(Event::Result(r));
+                Ok((r, ns)) => {
+                    let _ = t.send(Event::Result(r, ns));
                 }
                 Err(e) => s.garbage(&e),
             }
@@ -333,12 +354,23 @@ pub fn run(ctx: &RunContext) -> Result<GatewayReport, RemoteError> {
             while problems.try_recv()?.is_some() {}
             problems.drain_events();
             match rx.recv_timeout(Duration::from_millis(5)) {
-                Ok(Event::Result(r)) => {
+                Ok(Event::Result(r, held_ns)) => {
                     // Only a slot that is served: an answer from a worker that left is stale.
                     let slot = r.worker as usize - first;
                     if threads.get(slot).is_some_and(Option::is_some) {
                         results.send(&r)?;
                         report.results += 1;
+                    }
+                    let sent = shared
+                        .sent
+                        .lock()
+                        .unwrap_or_else(PoisonError::into_inner)
+                        .remove(&(r.seq, r.id));
+                    if let Some(t) = sent {
+                        // Both ends of the round trip are on this host's clock; the time the
+                        // worker held the job is a duration it measured on its own.
+                        let rtt = t.elapsed().as_secs_f64();
+                        report.round_trips.push((rtt, held_ns as f64 * 1e-9));
                     }
                 }
                 Ok(Event::Live { slot, nonce, alive }) => {
@@ -513,6 +545,11 @@ fn serve(
                     forwarded = Some(p.seq);
                 }
             }
+            shared
+                .sent
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .insert((job.seq, job.id), Instant::now());
             put(frame::encode_job(&job))?;
             jobs_sent += 1;
         }

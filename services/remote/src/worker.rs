@@ -44,13 +44,13 @@ pub struct WorkerReport {
     pub jobs: usize,
     /// Frames dropped as malformed.
     pub garbage: usize,
-    /// Per-job round trips, from the receipt of a job to the send of its answer, are not
-    /// measured here; the search time of the jobs is (seconds).
+    /// Seconds spent searching jobs.
     pub search_seconds: f64,
 }
 
 enum Msg {
-    Frame(Vec<u8>),
+    /// A frame, and when it arrived.
+    Frame(Vec<u8>, Instant),
     Gateway(bool),
 }
 
@@ -164,7 +164,10 @@ pub fn run(opts: &JoinOptions) -> Result<WorkerReport, RemoteError> {
     let _jobs = session
         .declare_subscriber(keys.slot(slot))
         .callback(move |s| {
-            let _ = t.send(Msg::Frame(s.payload().to_bytes().into_owned()));
+            let _ = t.send(Msg::Frame(
+                s.payload().to_bytes().into_owned(),
+                Instant::now(),
+            ));
         })
         .wait()
         .map_err(net::NetError::of)?;
@@ -230,7 +233,7 @@ pub fn run(opts: &JoinOptions) -> Result<WorkerReport, RemoteError> {
             }
             Err(mpsc::RecvTimeoutError::Disconnected) => return Ok(report),
         };
-        let bytes = match msg {
+        let (bytes, arrived) = match msg {
             Msg::Gateway(true) => {
                 gone_since = None;
                 continue;
@@ -239,7 +242,7 @@ pub fn run(opts: &JoinOptions) -> Result<WorkerReport, RemoteError> {
                 gone_since.get_or_insert_with(Instant::now);
                 continue;
             }
-            Msg::Frame(b) => b,
+            Msg::Frame(b, at) => (b, at),
         };
         let (h, mut r) = match Reader::open(&bytes) {
             Ok(x) => x,
@@ -299,8 +302,11 @@ pub fn run(opts: &JoinOptions) -> Result<WorkerReport, RemoteError> {
                 let t0 = Instant::now();
                 let answer = c.answer(&job, worker, opts.threads, &pool)?;
                 report.search_seconds += t0.elapsed().as_secs_f64();
+                // From the job's arrival to its answer's send: the part of the job's round
+                // trip spent on this host (queued behind another job, then searched).
+                let ns = u64::try_from(arrived.elapsed().as_nanos()).unwrap_or(u64::MAX);
                 results
-                    .put(frame::encode_result(&answer))
+                    .put(frame::encode_result(&answer, ns))
                     .wait()
                     .map_err(net::NetError::of)?;
                 report.jobs += 1;
