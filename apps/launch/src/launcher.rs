@@ -180,7 +180,8 @@ pub fn launch(ctx: &RunContext) -> Result<Launched, LaunchError> {
         let (restart, cpu) = match role {
             Role::World | Role::Coordinator => (Restart::Never, None),
             Role::Estimator => (Restart::when(runtime.restart_estimator), None),
-            // Its remote workers rejoin a restarted gateway by themselves.
+            // Restarted like a worker. A restarted gateway serves only workers that join it
+            // anew: those joined to the one that died stay idle (docs/remote.md).
             Role::Gateway => (Restart::when(runtime.restart_workers), None),
             Role::Worker(k) => {
                 let pin = runtime.pin_workers && runtime.wait == Wait::Spin && !cpus.is_empty();
