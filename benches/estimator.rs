@@ -1,39 +1,29 @@
-//! One re-estimation of all M = 5 sensors from 30 measurements of the paper's scenario
-//! (8 starts per sensor, warm-started at the previous estimate), as the closed loop does at its
-//! last step.
+//! One re-estimation of every sensor, as the closed loop does after a step: `n30`, the paper's
+//! last step (5 sensors × 30 measurements, 8 starts), on one thread, and `n6000`, the soak's
+//! last step (5 sensors × 6,000 measurements, 1 start), on one thread and on two. The cases are
+//! in `shared/core/examples/estimator_count/cases.rs`; that example counts instructions.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use fimrh_core::config::Config;
-use fimrh_core::estimate::Estimator;
-use fimrh_core::scenario::World;
-use fimrh_core::settings;
+
+#[path = "../shared/core/examples/estimator_count/cases.rs"]
+mod estimator_cases;
 
 fn bench_estimate(c: &mut Criterion) {
-    let config = Config::paper();
-    let mut world = World::new(&config, 0);
-    let noise: Vec<f64> = world.sensors().iter().map(|s| s.noise_var).collect();
-    let mut est = Estimator::new(settings::estimator_settings(&config), noise, true);
-    for i in 0..30 {
-        let y = world.measure(0);
-        est.add(world.agents()[0], &y);
-        world
-            .apply(&[[4, 10, 12, 19][i % 4]])
-            .expect("a move inside the envelope");
-        if i == 28 {
-            est.update();
-        }
+    for (case, threads) in [("n30", 1), ("n6000", 1), ("n6000", 2)] {
+        let est = estimator_cases::case(case);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        let name = format!("estimate_m5_{case}_threads{threads}");
+        c.bench_function(&name, |b| {
+            b.iter(|| {
+                let mut e = est.clone();
+                pool.install(|| e.update());
+                e
+            })
+        });
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .expect("pool");
-    c.bench_function("estimate_m5_n30_one_thread", |b| {
-        b.iter(|| {
-            let mut e = est.clone();
-            pool.install(|| e.update());
-            e
-        })
-    });
 }
 
 criterion_group!(benches, bench_estimate);
