@@ -55,6 +55,9 @@ pub struct SimResult {
     pub plan_seconds: Vec<f64>,
     /// Seconds spent estimating at each step.
     pub estimate_seconds: Vec<f64>,
+    /// Sensors whose fit stopped at the iteration cap, at each step
+    /// ([`crate::estimate::Status::Capped`]).
+    pub capped: Vec<usize>,
     /// Search counts over the run.
     pub search: SearchStats,
     /// tr(F⁻¹) of the final information at the final estimate.
@@ -64,6 +67,11 @@ pub struct SimResult {
 }
 
 impl SimResult {
+    /// Fits stopped at the iteration cap over the run (one per sensor and step at most).
+    pub fn fits_capped(&self) -> usize {
+        self.capped.iter().sum()
+    }
+
     /// Final estimate.
     pub fn final_estimate(&self) -> &[NodeParams] {
         self.estimates.last().map_or(&[], |v| v.as_slice())
@@ -94,6 +102,8 @@ pub struct StepEstimate {
     pub information: Vec<Block>,
     /// tr(F⁻¹) of that information.
     pub cost: f64,
+    /// Sensors whose fit stopped at the iteration cap ([`crate::estimate::Status::Capped`]).
+    pub capped: usize,
 }
 
 /// The estimator's part of the loop: every measurement so far, re-estimated after each step.
@@ -129,6 +139,7 @@ impl EstimatorRole {
             cost: fisher::a_optimal(&information),
             params: self.estimator.estimate().to_vec(),
             information,
+            capped: self.estimator.capped(),
         }
     }
 
@@ -257,6 +268,7 @@ where
         costs: Vec::with_capacity(config.steps),
         plan_seconds: Vec::with_capacity(config.steps),
         estimate_seconds: Vec::with_capacity(config.steps),
+        capped: Vec::with_capacity(config.steps),
         search: SearchStats::default(),
         trace_crlb_at_estimate: f64::INFINITY,
         trace_crlb_at_truth: f64::INFINITY,
@@ -281,6 +293,7 @@ where
         );
         out.estimate_seconds.push(t0.elapsed().as_secs_f64());
         out.costs.push(estimate.cost);
+        out.capped.push(estimate.capped);
         if step + 1 == config.steps {
             out.trace_crlb_at_estimate = fisher::a_optimal(&estimate.information);
             out.estimates.push(estimate.params);

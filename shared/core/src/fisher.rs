@@ -43,10 +43,11 @@ pub fn measurement_information(p: &NodeParams, noise_var: f64, x: &Vector3<f64>)
 }
 
 /// The accumulated information of every node at parameters `params`: the prior (if any) plus one
-/// measurement from each of `positions`, summed in order.
+/// measurement from each of `positions` (summed by [`crate::estimate::Positions`]'s fixed
+/// order, so every caller gets the same bits).
 pub fn accumulated_information(
     prior: Option<Block>,
-    positions: &[Vector3<f64>],
+    positions: &crate::estimate::Positions,
     params: &[NodeParams],
     noise_var: &[f64],
 ) -> Vec<Block> {
@@ -54,11 +55,8 @@ pub fn accumulated_information(
         .iter()
         .zip(noise_var)
         .map(|(p, &v)| {
-            let mut b = prior.unwrap_or_else(Block::zeros);
-            for x in positions {
-                b += measurement_information(p, v, x);
-            }
-            b
+            let data = crate::estimate::information(positions, v, &p.to_vector());
+            prior.map_or(data, |b| b + data)
         })
         .collect()
 }

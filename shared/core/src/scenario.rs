@@ -57,6 +57,20 @@ pub fn draw_sensors(config: &Config, realization: usize) -> Vec<Sensor> {
         .collect()
 }
 
+/// One measurement of every sensor from `x`, y_j = μ_j(x) + ξ_j with ξ_j ~ N(0, σ_j²) drawn
+/// from `noise` in sensor order, into `out`.
+pub fn draw_measurement(
+    sensors: &[Sensor],
+    x: &Vector3<f64>,
+    noise: &mut ChaCha8Rng,
+    out: &mut [f64],
+) {
+    for (o, s) in out.iter_mut().zip(sensors) {
+        let xi = Normal::new(0.0, s.noise_var.sqrt()).map_or(0.0, |n| n.sample(noise));
+        *o = s.params.mean_rss(x) + xi;
+    }
+}
+
 /// The truth and the agents: applies moves and draws noisy measurements from its seeded stream.
 /// It is the only place that knows the sensors' true parameters.
 #[derive(Debug, Clone)]
@@ -106,11 +120,14 @@ impl World {
     /// One measurement by `agent` of every sensor: y_j = μ_j(x) + ξ_j, into `out`.
     pub fn measure_into(&mut self, agent: usize, out: &mut [f64]) {
         let x = self.agents[agent];
-        for (o, s) in out.iter_mut().zip(&self.sensors) {
-            let xi =
-                Normal::new(0.0, s.noise_var.sqrt()).map_or(0.0, |n| n.sample(&mut self.noise));
-            *o = s.params.mean_rss(&x) + xi;
-        }
+        self.measure_at(&x, out);
+    }
+
+    /// One measurement of every sensor from `x`, the next draws of the world's noise stream
+    /// (what an agent at `x` would measure now), into `out`. Replaying a run's trajectory
+    /// through a fresh world gives the run's measurements.
+    pub fn measure_at(&mut self, x: &Vector3<f64>, out: &mut [f64]) {
+        draw_measurement(&self.sensors, x, &mut self.noise, out);
     }
 
     /// One measurement by `agent` of every sensor.

@@ -29,6 +29,7 @@ pub fn estimator_settings(config: &Config) -> EstimatorSettings {
         solver: config.estimator.method,
         starts: config.estimator.starts,
         bounds: Bounds::from_ranges(&config.ranges()),
+        objective: config.estimator.objective,
     }
 }
 

@@ -4,7 +4,7 @@
 //! and the allowed range, so a config is either accepted whole or rejected with a message a user
 //! can act on.
 
-use crate::estimate::Solver;
+use crate::estimate::{Objective, Solver};
 use crate::fisher::Criterion;
 use crate::plan::{Method, MAX_HORIZON};
 use serde::{Deserialize, Serialize};
@@ -231,6 +231,10 @@ pub struct EstimatorConfig {
     /// Start the information at the uniform prior (false: at zero, singular blocks handled).
     #[serde(default = "yes")]
     pub prior: bool,
+    /// What each fit minimises: `mle`, the paper's likelihood, or `map`, with the prior the
+    /// information starts from (which needs `prior = true`).
+    #[serde(default)]
+    pub objective: Objective,
 }
 
 fn yes() -> bool {
@@ -442,6 +446,13 @@ impl Config {
             return Err(invalid(
                 "estimator.starts",
                 format!("must be in 1..=64, got {}", e.starts),
+            ));
+        }
+        if e.objective == Objective::Map && !e.prior {
+            return Err(invalid(
+                "estimator.objective",
+                "`map` fits with the prior the information starts from, so it needs \
+                 estimator.prior = true",
             ));
         }
         if let Some(t) = &self.team_experiment {

@@ -1,28 +1,25 @@
 //! The nonlinear conjugate-gradient solver (the `argmin` crate) on the box-transformed
 //! parameters ([`Transformed`]).
 
-use super::lm::linearise;
-use super::{objective, Bounds, MAX_ITERATIONS};
-use crate::model::{NodeParams, PARAMS};
-use nalgebra::{Vector3, Vector5};
+use super::lm::converged;
+use super::{Descent, Problem, Status, MAX_ITERATIONS};
+use crate::model::PARAMS;
+use nalgebra::Vector5;
 
 /// The objective in unconstrained variables φ for the conjugate-gradient solver: θ = lo + (hi −
 /// lo)(1 + sin φ)/2 maps every φ into the box (the bounded-variable transform of MINUIT).
 struct Transformed<'a> {
-    positions: &'a [Vector3<f64>],
-    rss: &'a [f64],
-    noise_var: f64,
-    bounds: &'a Bounds,
+    problem: &'a Problem<'a>,
 }
 
 impl Transformed<'_> {
     fn theta(&self, phi: &[f64]) -> Vector5<f64> {
-        let b = self.bounds;
+        let b = self.problem.bounds;
         Vector5::from_fn(|i, _| b.lo[i] + (b.hi[i] - b.lo[i]) * 0.5 * (1.0 + phi[i].sin()))
     }
 
     fn phi(&self, theta: &Vector5<f64>) -> Vec<f64> {
-        let b = self.bounds;
+        let b = self.problem.bounds;
         (0..PARAMS)
             .map(|i| {
                 let span = b.hi[i] - b.lo[i];
@@ -41,12 +38,7 @@ impl argmin::core::CostFunction for Transformed<'_> {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, phi: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        Ok(objective(
-            self.positions,
-            self.rss,
-            self.noise_var,
-            &NodeParams::from_vector(&self.theta(phi)),
-        ))
+        Ok(self.problem.objective(&self.theta(phi)))
     }
 }
 
@@ -54,62 +46,60 @@ impl argmin::core::Gradient for Transformed<'_> {
     type Param = Vec<f64>;
     type Gradient = Vec<f64>;
     fn gradient(&self, phi: &Vec<f64>) -> Result<Vec<f64>, argmin::core::Error> {
-        let (_, g, _) = linearise(self.positions, self.rss, self.noise_var, &self.theta(phi));
-        let b = self.bounds;
+        let g = self.problem.linearise(&self.theta(phi)).gradient;
+        let b = self.problem.bounds;
         Ok((0..PARAMS)
             .map(|i| g[i] * 0.5 * (b.hi[i] - b.lo[i]) * phi[i].cos())
             .collect())
     }
 }
 
-/// Nonlinear conjugate gradients from `theta0`; returns (θ̂, objective, cost evaluations).
-pub(super) fn conjugate_gradients(
-    positions: &[Vector3<f64>],
-    rss: &[f64],
-    noise_var: f64,
-    bounds: &Bounds,
-    theta0: &Vector5<f64>,
-) -> (Vector5<f64>, f64, usize) {
+/// Nonlinear conjugate gradients from `theta0`.
+pub(crate) fn conjugate_gradients(problem: &Problem, theta0: &Vector5<f64>) -> Descent {
     use argmin::core::{Executor, State};
     use argmin::solver::conjugategradient::{beta::PolakRibiere, NonlinearConjugateGradient};
     use argmin::solver::linesearch::MoreThuenteLineSearch;
-    let problem = Transformed {
-        positions,
-        rss,
-        noise_var,
-        bounds,
-    };
-    let start = problem.phi(&bounds.clamp(theta0));
+    let transformed = Transformed { problem };
+    // From the best γ and K for the start's position, as the LM starts.
+    let start = transformed.phi(&problem.project(&problem.bounds.clamp(theta0)).0);
     let at = |phi: &[f64]| {
-        let t = Transformed {
-            positions,
-            rss,
-            noise_var,
-            bounds,
-        }
-        .theta(phi);
-        (
-            t,
-            objective(positions, rss, noise_var, &NodeParams::from_vector(&t)),
-        )
+        let t = Transformed { problem }.theta(phi);
+        (t, problem.objective(&t))
     };
     let solver = NonlinearConjugateGradient::new(MoreThuenteLineSearch::new(), PolakRibiere::new())
         .restart_iters(PARAMS as u64)
         .restart_orthogonality(0.1);
-    let result = Executor::new(problem, solver)
+    let result = Executor::new(transformed, solver)
         .configure(|s| s.param(start.clone()).max_iters(MAX_ITERATIONS as u64))
         .run();
     match result {
         Ok(r) => {
             let st = r.state();
-            let evals = st.get_func_counts().values().sum::<u64>() as usize;
-            let (t, obj) = at(st.get_best_param().unwrap_or(&start));
-            (t, obj, evals)
+            let evaluations = st.get_func_counts().values().sum::<u64>() as usize;
+            let (theta, objective) = at(st.get_best_param().unwrap_or(&start));
+            let status = if converged(problem, &theta, &problem.linearise(&theta)) {
+                Status::Converged
+            } else if st.get_iter() >= MAX_ITERATIONS as u64 {
+                Status::Capped
+            } else {
+                Status::Stalled
+            };
+            Descent {
+                theta,
+                objective,
+                evaluations,
+                status,
+            }
         }
         // A line search that cannot make progress ends the fit where it started.
         Err(_) => {
-            let (t, obj) = at(&start);
-            (t, obj, 1)
+            let (theta, objective) = at(&start);
+            Descent {
+                theta,
+                objective,
+                evaluations: 1,
+                status: Status::Stalled,
+            }
         }
     }
 }

@@ -1,98 +1,130 @@
-//! The box-constrained Levenberg–Marquardt solver, and the linearisation (objective, gradient
-//! and Gauss–Newton matrix) it shares with the conjugate-gradient solver.
+//! The box-constrained Levenberg–Marquardt solver and its convergence test.
 
-use super::{Bounds, MAX_ITERATIONS};
-use crate::model::{NodeParams, PARAMS};
-use nalgebra::{Matrix5, Vector3, Vector5};
+use super::{Descent, Linearisation, Problem, Status, MAX_ITERATIONS};
+use crate::model::PARAMS;
+use nalgebra::{Matrix5, Vector5};
 
-/// ½ Σ ((y − μ)/σ)², the gradient Jᵀr and the Gauss–Newton matrix JᵀJ, r = (y − μ)/σ.
-pub(super) fn linearise(
-    positions: &[Vector3<f64>],
-    rss: &[f64],
-    noise_var: f64,
-    theta: &Vector5<f64>,
-) -> (f64, Vector5<f64>, Matrix5<f64>) {
-    let p = NodeParams::from_vector(theta);
-    let mut obj = 0.0;
-    let mut grad = Vector5::zeros();
-    let mut h = Matrix5::zeros();
-    for (x, y) in positions.iter().zip(rss) {
-        let r = y - p.mean_rss(x);
-        // ∂r/∂θ = −g
-        let g = p.gradient(x);
-        obj += r * r;
-        grad -= g * r;
-        h += g * g.transpose();
-    }
-    (0.5 * obj / noise_var, grad / noise_var, h / noise_var)
+/// The convergence test's bound on the projected Gauss–Newton decrement, relative to 1 + the
+/// objective: what a full step could still gain.
+pub(super) const DECREMENT_TOLERANCE: f64 = 1e-12;
+
+/// The convergence test's bound on that step, relative to the box's width in every parameter.
+pub(super) const STEP_TOLERANCE: f64 = 1e-6;
+
+/// Damping beyond which no step is tried.
+const MAX_DAMPING: f64 = 1e16;
+
+/// The parameters a step may move: those with a range, less those on a bound whose gradient
+/// points out of the box (the active set).
+pub(super) fn free_set(problem: &Problem, theta: &Vector5<f64>, grad: &Vector5<f64>) -> [bool; 5] {
+    let b = problem.bounds;
+    std::array::from_fn(|a| {
+        let at_lo = theta[a] <= b.lo[a] && grad[a] > 0.0;
+        let at_hi = theta[a] >= b.hi[a] && grad[a] < 0.0;
+        !(at_lo || at_hi) && b.hi[a] > b.lo[a]
+    })
 }
 
-/// Box-constrained Levenberg–Marquardt from `theta0`; returns (θ̂, objective, evaluations).
-pub(super) fn levenberg_marquardt(
-    positions: &[Vector3<f64>],
-    rss: &[f64],
-    noise_var: f64,
-    bounds: &Bounds,
-    theta0: &Vector5<f64>,
-) -> (Vector5<f64>, f64, usize) {
-    let mut theta = bounds.clamp(theta0);
-    let (mut obj, mut grad, mut h) = linearise(positions, rss, noise_var, &theta);
-    let mut evaluations = 1;
-    let mut mu = 1e-3;
-    for _ in 0..MAX_ITERATIONS {
-        // Active set: parameters on a bound with the descent direction pointing out of the box.
-        let free: [bool; PARAMS] = std::array::from_fn(|a| {
-            let at_lo = theta[a] <= bounds.lo[a] && grad[a] > 0.0;
-            let at_hi = theta[a] >= bounds.hi[a] && grad[a] < 0.0;
-            !(at_lo || at_hi) && bounds.hi[a] > bounds.lo[a]
-        });
-        let mut accepted = false;
-        while mu < 1e16 {
-            let mut a = h;
-            let mut b = -grad;
-            for i in 0..PARAMS {
-                if free[i] {
-                    a[(i, i)] += mu * h[(i, i)].max(1e-12);
-                } else {
-                    for j in 0..PARAMS {
-                        a[(i, j)] = 0.0;
-                        a[(j, i)] = 0.0;
-                    }
-                    a[(i, i)] = 1.0;
-                    b[i] = 0.0;
-                }
+/// The system (H + μ D) δ = −g restricted to the free parameters (the others get δ = 0), with
+/// Marquardt's scaling D = diag(H); μ = 0 is the Gauss–Newton step.
+fn restricted(lin: &Linearisation, free: &[bool; 5], damping: f64) -> (Matrix5<f64>, Vector5<f64>) {
+    let h = &lin.gauss_newton;
+    let mut a = *h;
+    let mut b = -lin.gradient;
+    for i in 0..PARAMS {
+        if free[i] {
+            a[(i, i)] += damping * h[(i, i)].max(1e-12);
+        } else {
+            for j in 0..PARAMS {
+                a[(i, j)] = 0.0;
+                a[(j, i)] = 0.0;
             }
+            a[(i, i)] = 1.0;
+            b[i] = 0.0;
+        }
+    }
+    (a, b)
+}
+
+/// The convergence test of the bounded problem at θ: the Gauss–Newton step on the free
+/// parameters, δ = −H_FF⁻¹ g_F (g_F the projected gradient), would lower the objective by
+/// ½ g_Fᵀ H_FF⁻¹ g_F ≤ [`DECREMENT_TOLERANCE`] · (1 + f), and move no parameter by more than
+/// [`STEP_TOLERANCE`] of its range once clamped into the box.
+pub(super) fn converged(problem: &Problem, theta: &Vector5<f64>, lin: &Linearisation) -> bool {
+    let free = free_set(problem, theta, &lin.gradient);
+    let (a, b) = restricted(lin, &free, 0.0);
+    let Some(chol) = a.cholesky() else {
+        return false;
+    };
+    let step = chol.solve(&b);
+    let decrement = 0.5 * b.dot(&step);
+    if !(decrement <= DECREMENT_TOLERANCE * (1.0 + lin.objective)) {
+        return false;
+    }
+    let bounds = problem.bounds;
+    let trial = bounds.clamp(&(theta + step));
+    (0..PARAMS).all(|i| {
+        let w = bounds.hi[i] - bounds.lo[i];
+        (trial[i] - theta[i]).abs() <= STEP_TOLERANCE * w
+    })
+}
+
+/// Box-constrained Levenberg–Marquardt from `theta0`, with the linear parameters projected
+/// out: every point it evaluates, the start included, takes the best γ and K in the box for its
+/// position ([`Problem::project`]), so the steps need not follow the long γ–K valleys of
+/// distance-only data.
+pub(crate) fn levenberg_marquardt(problem: &Problem, theta0: &Vector5<f64>) -> Descent {
+    let bounds = problem.bounds;
+    let (mut theta, mut lin) = problem.project(&bounds.clamp(theta0));
+    let mut evaluations = 1;
+    // Nielsen's damping: μ shrinks after a step by how well the Gauss–Newton model predicted
+    // the decrease, and grows ever faster after failed steps.
+    let mut mu = 1e-3;
+    let mut nu = 2.0;
+    let end = |theta, lin: &Linearisation, evaluations, status| Descent {
+        theta,
+        objective: lin.objective,
+        evaluations,
+        status,
+    };
+    for _ in 0..MAX_ITERATIONS {
+        if converged(problem, &theta, &lin) {
+            return end(theta, &lin, evaluations, Status::Converged);
+        }
+        let free = free_set(problem, &theta, &lin.gradient);
+        loop {
+            if mu > MAX_DAMPING {
+                return end(theta, &lin, evaluations, Status::Stalled);
+            }
+            let (a, b) = restricted(&lin, &free, mu);
             let Some(chol) = a.cholesky() else {
-                mu *= 4.0;
+                mu *= nu;
+                nu *= 2.0;
                 continue;
             };
             let step = chol.solve(&b);
-            let trial = bounds.clamp(&(theta + step));
-            let (t_obj, t_grad, t_h) = linearise(positions, rss, noise_var, &trial);
+            let (trial, t) = problem.project(&bounds.clamp(&(theta + step)));
             evaluations += 1;
-            if t_obj.is_finite() && t_obj < obj {
-                let moved = (0..PARAMS)
-                    .map(|i| {
-                        (trial[i] - theta[i]).abs() / (bounds.hi[i] - bounds.lo[i]).max(1e-300)
-                    })
-                    .fold(0.0, f64::max);
-                let decrease = (obj - t_obj) / obj.max(1e-300);
+            if t.objective.is_finite() && t.objective < lin.objective {
+                // The model's decrease −gᵀδ − ½ δᵀHδ = ½ (−gᵀδ + δᵀ μD δ), μD = A − H.
+                let damping = a - restricted(&lin, &free, 0.0).0;
+                let predicted = 0.5 * (b.dot(&step) + step.dot(&(damping * step)));
+                let rho = (lin.objective - t.objective) / predicted.max(f64::MIN_POSITIVE);
+                mu *= (1.0 - (2.0 * rho - 1.0).powi(3)).max(1.0 / 3.0);
+                mu = mu.max(1e-12);
+                nu = 2.0;
                 theta = trial;
-                obj = t_obj;
-                grad = t_grad;
-                h = t_h;
-                mu = (mu / 3.0).max(1e-12);
-                accepted = true;
-                if moved < 1e-10 || decrease < 1e-13 {
-                    return (theta, obj, evaluations);
-                }
+                lin = t;
                 break;
             }
-            mu *= 4.0;
-        }
-        if !accepted {
-            break;
+            mu *= nu;
+            nu *= 2.0;
         }
     }
-    (theta, obj, evaluations)
+    let status = if converged(problem, &theta, &lin) {
+        Status::Converged
+    } else {
+        Status::Capped
+    };
+    end(theta, &lin, evaluations, status)
 }

@@ -17,7 +17,10 @@
 //! earlier start on a tie.
 
 mod cg;
+mod kernel;
 mod lm;
+
+pub use kernel::{information, Linearisation, Positions};
 
 use crate::model::{NodeParams, PARAMS};
 use cg::conjugate_gradients;
@@ -25,8 +28,9 @@ use lm::levenberg_marquardt;
 use nalgebra::{Vector3, Vector5};
 use serde::{Deserialize, Serialize};
 
-/// Largest number of iterations of one fit.
-const MAX_ITERATIONS: usize = 200;
+/// Largest number of iterations of one descent; a descent stopped there is flagged
+/// ([`Status::Capped`]).
+pub const MAX_ITERATIONS: usize = 200;
 
 /// The box θ is constrained to: [γ, K, s_x, s_y, s_z] each as (low, high).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -55,6 +59,16 @@ impl Bounds {
     pub fn clamp(&self, theta: &Vector5<f64>) -> Vector5<f64> {
         Vector5::from_fn(|i, _| theta[i].clamp(self.lo[i], self.hi[i]))
     }
+
+    /// hi − lo of every parameter.
+    pub fn widths(&self) -> [f64; PARAMS] {
+        std::array::from_fn(|i| self.hi[i] - self.lo[i])
+    }
+
+    /// The ranges as (low, high) pairs.
+    pub fn ranges(&self) -> [(f64, f64); PARAMS] {
+        std::array::from_fn(|i| (self.lo[i], self.hi[i]))
+    }
 }
 
 /// Which solver fits each node.
@@ -69,6 +83,192 @@ pub enum Solver {
     Cg,
 }
 
+/// What each node's fit minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Objective {
+    /// The paper's maximum-likelihood fit: ½ Σ r²/σ².
+    #[default]
+    Mle,
+    /// Maximum a posteriori under the Gaussian prior the planner's information starts from
+    /// ([`Prior`]): ½ Σ r²/σ² + ½ Σ_a w_a (θ_a − c_a)².
+    Map,
+}
+
+impl Objective {
+    /// Name as written in configs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Objective::Mle => "mle",
+            Objective::Map => "map",
+        }
+    }
+}
+
+/// The Gaussian prior of the MAP objective: precision w_a = 12/(b − a)² (the diagonal of
+/// [`crate::fisher::uniform_prior`]) around the box centre c. In the least-squares fit it is
+/// five more residuals √w_a (θ_a − c_a): JᵀJ gains diag(w), Jᵀr gains w ⊙ (θ − c).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prior {
+    /// w_a, 0 for a parameter with an empty range.
+    pub precision: [f64; PARAMS],
+    /// c_a.
+    pub mean: [f64; PARAMS],
+}
+
+impl Prior {
+    /// The prior of the box.
+    pub fn of_box(bounds: &Bounds) -> Self {
+        let p = crate::fisher::uniform_prior(&bounds.ranges());
+        let c = bounds.centre();
+        Self {
+            precision: std::array::from_fn(|a| p[(a, a)]),
+            mean: std::array::from_fn(|a| c[a]),
+        }
+    }
+
+    /// ½ Σ w (θ − c)².
+    pub fn penalty(&self, theta: &Vector5<f64>) -> f64 {
+        (0..PARAMS)
+            .map(|a| 0.5 * self.precision[a] * (theta[a] - self.mean[a]).powi(2))
+            .sum()
+    }
+
+    /// Add the prior's residuals to a linearisation at θ.
+    fn augment(&self, lin: &mut Linearisation, theta: &Vector5<f64>) {
+        lin.objective += self.penalty(theta);
+        for a in 0..PARAMS {
+            lin.gradient[a] += self.precision[a] * (theta[a] - self.mean[a]);
+            lin.gauss_newton[(a, a)] += self.precision[a];
+        }
+    }
+}
+
+/// One node's fit problem: its measurements, the box and, for MAP, the prior.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Problem<'a> {
+    pub positions: &'a Positions,
+    pub rss: &'a [f64],
+    pub noise_var: f64,
+    pub bounds: &'a Bounds,
+    pub prior: Option<&'a Prior>,
+}
+
+impl Problem<'_> {
+    /// Objective, gradient and Gauss–Newton matrix at θ.
+    pub fn linearise(&self, theta: &Vector5<f64>) -> Linearisation {
+        let mut lin = kernel::linearise(self.positions, self.rss, self.noise_var, theta);
+        if let Some(p) = self.prior {
+            p.augment(&mut lin, theta);
+        }
+        lin
+    }
+
+    /// The point (γ̂(s), K̂(s), s) with the best γ and K in the box for the position s of θ,
+    /// and the linearisation there: the variable projection of the linear parameters, exact
+    /// because μ is linear in (γ, K) (from the sums at θ, [`kernel::Sums`]).
+    pub fn project(&self, theta: &Vector5<f64>) -> (Vector5<f64>, Linearisation) {
+        self.project_with(kernel::sums(self.positions, Some(self.rss), theta))
+    }
+
+    fn project_with(&self, sums: kernel::Sums) -> (Vector5<f64>, Linearisation) {
+        let theta = &sums.theta;
+        let (gamma, k) = self.best_linear(&sums);
+        let mut lin = sums.linearisation(gamma, k, self.noise_var);
+        let t = Vector5::new(gamma, k, theta[2], theta[3], theta[4]);
+        if let Some(p) = self.prior {
+            p.augment(&mut lin, &t);
+        }
+        (t, lin)
+    }
+
+    /// The (γ, K) in the box that minimise the objective at the sums' position: a convex
+    /// quadratic in two variables, so the unconstrained minimum if it is in the box, else the
+    /// best of the minima along the four edges.
+    fn best_linear(&self, sums: &kernel::Sums) -> (f64, f64) {
+        let b = self.bounds;
+        let (g0, k0) = (sums.theta[0], sums.theta[1]);
+        let inv = 1.0 / self.noise_var;
+        let (wg, wk, cg, ck) = self.prior.map_or((0.0, 0.0, 0.0, 0.0), |p| {
+            (p.precision[0], p.precision[1], p.mean[0], p.mean[1])
+        });
+        // The objective in (δγ, δK) = (γ − γ₀, K − K₀), up to a constant: ½ δᵀ A δ + cᵀ δ.
+        let (agg, akk, agk) = (sums.ll * inv + wg, sums.n * inv + wk, -sums.l * inv);
+        let (cgv, ckv) = (
+            sums.lr * inv + wg * (g0 - cg),
+            -sums.r * inv + wk * (k0 - ck),
+        );
+        let q = |dg: f64, dk: f64| {
+            0.5 * (agg * dg * dg + akk * dk * dk) + agk * dg * dk + cgv * dg + ckv * dk
+        };
+        let (glo, ghi) = (b.lo[0] - g0, b.hi[0] - g0);
+        let (klo, khi) = (b.lo[1] - k0, b.hi[1] - k0);
+        let det = agg * akk - agk * agk;
+        if det > 0.0 {
+            let dg = (-cgv * akk + ckv * agk) / det;
+            let dk = (-ckv * agg + cgv * agk) / det;
+            if (glo..=ghi).contains(&dg) && (klo..=khi).contains(&dk) {
+                return (g0 + dg, k0 + dk);
+            }
+        }
+        // Along an edge the other variable's best value, clamped.
+        let k_at = |dg: f64| {
+            if akk > 0.0 {
+                (-(ckv + agk * dg) / akk).clamp(klo, khi)
+            } else {
+                0.0f64.clamp(klo, khi)
+            }
+        };
+        let g_at = |dk: f64| {
+            if agg > 0.0 {
+                (-(cgv + agk * dk) / agg).clamp(glo, ghi)
+            } else {
+                0.0f64.clamp(glo, ghi)
+            }
+        };
+        let candidates = [
+            (glo, k_at(glo)),
+            (ghi, k_at(ghi)),
+            (g_at(klo), klo),
+            (g_at(khi), khi),
+        ];
+        let mut best = candidates[0];
+        for &c in &candidates[1..] {
+            if q(c.0, c.1) < q(best.0, best.1) {
+                best = c;
+            }
+        }
+        (g0 + best.0, k0 + best.1)
+    }
+
+    /// The objective at θ (the same number as [`Problem::linearise`]'s).
+    pub fn objective(&self, theta: &Vector5<f64>) -> f64 {
+        let f = kernel::objective(self.positions, self.rss, self.noise_var, theta);
+        f + self.prior.map_or(0.0, |p| p.penalty(theta))
+    }
+}
+
+/// How a descent ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    /// The convergence test passed: the projected Gauss–Newton step would gain a negligible
+    /// fraction of the objective and move the parameters by a negligible fraction of the box.
+    Converged,
+    /// No step lowered the objective before the test passed.
+    Stalled,
+    /// [`MAX_ITERATIONS`] iterations ran out before the test passed.
+    Capped,
+}
+
+/// How one descent from one start ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Descent {
+    pub theta: Vector5<f64>,
+    pub objective: f64,
+    pub evaluations: usize,
+    pub status: Status,
+}
+
 /// Estimator settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatorSettings {
@@ -78,6 +278,8 @@ pub struct EstimatorSettings {
     pub starts: usize,
     /// Parameter box.
     pub bounds: Bounds,
+    /// What the fit minimises.
+    pub objective: Objective,
 }
 
 /// Result of one node's fit.
@@ -85,79 +287,87 @@ pub struct EstimatorSettings {
 pub struct NodeFit {
     /// The estimate.
     pub params: NodeParams,
-    /// ½ Σ r², r = (y − μ)/σ, at the estimate.
+    /// The objective at the estimate: ½ Σ r², r = (y − μ)/σ, plus the prior's term for MAP.
     pub objective: f64,
     /// Residual evaluations spent over all starts.
     pub evaluations: usize,
     /// Index of the winning start (0 = warm start).
     pub start: usize,
+    /// How the winning start's descent ended.
+    pub status: Status,
 }
 
-/// The fixed, spread-out starts after the warm start: a Kronecker (golden-ratio) sequence over
-/// the horizontal box, the centre of the other ranges.
-fn start_point(bounds: &Bounds, warm: &Vector5<f64>, index: usize) -> Vector5<f64> {
+/// Increments of the 5-D Kronecker sequence (Roberts' R₅): α_i = φ⁻ⁱ, φ the positive root of
+/// x⁶ = x + 1. Its points frac(½ + n α) fill the unit cube evenly for every n.
+const KRONECKER: [f64; PARAMS] = [
+    0.881_271_461_633_569_6,
+    0.776_639_389_089_768_3,
+    0.684_430_129_585_342_7,
+    0.603_168_740_685_728_3,
+    0.531_555_397_715_791_4,
+];
+
+/// Which increment each parameter [γ, K, s_x, s_y, s_z] takes: the pair whose 2-D projection
+/// spreads best (the largest smallest distance among the first 8, 16 and 64 points) goes to
+/// the horizontal position, where distance-only data has its mirror images.
+const KRONECKER_AXIS: [usize; PARAMS] = [1, 3, 0, 2, 4];
+
+/// Start `index` of a fit: 0 is the warm start; the others are the points of a 5-D Kronecker
+/// sequence over the whole box. The solver replaces a start's γ and K at once by the best ones
+/// for its position ([`Problem::project`]), so what the sequence spreads is the position.
+pub fn start_point(bounds: &Bounds, warm: &Vector5<f64>, index: usize) -> Vector5<f64> {
     if index == 0 {
         return *warm;
     }
-    let c = bounds.centre();
-    let (a1, a2) = (0.754_877_666_246_692_7, 0.569_840_290_998_053_3);
-    let f = |x: f64| x - x.floor();
-    let u = f(0.5 + a1 * index as f64);
-    let v = f(0.5 + a2 * index as f64);
-    Vector5::new(
-        c[0],
-        c[1],
-        bounds.lo[2] + u * (bounds.hi[2] - bounds.lo[2]),
-        bounds.lo[3] + v * (bounds.hi[3] - bounds.lo[3]),
-        c[4],
-    )
-}
-
-fn objective(positions: &[Vector3<f64>], rss: &[f64], noise_var: f64, p: &NodeParams) -> f64 {
-    0.5 * positions
-        .iter()
-        .zip(rss)
-        .map(|(x, y)| {
-            let r = y - p.mean_rss(x);
-            r * r
-        })
-        .sum::<f64>()
-        / noise_var
+    Vector5::from_fn(|a, _| {
+        let v = 0.5 + KRONECKER[KRONECKER_AXIS[a]] * index as f64;
+        bounds.lo[a] + (v - v.floor()) * (bounds.hi[a] - bounds.lo[a])
+    })
 }
 
 /// Fit one node from its measurements (`positions[i]`, `rss[i]`), starting at `warm`.
 pub fn fit_node(
-    positions: &[Vector3<f64>],
+    positions: &Positions,
     rss: &[f64],
     noise_var: f64,
     warm: &NodeParams,
     settings: &EstimatorSettings,
 ) -> NodeFit {
     let b = &settings.bounds;
+    let prior = (settings.objective == Objective::Map).then(|| Prior::of_box(b));
+    let problem = Problem {
+        positions,
+        rss,
+        noise_var,
+        bounds: b,
+        prior: prior.as_ref(),
+    };
     let warm_v = b.clamp(&warm.to_vector());
     let mut best: Option<NodeFit> = None;
     let mut evaluations = 0;
     for s in 0..settings.starts.max(1) {
         let theta0 = start_point(b, &warm_v, s);
-        let (theta, obj, evals) = match settings.solver {
-            Solver::Lm => levenberg_marquardt(positions, rss, noise_var, b, &theta0),
-            Solver::Cg => conjugate_gradients(positions, rss, noise_var, b, &theta0),
+        let d = match settings.solver {
+            Solver::Lm => levenberg_marquardt(&problem, &theta0),
+            Solver::Cg => conjugate_gradients(&problem, &theta0),
         };
-        evaluations += evals;
-        if obj.is_finite() && best.is_none_or(|f| obj < f.objective) {
+        evaluations += d.evaluations;
+        if d.objective.is_finite() && best.is_none_or(|f| d.objective < f.objective) {
             best = Some(NodeFit {
-                params: NodeParams::from_vector(&theta),
-                objective: obj,
+                params: NodeParams::from_vector(&d.theta),
+                objective: d.objective,
                 evaluations: 0,
                 start: s,
+                status: d.status,
             });
         }
     }
     let mut fit = best.unwrap_or(NodeFit {
         params: NodeParams::from_vector(&warm_v),
-        objective: objective(positions, rss, noise_var, &NodeParams::from_vector(&warm_v)),
+        objective: problem.objective(&warm_v),
         evaluations: 0,
         start: 0,
+        status: Status::Stalled,
     });
     fit.evaluations = evaluations;
     fit
@@ -170,11 +380,12 @@ pub struct Estimator {
     settings: EstimatorSettings,
     noise_var: Vec<f64>,
     prior: Option<crate::fisher::Block>,
-    positions: Vec<Vector3<f64>>,
+    positions: Positions,
     /// rss[j][i]: node j in measurement i.
     rss: Vec<Vec<f64>>,
     estimate: Vec<NodeParams>,
     evaluations: usize,
+    capped: usize,
 }
 
 impl Estimator {
@@ -183,22 +394,21 @@ impl Estimator {
     pub fn new(settings: EstimatorSettings, noise_var: Vec<f64>, prior: bool) -> Self {
         let m = noise_var.len();
         let centre = NodeParams::from_vector(&settings.bounds.centre());
-        let ranges: [(f64, f64); PARAMS] =
-            std::array::from_fn(|i| (settings.bounds.lo[i], settings.bounds.hi[i]));
         Self {
+            prior: prior.then(|| crate::fisher::uniform_prior(&settings.bounds.ranges())),
             settings,
             noise_var,
-            prior: prior.then(|| crate::fisher::uniform_prior(&ranges)),
-            positions: Vec::new(),
+            positions: Positions::new(),
             rss: vec![Vec::new(); m],
             estimate: vec![centre; m],
             evaluations: 0,
+            capped: 0,
         }
     }
 
     /// Record one measurement of every node from `position`.
     pub fn add(&mut self, position: Vector3<f64>, rss: &[f64]) {
-        self.positions.push(position);
+        self.positions.push(&position);
         for (r, y) in self.rss.iter_mut().zip(rss) {
             r.push(*y);
         }
@@ -228,11 +438,17 @@ impl Estimator {
             *e = f.params;
         }
         self.evaluations = fits.iter().map(|f| f.evaluations).sum();
+        self.capped = fits.iter().filter(|f| f.status == Status::Capped).count();
     }
 
     /// Residual evaluations of the last update.
     pub fn evaluations(&self) -> usize {
         self.evaluations
+    }
+
+    /// Nodes whose fit in the last update came from a descent stopped at the iteration cap.
+    pub fn capped(&self) -> usize {
+        self.capped
     }
 
     /// The current estimate.
@@ -247,17 +463,7 @@ impl Estimator {
 
     /// Accumulated information (prior plus every measurement) evaluated at `params`.
     pub fn information_at(&self, params: &[NodeParams]) -> Vec<crate::fisher::Block> {
-        params
-            .iter()
-            .zip(&self.noise_var)
-            .map(|(p, &v)| {
-                let mut b = self.prior.unwrap_or_else(crate::fisher::Block::zeros);
-                for x in &self.positions {
-                    b += crate::fisher::measurement_information(p, v, x);
-                }
-                b
-            })
-            .collect()
+        crate::fisher::accumulated_information(self.prior, &self.positions, params, &self.noise_var)
     }
 
     /// Accumulated information at the current estimate.
@@ -266,5 +472,9 @@ impl Estimator {
     }
 }
 
+#[cfg(test)]
+mod reference;
+#[cfg(test)]
+mod survey;
 #[cfg(test)]
 mod tests;

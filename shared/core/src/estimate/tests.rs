@@ -20,6 +20,7 @@ fn settings() -> EstimatorSettings {
         solver: Solver::Lm,
         starts: 8,
         bounds: bounds(),
+        objective: Objective::Mle,
     }
 }
 
@@ -51,7 +52,13 @@ fn recovers_the_truth_from_noise_free_data() {
     let xs = positions(30, &mut rng);
     let ys: Vec<f64> = xs.iter().map(|x| t.mean_rss(x)).collect();
     let warm = NodeParams::from_vector(&bounds().centre());
-    let fit = fit_node(&xs, &ys, 3.0, &warm, &settings());
+    let fit = fit_node(
+        &Positions::from(xs.as_slice()),
+        &ys,
+        3.0,
+        &warm,
+        &settings(),
+    );
     let err = (fit.params.to_vector() - t.to_vector()).abs();
     assert!(fit.objective < 1e-12, "objective {}", fit.objective);
     assert!(err.max() < 1e-4, "error {err:?}");
@@ -73,7 +80,13 @@ fn error_shrinks_as_measurements_grow() {
                 .map(|x| t.mean_rss(x) + noise.sample(&mut rng))
                 .collect();
             let warm = NodeParams::from_vector(&bounds().centre());
-            let fit = fit_node(&xs, &ys, 2.0, &warm, &settings());
+            let fit = fit_node(
+                &Positions::from(xs.as_slice()),
+                &ys,
+                2.0,
+                &warm,
+                &settings(),
+            );
             total += (fit.params.position - t.position).norm();
         }
         errs.push(total / 20.0);
@@ -93,7 +106,7 @@ fn conjugate_gradients_fit_noise_free_data() {
         solver: Solver::Cg,
         ..settings()
     };
-    let fit = fit_node(&xs, &ys, 3.0, &warm, &cg);
+    let fit = fit_node(&Positions::from(xs.as_slice()), &ys, 3.0, &warm, &cg);
     let err = (fit.params.position - t.position).norm();
     // CG converges more slowly than LM; it still finds the truth's basin and fits closely.
     assert!(fit.objective < 1e-4, "objective {}", fit.objective);
@@ -113,7 +126,7 @@ fn estimates_stay_inside_the_box() {
     let ys: Vec<f64> = xs.iter().map(|x| outside.mean_rss(x)).collect();
     let b = bounds();
     let fit = fit_node(
-        &xs,
+        &Positions::from(xs.as_slice()),
         &ys,
         3.0,
         &NodeParams::from_vector(&b.centre()),
