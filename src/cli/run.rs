@@ -74,6 +74,11 @@ impl RunArgs {
             done.wall,
             ctx.out.display()
         );
+        super::sim::warn_if_capped(
+            done.summary.fits_capped,
+            &ctx.config,
+            "estimator.csv's `capped`, summary.json's `fits_capped`",
+        );
         Ok(())
     }
 }

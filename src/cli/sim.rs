@@ -4,6 +4,7 @@ use super::args::{check_realization, load_config, RunOptions};
 use super::error::CliError;
 use clap::Args;
 use fimrh_core::closed_loop;
+use fimrh_core::config::Config;
 use fimrh_core::stats::median;
 
 /// `fimrh sim` arguments.
@@ -38,6 +39,24 @@ impl SimArgs {
             result.trace_crlb_at_truth,
             out.display()
         );
+        warn_if_capped(
+            result.fits_capped(),
+            &config,
+            "summary.json's `fits_capped`",
+        );
         Ok(())
+    }
+}
+
+/// A warning on stderr if any fit of the run stopped at the estimator's iteration cap before
+/// its convergence test passed; `where_` says where the count is.
+pub fn warn_if_capped(capped: usize, config: &Config, where_: &str) {
+    if capped > 0 {
+        eprintln!(
+            "warning: {capped} of {} fits (sensors × steps) stopped at the estimator's cap of {} \
+             iterations before converging; their estimates may be off the optimum ({where_})",
+            config.world.sensors * config.steps,
+            fimrh_core::estimate::MAX_ITERATIONS,
+        );
     }
 }

@@ -1,5 +1,6 @@
 //! The estimator: keeps every measurement, re-estimates θ̂ after each step, and publishes the
-//! estimate with the information accumulated at it. It writes estimates.csv and estimator.csv.
+//! estimate with the information accumulated at it. It writes estimates.csv and estimator.csv
+//! (with the fits that stopped at the iteration cap, per step).
 //!
 //! A restarted estimator first replays the run's measurement log (written by the world), so it
 //! continues with exactly the state an unfaulted one would have, and re-sends its last estimate
@@ -66,6 +67,7 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
         information: Vec::new(),
         trace: f64::NAN,
         seconds: 0.0,
+        capped: 0,
         history: Vec::with_capacity(config.steps),
         log: Vec::with_capacity(config.steps),
     };
@@ -205,6 +207,8 @@ struct State {
     trace: f64,
     /// Seconds the last update took.
     seconds: f64,
+    /// Sensors whose fit stopped at the iteration cap in the last update.
+    capped: usize,
     /// θ̂ after each step.
     history: Vec<Vec<NodeParams>>,
     /// estimator.csv.
@@ -249,6 +253,7 @@ impl State {
         );
         self.information = e.information;
         self.trace = e.cost;
+        self.capped = e.capped;
         self.seconds = t0.elapsed().as_secs_f64();
         self.history.push(e.params);
         Ok(latency)
@@ -279,6 +284,7 @@ impl State {
             cost: self.trace,
             seconds: self.seconds,
             measurement_latency: latency,
+            capped: self.capped,
         });
     }
 }

@@ -7,6 +7,7 @@ use super::{
 };
 use fimrh_core::closed_loop::{SimResult, TrajectoryPoint};
 use fimrh_core::config::Config;
+use fimrh_core::estimate::Positions;
 use fimrh_core::fisher;
 use fimrh_core::model::{NodeParams, Sensor};
 use fimrh_core::nalgebra::Vector3;
@@ -50,6 +51,7 @@ pub fn load(config: &Config, dir: &Path) -> Result<SimResult, DirError> {
         .prior
         .then(|| fisher::uniform_prior(&config.ranges()));
     let positions: Vec<Vector3<f64>> = trajectory.iter().map(|p| p.position).collect();
+    let positions = Positions::from(positions.as_slice());
     let noise: Vec<f64> = truth.iter().map(|s| s.noise_var).collect();
     let truth_params: Vec<NodeParams> = truth.iter().map(|s| s.params).collect();
     let last = estimates.last().cloned().unwrap_or_default();
@@ -68,6 +70,7 @@ pub fn load(config: &Config, dir: &Path) -> Result<SimResult, DirError> {
         costs: estimator.iter().map(|r| r.cost).collect(),
         plan_seconds,
         estimate_seconds: estimator.iter().map(|r| r.seconds).collect(),
+        capped: estimator.iter().map(|r| r.capped).collect(),
         search,
     })
 }

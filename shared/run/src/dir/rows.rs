@@ -160,8 +160,9 @@ impl Row for WorldRow {
     }
 }
 
-/// `estimator.csv`: per step, tr F⁻¹ at the estimate, the update's seconds, and the latency of
-/// the measurement that completed the step (empty for a step replayed from the log).
+/// `estimator.csv`: per step, tr F⁻¹ at the estimate, the update's seconds, the latency of the
+/// measurement that completed the step (empty for a step replayed from the log), and the
+/// sensors whose fit stopped at the iteration cap.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatorRow {
     /// Step (0-based).
@@ -172,16 +173,20 @@ pub struct EstimatorRow {
     pub seconds: f64,
     /// Latency of the step's last measurement.
     pub measurement_latency: Option<f64>,
+    /// Sensors whose fit stopped at the iteration cap.
+    pub capped: usize,
 }
 
 impl Row for EstimatorRow {
-    const COLUMNS: &'static [&'static str] = &["step", "cost", "seconds", "measurement_latency"];
+    const COLUMNS: &'static [&'static str] =
+        &["step", "cost", "seconds", "measurement_latency", "capped"];
 
     fn write(&self, f: &mut Fields<'_>) {
         f.push(self.step)
             .push(self.cost)
             .push(self.seconds)
-            .opt(self.measurement_latency);
+            .opt(self.measurement_latency)
+            .push(self.capped);
     }
 
     fn read(r: &Record<'_>) -> Result<Self, DirError> {
@@ -190,6 +195,7 @@ impl Row for EstimatorRow {
             cost: r.get(1)?,
             seconds: r.get(2)?,
             measurement_latency: r.opt(3)?,
+            capped: r.get(4)?,
         })
     }
 }
@@ -368,7 +374,12 @@ mod tests {
             cost: f64::INFINITY,
             seconds: 1e-3,
             measurement_latency: Some(2.5e-6),
+            capped: 2,
         }];
+        assert_eq!(
+            table(&est_log).lines().next(),
+            Some("step,cost,seconds,measurement_latency,capped")
+        );
         assert_eq!(
             parse::<EstimatorRow>("e", &table(&est_log)).expect("read"),
             est_log

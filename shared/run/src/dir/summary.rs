@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// `summary.json`: the final errors per sensor, tr F⁻¹ of the final information at the estimate
-/// and at the truth, timings and search counts.
+/// and at the truth, timings, search counts, and the fits stopped at the iteration cap.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     /// The planner method.
@@ -41,6 +41,9 @@ pub struct Summary {
     pub timings: Timings,
     /// Search counts over the run.
     pub search: Search,
+    /// Fits that stopped at the estimator's iteration cap over the run (sensors × steps).
+    #[serde(default)]
+    pub fits_capped: usize,
 }
 
 /// The `timings` of [`Summary`].
@@ -94,6 +97,7 @@ impl Summary {
                 leaves_skipped: r.search.leaves_skipped,
                 subtrees_pruned: r.search.subtrees_pruned,
             },
+            fits_capped: r.fits_capped(),
         }
     }
 
