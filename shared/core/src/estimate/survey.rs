@@ -9,7 +9,8 @@
 //!     -- --ignored --nocapture
 //! ```
 //!
-//! runs config/quick.toml with each seed and each of its methods.
+//! runs config/quick.toml with each seed and each of its methods (`FIMRH_SURVEY_OBJECTIVE=map`:
+//! with the MAP objective, against the reference with the same prior).
 
 use super::reference::Problem;
 use crate::closed_loop::simulate;
@@ -113,9 +114,13 @@ fn survey_seeds() -> std::ops::Range<u64> {
 #[ignore = "a survey over many runs; see the module's documentation"]
 fn global_optimum_survey() {
     let seeds = survey_seeds();
+    let map = std::env::var("FIMRH_SURVEY_OBJECTIVE").is_ok_and(|o| o == "map");
     let mut gaps = Vec::new();
     for seed in seeds.clone() {
-        let config = quick(seed);
+        let mut config = quick(seed);
+        if map {
+            config.estimator.objective = crate::estimate::Objective::Map;
+        }
         for &method in &config.planner.methods {
             gaps.extend(final_gaps(&config, method));
         }

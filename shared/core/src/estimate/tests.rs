@@ -141,3 +141,110 @@ fn estimates_stay_inside_the_box() {
         );
     }
 }
+
+/// With γ and the position fixed (empty ranges), K is the only unknown and enters linearly:
+/// the MLE is the mean of y + γ L, and the MAP estimate the precision-weighted mean of that
+/// and the prior's centre, clamped into the box.
+#[test]
+fn map_and_mle_of_k_alone_have_their_closed_forms() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let t = truth();
+    let xs = positions(20, &mut rng);
+    let noise = Normal::new(0.0, 2.0).expect("normal");
+    let ys: Vec<f64> = xs
+        .iter()
+        .map(|x| t.mean_rss(x) + noise.sample(&mut rng))
+        .collect();
+    let v = 4.0;
+    let s = t.position;
+    for (k_lo, k_hi) in [(-30.0, -10.0), (-21.0, -10.0)] {
+        let b = Bounds::from_ranges(&[
+            (t.gamma, t.gamma),
+            (k_lo, k_hi),
+            (s.x, s.x),
+            (s.y, s.y),
+            (s.z, s.z),
+        ]);
+        let n = xs.len() as f64;
+        let sum: f64 = xs
+            .iter()
+            .zip(&ys)
+            .map(|(x, y)| y + t.gamma * (x - s).norm().log10())
+            .sum();
+        let w = 12.0 / ((k_hi - k_lo) * (k_hi - k_lo));
+        let c = 0.5 * (k_lo + k_hi);
+        for (objective, want) in [
+            (Objective::Mle, sum / n),
+            (Objective::Map, (sum / v + w * c) / (n / v + w)),
+        ] {
+            let settings = EstimatorSettings {
+                solver: Solver::Lm,
+                starts: 3,
+                bounds: b,
+                objective,
+            };
+            let fit = fit_node(
+                &Positions::from(xs.as_slice()),
+                &ys,
+                v,
+                &NodeParams::from_vector(&b.centre()),
+                &settings,
+            );
+            let want = want.clamp(k_lo, k_hi);
+            assert!(
+                (fit.params.k - want).abs() < 1e-9,
+                "{objective:?} in [{k_lo}, {k_hi}]: K {} against {want}",
+                fit.params.k
+            );
+            assert_eq!(fit.status, Status::Converged);
+        }
+    }
+}
+
+/// The MAP objective against the reference's own arithmetic, and its gradient against central
+/// differences of the objective.
+#[test]
+fn map_objective_and_gradient_match_independent_arithmetic() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let xs = positions(17, &mut rng);
+    let ys: Vec<f64> = (0..17).map(|_| rng.random_range(-60.0..-20.0)).collect();
+    let b = bounds();
+    let prior = Prior::of_box(&b);
+    let pos = Positions::from(xs.as_slice());
+    let problem = Problem {
+        positions: &pos,
+        rss: &ys,
+        noise_var: 2.5,
+        bounds: &b,
+        prior: Some(&prior),
+    };
+    let reference = super::reference::Problem {
+        positions: &xs,
+        rss: &ys,
+        noise_var: 2.5,
+        lo: b.lo,
+        hi: b.hi,
+        prior: Some((
+            [0.48, 12.0 / 400.0, 12.0 / 40_000.0, 12.0 / 40_000.0, 0.12],
+            [7.5, -20.0, 0.0, 0.0, 5.0],
+        )),
+    };
+    for _ in 0..5 {
+        let theta = Vector5::from_fn(|a, _| rng.random_range(b.lo[a]..b.hi[a]));
+        let lin = problem.linearise(&theta);
+        let want = reference.value(&theta);
+        assert!((lin.objective - want).abs() <= 1e-12 * want, "objective");
+        for a in 0..PARAMS {
+            let h = 1e-6 * (b.hi[a] - b.lo[a]);
+            let (mut tp, mut tm) = (theta, theta);
+            tp[a] += h;
+            tm[a] -= h;
+            let fd = (problem.objective(&tp) - problem.objective(&tm)) / (2.0 * h);
+            assert!(
+                (fd - lin.gradient[a]).abs() <= 1e-6 * (1.0 + fd.abs()),
+                "gradient {a}: {} against {fd}",
+                lin.gradient[a]
+            );
+        }
+    }
+}
