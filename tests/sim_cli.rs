@@ -75,3 +75,32 @@ fn seed_changes_the_world() {
     }
     assert_ne!(read(&a.join("truth.csv")), read(&b.join("truth.csv")));
 }
+
+#[test]
+fn efficiency_writes_its_table_and_report() {
+    let dir = scratch("efficiency");
+    let cfg = quick_config(&dir, |c| c.steps = 8);
+    let cfg = cfg.to_str().expect("utf-8");
+    let out = dir.join("out");
+    let o = out.to_str().expect("utf-8");
+    let r = fimrh(&[
+        "efficiency",
+        cfg,
+        "--out",
+        o,
+        "--draws",
+        "20",
+        "--method",
+        "greedy",
+    ]);
+    assert_eq!(r.status.code(), Some(0), "{}", stderr(&r));
+    let table = read(&out.join("efficiency.csv"));
+    assert!(table.starts_with(
+        "sensor,parameter,truth,mean,rmse,sqrt_crlb,ratio,on_bound,mean_error,median_error\n"
+    ));
+    assert_eq!(table.lines().count(), 1 + 5 * 6);
+    assert!(read(&out.join("report.md")).contains("RMSE"));
+    let r = fimrh(&["efficiency", cfg, "--out", o, "--draws", "1"]);
+    assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
+    assert!(stderr(&r).contains("--draws"), "{}", stderr(&r));
+}

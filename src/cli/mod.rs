@@ -2,6 +2,7 @@
 
 mod args;
 mod bench;
+mod efficiency;
 mod error;
 mod experiment;
 mod plan;
@@ -28,6 +29,9 @@ enum Command {
     /// and report.md. A config with [team_experiment] sweeps team sizes, coordination schemes
     /// and budgets instead.
     Experiment(experiment::ExperimentArgs),
+    /// The estimator against the Cramér–Rao bound: the trajectory of `sim` fixed, its noise
+    /// redrawn and each draw refitted; writes efficiency.csv and report.md.
+    Efficiency(efficiency::EfficiencyArgs),
     /// One planning step from a JSON problem file; prints {"cost": …, "moves": […]}.
     Plan(plan::PlanArgs),
     /// The multi-process runtime: world, estimator, planner coordinator and N workers over
@@ -67,6 +71,7 @@ pub fn main() -> ExitCode {
     let outcome = match cli.command {
         Command::Sim(a) => a.execute(),
         Command::Experiment(a) => a.execute(),
+        Command::Efficiency(a) => a.execute(),
         Command::Plan(a) => a.execute(),
         Command::Run(a) => a.execute(),
         Command::Service { role } => role.execute(),

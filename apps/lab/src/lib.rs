@@ -4,11 +4,14 @@
 //!   figures and a report;
 //! - [`team`]: with a `[team_experiment]` section, team sizes × coordination schemes × budgets
 //!   (× criteria), with the gap of every scheme's plan to the exact joint optimum;
+//! - [`efficiency`]: `fimrh efficiency`, the estimator's RMSE against the Cramér–Rao bound over
+//!   noise redrawn along one fixed trajectory;
 //! - [`sweep`]: runs the setups of either in parallel, with a progress bar;
 //! - [`figures`]: the figures, as SVG and PNG;
 //! - `compare`: the paired tests between methods or schemes that both reports give.
 
 pub(crate) mod compare;
+pub mod efficiency;
 pub mod figures;
 pub mod paper;
 pub mod sweep;

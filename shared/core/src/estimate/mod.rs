@@ -83,6 +83,16 @@ pub enum Solver {
     Cg,
 }
 
+impl Solver {
+    /// Name as written in configs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Solver::Lm => "lm",
+            Solver::Cg => "cg",
+        }
+    }
+}
+
 /// What each node's fit minimises.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
