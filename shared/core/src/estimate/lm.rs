@@ -1,4 +1,5 @@
-//! The box-constrained Levenberg–Marquardt solver and its convergence test.
+//! The box-constrained Levenberg–Marquardt solver (Marquardt scaling, Nielsen damping, γ and K
+//! projected out) and the convergence test of the bounded problem.
 
 use super::{Descent, Linearisation, Problem, Status, MAX_ITERATIONS};
 use crate::model::PARAMS;
@@ -6,17 +7,17 @@ use nalgebra::{Matrix5, Vector5};
 
 /// The convergence test's bound on the projected Gauss–Newton decrement, relative to 1 + the
 /// objective: what a full step could still gain.
-pub(super) const DECREMENT_TOLERANCE: f64 = 1e-12;
+const DECREMENT_TOLERANCE: f64 = 1e-12;
 
 /// The convergence test's bound on that step, relative to the box's width in every parameter.
-pub(super) const STEP_TOLERANCE: f64 = 1e-6;
+const STEP_TOLERANCE: f64 = 1e-6;
 
 /// Damping beyond which no step is tried.
 const MAX_DAMPING: f64 = 1e16;
 
 /// The parameters a step may move: those with a range, less those on a bound whose gradient
 /// points out of the box (the active set).
-pub(super) fn free_set(problem: &Problem, theta: &Vector5<f64>, grad: &Vector5<f64>) -> [bool; 5] {
+fn free_set(problem: &Problem, theta: &Vector5<f64>, grad: &Vector5<f64>) -> [bool; 5] {
     let b = problem.bounds;
     std::array::from_fn(|a| {
         let at_lo = theta[a] <= b.lo[a] && grad[a] > 0.0;
@@ -58,7 +59,9 @@ pub(super) fn converged(problem: &Problem, theta: &Vector5<f64>, lin: &Linearisa
     };
     let step = chol.solve(&b);
     let decrement = 0.5 * b.dot(&step);
-    if !(decrement <= DECREMENT_TOLERANCE * (1.0 + lin.objective)) {
+    // A NaN decrement fails the test too.
+    let small = decrement <= DECREMENT_TOLERANCE * (1.0 + lin.objective);
+    if !small {
         return false;
     }
     let bounds = problem.bounds;

@@ -1,20 +1,21 @@
-//! Maximum-likelihood estimation of every node's parameters (docs/architecture.md).
+//! Maximum-likelihood (or MAP) estimation of every node's parameters (docs/architecture.md).
 //!
 //! With Gaussian noise the likelihood of node j's measurements is maximised by the weighted
-//! nonlinear least-squares fit  min_θ ½ Σ_i (y_ij − μ_j(x_i; θ))² / σ_j², θ in the scenario's box.
-//! The information matrix is block diagonal, so the M nodes are M independent 5-parameter fits.
+//! nonlinear least-squares fit  min_θ ½ Σ_i (y_ij − μ_j(x_i; θ))² / σ_j², θ in the scenario's box;
+//! the MAP objective adds the prior's ½ Σ_a w_a (θ_a − c_a)² ([`Prior`]). The information matrix
+//! is block diagonal, so the M nodes are M independent 5-parameter fits.
 //!
-//! The solver is a box-constrained Levenberg–Marquardt with the analytic Jacobian: Marquardt's
-//! diagonal scaling, a projected step, and the usual active set (a parameter on its bound whose
-//! gradient points outward is held there for the step). It is written out here rather than taken
-//! from the `levenberg-marquardt` crate because that crate has no bounds: with the bounded-variable
-//! sine transform it crept along the flat valleys of distance-only data and ran out of patience
-//! (1,200 evaluations) on most fits, 30,000 residual evaluations and 80 ms per 5-node update; this
-//! one needs a few hundred evaluations per update (see benches/estimator.rs).
+//! The solver ([`lm`]) is a box-constrained Levenberg–Marquardt with the analytic Jacobian:
+//! Marquardt's scaling, Nielsen's damping rule, a projected step, the usual active set (a
+//! parameter on its bound whose gradient points outward is held there for the step), γ and K
+//! projected out at every point ([`Problem::project`]: μ is linear in them), and a convergence
+//! test of the bounded problem; a descent that reaches [`MAX_ITERATIONS`] first is flagged. It is
+//! written out here rather than taken from the `levenberg-marquardt` crate because that crate
+//! has no bounds. The sums over measurements are in [`kernel`].
 //!
-//! Each fit starts from the last estimate (warm start) and from further spread-out starts across
-//! the box, to escape the mirror ambiguities of distance-only data; the lowest objective wins, the
-//! earlier start on a tie.
+//! Each fit starts from the last estimate (warm start) and from points of a 5-D Kronecker
+//! sequence over the box, to escape the mirror ambiguities of distance-only data; the lowest
+//! objective wins, the earlier start on a tie.
 
 mod cg;
 mod kernel;
