@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// `summary.json`: the final errors per sensor, tr F⁻¹ of the final information at the estimate
-/// and at the truth, timings and search counts.
+/// and at the truth, timings, search counts, and the fits stopped at the iteration cap.
 ///
 /// JSON has no NaN or infinity (serde_json would write `null` for both): a number that is not
 /// finite is written as the string `"inf"`, `"-inf"` or `"nan"`, so it is neither lost nor
@@ -51,6 +51,9 @@ pub struct Summary {
     pub timings: Timings,
     /// Search counts over the run.
     pub search: Search,
+    /// Fits that stopped at the estimator's iteration cap over the run (sensors × steps).
+    #[serde(default)]
+    pub fits_capped: usize,
 }
 
 /// The `timings` of [`Summary`].
@@ -109,6 +112,7 @@ impl Summary {
                 leaves_skipped: r.search.leaves_skipped,
                 subtrees_pruned: r.search.subtrees_pruned,
             },
+            fits_capped: r.fits_capped(),
         }
     }
 
@@ -300,6 +304,7 @@ mod tests {
                 leaves_skipped: 0,
                 subtrees_pruned: 0,
             },
+            fits_capped: 0,
         };
         let text = s.to_json().expect("json");
         let v: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
