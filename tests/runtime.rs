@@ -572,7 +572,12 @@ fn a_joint_search_with_a_deadline_over_the_pool_certifies_its_gap() {
         .collect();
     let positions: Vec<Vector3<f64>> = config.agents.iter().map(|a| a.start.into()).collect();
     let prior = Some(fisher::uniform_prior(&config.ranges()));
-    let info = fisher::accumulated_information(prior, &positions, &params, &noise);
+    let info = fisher::accumulated_information(
+        prior,
+        &fimrh_core::estimate::Positions::from(positions.as_slice()),
+        &params,
+        &noise,
+    );
     let mut exact_config = config.clone();
     exact_config.planner.deadline_ms = None;
     let planner = PlannerRole::new(&exact_config, exact_config.planner.method, 0);
