@@ -75,6 +75,51 @@ pub struct TeamExperimentConfig {
     /// Planner criteria compared; `[planner.criterion]` when absent.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub criterion: Vec<Criterion>,
+    /// Start layouts compared: `listed` (n agents at the first n `[[agents]]` starts) and/or
+    /// `together` (all n agents at the first start); `["listed"]` when absent.
+    #[serde(default = "listed_only")]
+    pub layouts: Vec<Layout>,
+}
+
+fn listed_only() -> Vec<Layout> {
+    vec![Layout::Listed]
+}
+
+/// Where the agents of a team start in the team experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Layout {
+    /// n agents at the first n `[[agents]]` starts.
+    Listed,
+    /// All n agents at the first `[[agents]]` start.
+    Together,
+}
+
+impl Layout {
+    /// Both layouts, in the order reports list them.
+    pub const ALL: [Layout; 2] = [Layout::Listed, Layout::Together];
+
+    /// Name as written in configs and files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Layout::Listed => "listed",
+            Layout::Together => "together",
+        }
+    }
+
+    /// The starts of a team of `n` agents under this layout, from the config's `[[agents]]`.
+    pub fn agents(self, agents: &[AgentConfig], n: usize) -> Vec<AgentConfig> {
+        match self {
+            Layout::Listed => agents.iter().take(n).cloned().collect(),
+            Layout::Together => agents.iter().take(1).cycle().take(n).cloned().collect(),
+        }
+    }
+}
+
+impl std::fmt::Display for Layout {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// What teams of different sizes are given the same of.
@@ -505,6 +550,32 @@ impl Config {
                 format!("lists `{}` twice", c.name()),
             ));
         }
+        if t.layouts.is_empty() {
+            return Err(invalid(
+                "team_experiment.layouts",
+                "must list `listed`, `together` or both",
+            ));
+        }
+        if let Some(l) = first_repeat(&t.layouts) {
+            return Err(invalid(
+                "team_experiment.layouts",
+                format!("lists `{l}` twice"),
+            ));
+        }
+        let separation = self.envelope.separation;
+        if t.layouts.contains(&Layout::Together)
+            && separation > 0.0
+            && t.agents.iter().any(|&n| n > 1)
+        {
+            return Err(invalid(
+                "team_experiment.layouts",
+                format!(
+                    "`together` starts every agent of a team at agents[0].start, 0 m apart, \
+                     closer than envelope.separation = {separation}; leave `together` out or \
+                     set the separation to 0"
+                ),
+            ));
+        }
         let m = self.planner.method;
         if !t.criterion.is_empty() && matches!(m, Method::Random | Method::DpS) {
             return Err(invalid(
@@ -614,5 +685,40 @@ mod tests {
         let e =
             with("agents = [1]\ncoordination = [\"joint\"]\nbudget = []").expect_err("no budget");
         assert!(e.to_string().starts_with("team_experiment.budget:"), "{e}");
+
+        assert_eq!(
+            ok.team_experiment.as_ref().map(|t| t.layouts.clone()),
+            Some(vec![Layout::Listed]),
+            "the default layout"
+        );
+        let both = "agents = [1, 2]\ncoordination = [\"joint\"]\nbudget = \"steps\"\nlayouts = [\"together\", \"listed\"]";
+        let c = with(both).expect("two layouts");
+        assert_eq!(
+            c.team_experiment.map(|t| t.layouts),
+            Some(vec![Layout::Together, Layout::Listed])
+        );
+        let e = with(&both.replace("\"listed\"", "\"together\"")).expect_err("repeated");
+        assert!(e.to_string().starts_with("team_experiment.layouts:"), "{e}");
+        // Co-located starts cannot keep a separation; teams of one agent are never co-located.
+        let e = with(&format!("{both}\n\n[envelope]\nseparation = 5.0")).expect_err("separation");
+        assert!(e.to_string().starts_with("team_experiment.layouts:"), "{e}");
+        with("agents = [1]\ncoordination = [\"joint\"]\nbudget = \"steps\"\nlayouts = [\"together\"]\n\n[envelope]\nseparation = 5.0")
+            .expect("a team of one is never co-located");
+    }
+
+    #[test]
+    fn layouts_place_the_team() {
+        let starts: Vec<AgentConfig> = [[1.0, 2.0, 30.0], [4.0, 5.0, 30.0], [7.0, 8.0, 30.0]]
+            .map(|start| AgentConfig { start })
+            .to_vec();
+        let at = |l: Layout, n: usize| -> Vec<[f64; 3]> {
+            l.agents(&starts, n).iter().map(|a| a.start).collect()
+        };
+        assert_eq!(
+            at(Layout::Listed, 2),
+            vec![[1.0, 2.0, 30.0], [4.0, 5.0, 30.0]]
+        );
+        assert_eq!(at(Layout::Together, 3), vec![[1.0, 2.0, 30.0]; 3]);
+        assert_eq!(at(Layout::Together, 1), at(Layout::Listed, 1));
     }
 }
