@@ -2,10 +2,10 @@
 //! receding-horizon methods localise better than random motion; and the `[team_experiment]`
 //! sweep, checked against facts that do not come from its code (the rounding rule of equal
 //! measurements, the optimality of the joint search, the ½ guarantee of sequential planning
-//! under −log det).
+//! under −log det, `fimrh sim` of the same team placed by hand).
 
 use crate::common::{agent, fimrh, quick_config, read, scratch, stderr};
-use fimrh_core::config::{Budget, TeamExperimentConfig};
+use fimrh_core::config::{Budget, Layout, TeamExperimentConfig};
 use fimrh_core::fisher::Criterion;
 use fimrh_core::team::Coordination;
 use std::collections::HashMap;
@@ -177,8 +177,8 @@ fn paired_tests_section(report: &str, runs_csv: &str) {
 }
 
 /// A config/quick.toml with three agents, T = 1, `steps` steps, 2 realizations and a
-/// `[team_experiment]` section over every team size, scheme, budget and two criteria. T = 1
-/// keeps the joint searches of 3 agents (24³ team plans) short.
+/// `[team_experiment]` section over every team size, scheme, budget, two criteria and both
+/// layouts. T = 1 keeps the joint searches of 3 agents (24³ team plans) short.
 fn team_config(dir: &std::path::Path, steps: usize) -> std::path::PathBuf {
     quick_config(dir, |c| {
         c.steps = steps;
@@ -194,6 +194,7 @@ fn team_config(dir: &std::path::Path, steps: usize) -> std::path::PathBuf {
             coordination: Coordination::ALL.to_vec(),
             budget: vec![Budget::Steps, Budget::Measurements],
             criterion: vec![Criterion::AOptimal, Criterion::DOptimal],
+            layouts: vec![Layout::Together, Layout::Listed],
         });
     })
 }
@@ -236,11 +237,14 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
         "cost_per_step.csv".to_string(),
         "report.md".to_string(),
     ];
+    // The `listed` figures keep the names from before layouts.
     for what in ["location_error", "gamma_error", "costs"] {
-        for budget in ["steps", "measurements"] {
-            for criterion in ["a_optimal", "d_optimal"] {
-                for ext in ["svg", "png"] {
-                    files.push(format!("{what}_{budget}_{criterion}.{ext}"));
+        for layout in ["", "together_"] {
+            for budget in ["steps", "measurements"] {
+                for criterion in ["a_optimal", "d_optimal"] {
+                    for ext in ["svg", "png"] {
+                        files.push(format!("{what}_{layout}{budget}_{criterion}.{ext}"));
+                    }
                 }
             }
         }
@@ -250,21 +254,29 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
         assert!(len > 0, "{f} missing or empty");
     }
 
-    // The runs: one agent once (both budgets give it 6 steps); 2 agents every scheme at 6
-    // steps and at round(6 / 2) = 3; 3 agents every scheme at 6 and round(6 / 3) = 2 steps.
-    let mut expected: Vec<(String, String, String)> =
-        vec![("1".into(), "single".into(), "6".into())];
-    for (n, short) in [("2", "3"), ("3", "2")] {
-        for scheme in ["independent", "sequential", "rounds", "joint"] {
-            for s in ["6", short] {
-                expected.push((n.into(), scheme.into(), s.into()));
+    // The runs: one agent once (both budgets give it 6 steps, both layouts the first start,
+    // and its rows say `listed`); under each layout, 2 agents every scheme at 6 steps and at
+    // round(6 / 2) = 3; 3 agents every scheme at 6 and round(6 / 3) = 2 steps.
+    let mut expected: Vec<(String, String, String, String)> =
+        vec![("1".into(), "single".into(), "6".into(), "listed".into())];
+    for layout in ["listed", "together"] {
+        for (n, short) in [("2", "3"), ("3", "2")] {
+            for scheme in ["independent", "sequential", "rounds", "joint"] {
+                for s in ["6", short] {
+                    expected.push((n.into(), scheme.into(), s.into(), layout.into()));
+                }
             }
         }
     }
     expected.sort();
-    let runs = csv_rows(&read(&out.join("runs.csv")));
+    let runs_csv = read(&out.join("runs.csv"));
+    assert!(
+        runs_csv.starts_with("realization,agents,coordination,steps,measurements,criterion,sensor,loc_error,gamma_error,k_error,layout\n"),
+        "{runs_csv}"
+    );
+    let runs = csv_rows(&runs_csv);
     for criterion in ["a_optimal", "d_optimal"] {
-        let mut got: Vec<(String, String, String)> = runs
+        let mut got: Vec<(String, String, String, String)> = runs
             .iter()
             .filter(|r| r["criterion"] == criterion)
             .map(|r| {
@@ -272,6 +284,7 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
                     r["agents"].clone(),
                     r["coordination"].clone(),
                     r["steps"].clone(),
+                    r["layout"].clone(),
                 )
             })
             .collect();
@@ -290,12 +303,17 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
     // Costs: one row per step; the joint optimum, measured for the team schemes other than
     // `joint` at every planning step (all but the last step), is never beaten; under −log det,
     // planning in turn keeps at least half of the joint information gain.
-    let costs = csv_rows(&read(&out.join("costs.csv")));
+    let costs_csv = read(&out.join("costs.csv"));
+    assert!(
+        costs_csv.starts_with("realization,agents,coordination,steps,criterion,step,measurements,cost,plan_seconds,base_cost,planned_cost,joint_cost,layout\n"),
+        "{costs_csv}"
+    );
+    let costs = csv_rows(&costs_csv);
     let num = |r: &HashMap<String, String>, k: &str| -> f64 { r[k].parse().expect(k) };
     let mut measured = 0;
-    let mut first_step_joint: HashMap<(usize, String, String, String), f64> = HashMap::new();
-    let mut first_step_planned: HashMap<(usize, String, String, String, String), f64> =
-        HashMap::new();
+    type Key = (usize, String, String, String, String);
+    let mut first_step_joint: HashMap<Key, f64> = HashMap::new();
+    let mut first_step_planned: HashMap<(Key, String), f64> = HashMap::new();
     for r in &costs {
         let n: usize = r["agents"].parse().expect("agents");
         let s: usize = r["steps"].parse().expect("steps");
@@ -312,18 +330,10 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
             r["realization"].clone(),
             r["criterion"].clone(),
             r["steps"].clone(),
+            r["layout"].clone(),
         );
         if n >= 2 && step == 0 {
-            first_step_planned.insert(
-                (
-                    n,
-                    key.1.clone(),
-                    key.2.clone(),
-                    key.3.clone(),
-                    scheme.to_string(),
-                ),
-                num(r, "planned_cost"),
-            );
+            first_step_planned.insert((key.clone(), scheme.to_string()), num(r, "planned_cost"));
         }
         if !gap_expected {
             continue;
@@ -351,14 +361,15 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
             first_step_joint.insert(key, joint);
         }
     }
-    // 2 realizations × 2 criteria × 3 schemes × (2 agents: 5 + 2, 3 agents: 5 + 1 planning
-    // steps).
-    assert_eq!(measured, 2 * 2 * 3 * (7 + 6));
-    // At the first planning step every run of one team size is in the same state (same starts,
-    // same first measurements), so the `joint` runs' own plan costs what the joint search found
-    // in the others' runs, and no scheme's plan costs less.
-    for ((n, real, criterion, s, scheme), planned) in &first_step_planned {
-        let joint = first_step_joint[&(*n, real.clone(), criterion.clone(), s.clone())];
+    // 2 layouts × 2 realizations × 2 criteria × 3 schemes × (2 agents: 5 + 2, 3 agents: 5 + 1
+    // planning steps).
+    assert_eq!(measured, 2 * 2 * 2 * 3 * (7 + 6));
+    // At the first planning step every run of one team size and layout is in the same state
+    // (same starts, same first measurements), so the `joint` runs' own plan costs what the
+    // joint search found in the others' runs, and no scheme's plan costs less.
+    assert_eq!(first_step_planned.len(), 2 * 2 * 2 * 2 * 2 * 4);
+    for ((key, scheme), planned) in &first_step_planned {
+        let joint = first_step_joint[key];
         if scheme == "joint" {
             assert!(
                 (planned - joint).abs() <= 1e-9 * joint.abs(),
@@ -368,6 +379,8 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
             assert!(*planned >= joint - 1e-9 * joint.abs());
         }
     }
+
+    same_as_sim(&dir, &runs);
 
     // The report: no joint search was skipped, and every gap in its tables is ≥ 0 within 1e-9
     // (the min gap column is printed in full).
@@ -388,7 +401,7 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
             gap_rows += 1;
         }
     }
-    assert_eq!(gap_rows, 2 * 2 * 3 * 2, "gap rows:\n{report}");
+    assert_eq!(gap_rows, 2 * 2 * 2 * 3 * 2, "gap rows:\n{report}");
     assert!(report.contains("The ½ guarantee holds"), "{report}");
     team_paired_tests(&report);
 
@@ -408,18 +421,89 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
     }
 }
 
-/// The team report's paired tests: per criterion, every pair of schemes of a team size under a
-/// budget on three measures (2 and 3 agents: 4 schemes, 6 pairs each), 2 realizations each,
-/// adjusted over the whole report: 2 criteria × 2 budgets × 12 pairs × 3.
+/// A run of the team sweep is `fimrh sim` of its team placed by hand: for each layout, 2 agents
+/// or 3 under `sequential` at equal measurements (3 and 2 steps), `d_optimal`, realization 1,
+/// with every agent at the first start for `together`; the final errors are the same numbers.
+fn same_as_sim(dir: &std::path::Path, runs: &[HashMap<String, String>]) {
+    let first = [100.0, -100.0, 50.0];
+    for (layout, starts, steps) in [
+        ("together", vec![first; 3], 2),
+        ("together", vec![first; 2], 3),
+        ("listed", vec![first, [-100.0, 100.0, 50.0]], 3),
+    ] {
+        let n = starts.len();
+        let here = dir.join(format!("sim-{layout}-{n}"));
+        std::fs::create_dir_all(&here).expect("sim dir");
+        let cfg = quick_config(&here, |c| {
+            c.steps = steps;
+            c.realizations = 2;
+            c.planner.horizon = 1;
+            c.planner.coordination = Coordination::Sequential;
+            c.planner.criterion = Criterion::DOptimal;
+            c.agents = starts.iter().map(|&p| agent(p)).collect();
+        });
+        let out = here.join("out");
+        let o = fimrh(&[
+            "sim",
+            cfg.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--realization",
+            "1",
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        // The numbers as written: serde_json's default float parser is not exact to the last
+        // bit, Rust's is.
+        let summary = read(&out.join("summary.json"));
+        let numbers = |key: &str| -> Vec<f64> {
+            let open = format!("\"{key}\": [");
+            let start = summary.find(&open).expect(key) + open.len();
+            let len = summary[start..].find(']').expect("]");
+            summary[start..start + len]
+                .split(',')
+                .map(|t| t.trim().parse().expect("number"))
+                .collect()
+        };
+        let of_run: Vec<&HashMap<String, String>> = runs
+            .iter()
+            .filter(|r| {
+                r["realization"] == "1"
+                    && r["agents"] == n.to_string()
+                    && r["coordination"] == "sequential"
+                    && r["steps"] == steps.to_string()
+                    && r["criterion"] == "d_optimal"
+                    && r["layout"] == layout
+            })
+            .collect();
+        for (column, key) in [("loc_error", "loc_error"), ("gamma_error", "gamma_error")] {
+            let swept: Vec<f64> = of_run
+                .iter()
+                .map(|r| r[column].parse().expect("number"))
+                .collect();
+            assert_eq!(swept, numbers(key), "{layout}, {n} agents: {column}");
+        }
+    }
+}
+
+/// The team report's paired tests: per criterion and layout, every pair of schemes of a team
+/// size under a budget on three measures (2 and 3 agents: 4 schemes, 6 pairs each), 2
+/// realizations each, adjusted over the whole report: 2 criteria × 2 layouts × 2 budgets × 12
+/// pairs × 3.
 fn team_paired_tests(report: &str) {
     let sections: Vec<&str> = report
         .split("### Paired tests between schemes\n")
         .skip(1)
         .map(|s| s.split("\n### ").next().unwrap_or(s))
         .collect();
-    assert_eq!(sections.len(), 2, "{report}");
+    assert_eq!(sections.len(), 4, "{report}");
+    for layout in ["listed", "together"] {
+        for criterion in ["a_optimal", "d_optimal"] {
+            let heading = format!("## Criterion `{criterion}`, layout `{layout}`\n");
+            assert!(report.contains(&heading), "{heading}");
+        }
+    }
     for section in sections {
-        assert!(section.contains("all 144 comparisons"), "{section}");
+        assert!(section.contains("all 288 comparisons"), "{section}");
         let mut rows = 0;
         for line in section.lines() {
             let c: Vec<&str> = line.split('|').map(str::trim).collect();

@@ -1,6 +1,7 @@
 //! `fimrh experiment` with a `[team_experiment]` section: team sizes × coordination schemes ×
-//! budgets (× planner criteria) over every realization, with the gap of every scheme's plan to
-//! the exact joint optimum measured at each planning step where the joint search is feasible.
+//! budgets (× planner criteria × start layouts) over every realization, with the gap of every
+//! scheme's plan to the exact joint optimum measured at each planning step where the joint
+//! search is feasible.
 
 use crate::compare::{self, Comparison, Measure, PerRealization};
 use crate::figures::{self, CostSeries};
@@ -8,7 +9,7 @@ use crate::paper::{figure, stats3};
 use crate::sweep::{run_all, Finished};
 use crate::LabError;
 use fimrh_core::closed_loop::{self, PlannedStep, SimResult};
-use fimrh_core::config::{Budget, Config, TeamExperimentConfig};
+use fimrh_core::config::{Budget, Config, Layout, TeamExperimentConfig};
 use fimrh_core::fisher::Criterion;
 use fimrh_core::plan::PlanError;
 use fimrh_core::stats::{max, mean, median, min, quantile};
@@ -18,10 +19,12 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 /// One distinct run setup of the sweep (a run may serve several budgets: one agent takes the
-/// same steps under both).
+/// same steps under both; and one agent starts at the first start under either layout).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Variant {
     agents: usize,
+    /// Where the agents start; `listed` for one agent.
+    layout: Layout,
     /// `None` for one agent, where every scheme is the single-agent planner.
     coordination: Option<Coordination>,
     steps: usize,
@@ -44,10 +47,11 @@ impl Variant {
         self.agents * self.steps
     }
 
-    /// The config this variant runs: the first n agents, its steps, scheme and criterion.
+    /// The config this variant runs: n agents placed by its layout, its steps, scheme and
+    /// criterion.
     fn config(&self, base: &Config) -> Config {
         let mut c = base.clone();
-        c.agents.truncate(self.agents);
+        c.agents = self.layout.agents(&base.agents, self.agents);
         c.steps = self.steps;
         c.planner.coordination = self.coordination.unwrap_or_default();
         c.planner.criterion = self.criterion;
@@ -63,11 +67,12 @@ impl Variant {
     }
 }
 
-/// A variant as one row of a comparison under a budget and criterion.
+/// A variant as one row of a comparison under a budget, criterion and layout.
 #[derive(Debug, Clone, Copy)]
 struct Cell {
     budget: Budget,
     criterion: Criterion,
+    layout: Layout,
     variant: usize,
 }
 
@@ -79,6 +84,7 @@ struct Sweep {
     skipped: Vec<usize>,
     budgets: Vec<Budget>,
     criteria: Vec<Criterion>,
+    layouts: Vec<Layout>,
 }
 
 fn sweep(config: &Config, t: &TeamExperimentConfig) -> Sweep {
@@ -92,46 +98,55 @@ fn sweep(config: &Config, t: &TeamExperimentConfig) -> Sweep {
         .into_iter()
         .filter(|b| t.budget.contains(b))
         .collect();
+    let layouts: Vec<Layout> = Layout::ALL
+        .into_iter()
+        .filter(|l| t.layouts.contains(l))
+        .collect();
     let mut s = Sweep {
         budgets: budgets.clone(),
         criteria: config.team_criteria(),
+        layouts: layouts.clone(),
         ..Sweep::default()
     };
     for criterion in s.criteria.clone() {
-        for &budget in &budgets {
-            for &n in &agents {
-                let options: Vec<Option<Coordination>> = if n == 1 {
-                    vec![None]
-                } else {
-                    schemes.iter().map(|&c| Some(c)).collect()
-                };
-                for coordination in options {
-                    if coordination == Some(Coordination::Joint)
-                        && !team::joint_feasible(n, config.planner.horizon)
-                    {
-                        if !s.skipped.contains(&n) {
-                            s.skipped.push(n);
+        for &layout in &layouts {
+            for &budget in &budgets {
+                for &n in &agents {
+                    let options: Vec<Option<Coordination>> = if n == 1 {
+                        vec![None]
+                    } else {
+                        schemes.iter().map(|&c| Some(c)).collect()
+                    };
+                    for coordination in options {
+                        if coordination == Some(Coordination::Joint)
+                            && !team::joint_feasible(n, config.planner.horizon)
+                        {
+                            if !s.skipped.contains(&n) {
+                                s.skipped.push(n);
+                            }
+                            continue;
                         }
-                        continue;
+                        let v = Variant {
+                            agents: n,
+                            layout: if n == 1 { Layout::Listed } else { layout },
+                            coordination,
+                            steps: budget.steps(config.steps, n),
+                            criterion,
+                        };
+                        let variant = match s.variants.iter().position(|x| *x == v) {
+                            Some(i) => i,
+                            None => {
+                                s.variants.push(v);
+                                s.variants.len() - 1
+                            }
+                        };
+                        s.cells.push(Cell {
+                            budget,
+                            criterion,
+                            layout,
+                            variant,
+                        });
                     }
-                    let v = Variant {
-                        agents: n,
-                        coordination,
-                        steps: budget.steps(config.steps, n),
-                        criterion,
-                    };
-                    let variant = match s.variants.iter().position(|x| *x == v) {
-                        Some(i) => i,
-                        None => {
-                            s.variants.push(v);
-                            s.variants.len() - 1
-                        }
-                    };
-                    s.cells.push(Cell {
-                        budget,
-                        criterion,
-                        variant,
-                    });
                 }
             }
         }
@@ -217,8 +232,9 @@ pub fn run(
         let v = &s.variants[variant];
         run_one(config, &s.variants, variant, realization).map_err(|source| LabError::Run {
             run: format!(
-                "realization {realization}, {} agent(s), {}, {} steps, {}",
+                "realization {realization}, {} agent(s) {}, {}, {} steps, {}",
                 v.agents,
+                v.layout,
                 v.scheme(),
                 v.steps,
                 v.criterion.name()
@@ -248,10 +264,10 @@ fn opt(x: Option<f64>) -> String {
 
 fn write_tables(out: &Path, s: &Sweep, runs: &[Run]) -> Result<(), LabError> {
     let mut rows = String::from(
-        "realization,agents,coordination,steps,measurements,criterion,sensor,loc_error,gamma_error,k_error\n",
+        "realization,agents,coordination,steps,measurements,criterion,sensor,loc_error,gamma_error,k_error,layout\n",
     );
     let mut costs = String::from(
-        "realization,agents,coordination,steps,criterion,step,measurements,cost,plan_seconds,base_cost,planned_cost,joint_cost\n",
+        "realization,agents,coordination,steps,criterion,step,measurements,cost,plan_seconds,base_cost,planned_cost,joint_cost,layout\n",
     );
     for r in runs {
         let v = &s.variants[r.variant];
@@ -259,20 +275,21 @@ fn write_tables(out: &Path, s: &Sweep, runs: &[Run]) -> Result<(), LabError> {
         for (j, e) in r.result.errors().iter().enumerate() {
             let _ = writeln!(
                 rows,
-                "{},{key},{},{},{j},{},{},{}",
+                "{},{key},{},{},{j},{},{},{},{}",
                 r.realization,
                 v.measurements(),
                 v.criterion.name(),
                 e.0,
                 e.1,
-                e.2
+                e.2,
+                v.layout
             );
         }
         for (step, c) in r.result.costs.iter().enumerate() {
             let p = r.planned.get(step);
             let _ = writeln!(
                 costs,
-                "{},{key},{},{step},{},{c},{},{},{},{}",
+                "{},{key},{},{step},{},{c},{},{},{},{},{}",
                 r.realization,
                 v.criterion.name(),
                 v.agents * (step + 1),
@@ -280,11 +297,13 @@ fn write_tables(out: &Path, s: &Sweep, runs: &[Run]) -> Result<(), LabError> {
                 opt(p.map(|p| p.base)),
                 opt(p.map(|p| p.planned)),
                 opt(p.and_then(|p| p.joint)),
+                v.layout
             );
         }
     }
-    let mut per_step =
-        String::from("criterion,budget,agents,coordination,step,measurements,median,q1,q3\n");
+    let mut per_step = String::from(
+        "criterion,budget,agents,coordination,step,measurements,median,q1,q3,layout\n",
+    );
     for c in &s.cells {
         let v = &s.variants[c.variant];
         for step in 0..v.steps {
@@ -293,7 +312,7 @@ fn write_tables(out: &Path, s: &Sweep, runs: &[Run]) -> Result<(), LabError> {
                 .collect();
             let _ = writeln!(
                 per_step,
-                "{},{},{},{},{step},{},{},{},{}",
+                "{},{},{},{},{step},{},{},{},{},{}",
                 c.criterion.name(),
                 c.budget,
                 v.agents,
@@ -301,7 +320,8 @@ fn write_tables(out: &Path, s: &Sweep, runs: &[Run]) -> Result<(), LabError> {
                 v.agents * (step + 1),
                 median(&at),
                 quantile(&at, 0.25),
-                quantile(&at, 0.75)
+                quantile(&at, 0.75),
+                c.layout
             );
         }
     }
@@ -319,8 +339,20 @@ fn errors(runs: &[Run], v: usize) -> (Vec<f64>, Vec<f64>) {
         .unzip()
 }
 
-fn figure_stem(what: &str, budget: Budget, criterion: Criterion) -> String {
-    format!("{what}_{budget}_{}", criterion.name())
+/// `<what>_<budget>_<criterion>` for the `listed` layout (the names from before layouts), and
+/// `<what>_<layout>_<budget>_<criterion>` for the others.
+fn figure_stem(what: &str, layout: Layout, budget: Budget, criterion: Criterion) -> String {
+    match layout {
+        Layout::Listed => format!("{what}_{budget}_{}", criterion.name()),
+        _ => format!("{what}_{layout}_{budget}_{}", criterion.name()),
+    }
+}
+
+fn layout_words(layout: Layout) -> &'static str {
+    match layout {
+        Layout::Listed => "n agents at the first n `[[agents]]` starts",
+        Layout::Together => "all n agents at the first `[[agents]]` start",
+    }
 }
 
 fn budget_words(budget: Budget) -> &'static str {
@@ -330,57 +362,67 @@ fn budget_words(budget: Budget) -> &'static str {
     }
 }
 
-fn cells_of(s: &Sweep, budget: Budget, criterion: Criterion) -> impl Iterator<Item = &Cell> + '_ {
+fn cells_of(
+    s: &Sweep,
+    layout: Layout,
+    budget: Budget,
+    criterion: Criterion,
+) -> impl Iterator<Item = &Cell> + '_ {
     s.cells
         .iter()
-        .filter(move |c| c.budget == budget && c.criterion == criterion)
+        .filter(move |c| c.layout == layout && c.budget == budget && c.criterion == criterion)
 }
 
 fn write_figures(out: &Path, s: &Sweep, runs: &[Run]) -> Result<(), LabError> {
     for &criterion in &s.criteria {
-        for &budget in &s.budgets {
-            let cells: Vec<&Cell> = cells_of(s, budget, criterion).collect();
-            let label = |c: &Cell| s.variants[c.variant].label();
-            let (loc, gamma): (Vec<_>, Vec<_>) = cells
-                .iter()
-                .map(|c| {
-                    let (l, g) = errors(runs, c.variant);
-                    ((label(c), l), (label(c), g))
-                })
-                .unzip();
-            let words = format!("{}, {}", budget_words(budget), criterion.name());
-            let stem = figure_stem("location_error", budget, criterion);
-            let title = format!("Location error ‖ŝ − s‖ ({words})");
-            figures::boxplots(out, &stem, &title, "m", &loc, true).map_err(figure(&stem))?;
-            let stem = figure_stem("gamma_error", budget, criterion);
-            let title = format!("γ error |estimate − truth| ({words})");
-            figures::boxplots(out, &stem, &title, "", &gamma, true).map_err(figure(&stem))?;
-            let series: Vec<CostSeries> = cells
-                .iter()
-                .map(|c| {
-                    let v = &s.variants[c.variant];
-                    let per_step = |q: f64| {
-                        (0..v.steps)
-                            .map(|step| {
-                                quantile(
-                                    &of_variant(runs, c.variant)
-                                        .filter_map(|r| r.result.costs.get(step).copied())
-                                        .collect::<Vec<_>>(),
-                                    q,
-                                )
-                            })
-                            .collect()
-                    };
-                    CostSeries {
-                        method: v.label(),
-                        median: per_step(0.5),
-                        q1: per_step(0.25),
-                        q3: per_step(0.75),
-                    }
-                })
-                .collect();
-            let stem = figure_stem("costs", budget, criterion);
-            figures::cost_curves(out, &stem, &series).map_err(figure(&stem))?;
+        for &layout in &s.layouts {
+            for &budget in &s.budgets {
+                let cells: Vec<&Cell> = cells_of(s, layout, budget, criterion).collect();
+                let label = |c: &Cell| s.variants[c.variant].label();
+                let (loc, gamma): (Vec<_>, Vec<_>) = cells
+                    .iter()
+                    .map(|c| {
+                        let (l, g) = errors(runs, c.variant);
+                        ((label(c), l), (label(c), g))
+                    })
+                    .unzip();
+                let words = match layout {
+                    Layout::Listed => format!("{}, {}", budget_words(budget), criterion.name()),
+                    _ => format!("{}, {}, {layout}", budget_words(budget), criterion.name()),
+                };
+                let stem = figure_stem("location_error", layout, budget, criterion);
+                let title = format!("Location error ‖ŝ − s‖ ({words})");
+                figures::boxplots(out, &stem, &title, "m", &loc, true).map_err(figure(&stem))?;
+                let stem = figure_stem("gamma_error", layout, budget, criterion);
+                let title = format!("γ error |estimate − truth| ({words})");
+                figures::boxplots(out, &stem, &title, "", &gamma, true).map_err(figure(&stem))?;
+                let series: Vec<CostSeries> = cells
+                    .iter()
+                    .map(|c| {
+                        let v = &s.variants[c.variant];
+                        let per_step = |q: f64| {
+                            (0..v.steps)
+                                .map(|step| {
+                                    quantile(
+                                        &of_variant(runs, c.variant)
+                                            .filter_map(|r| r.result.costs.get(step).copied())
+                                            .collect::<Vec<_>>(),
+                                        q,
+                                    )
+                                })
+                                .collect()
+                        };
+                        CostSeries {
+                            method: v.label(),
+                            median: per_step(0.5),
+                            q1: per_step(0.25),
+                            q3: per_step(0.75),
+                        }
+                    })
+                    .collect();
+                let stem = figure_stem("costs", layout, budget, criterion);
+                figures::cost_curves(out, &stem, &series).map_err(figure(&stem))?;
+            }
         }
     }
     Ok(())
@@ -462,10 +504,10 @@ fn run_measures(r: &SimResult) -> [f64; 3] {
     [med(|e| e.0), med(|e| e.1), r.trace_crlb_at_truth]
 }
 
-/// The paired tests of the report: under each criterion and budget, every pair of schemes of
-/// one team size (the later scheme first) on every measure, adjusted together; each with its
-/// criterion.
-fn scheme_comparisons(s: &Sweep, runs: &[Run]) -> Vec<(Criterion, Comparison)> {
+/// The paired tests of the report: under each criterion, layout and budget, every pair of
+/// schemes of one team size (the later scheme first) on every measure, adjusted together; each
+/// with its criterion and layout.
+fn scheme_comparisons(s: &Sweep, runs: &[Run]) -> Vec<(Criterion, Layout, Comparison)> {
     let values: Vec<[PerRealization; 3]> = (0..s.variants.len())
         .map(|v| {
             let mut out: [PerRealization; 3] = Default::default();
@@ -477,53 +519,59 @@ fn scheme_comparisons(s: &Sweep, runs: &[Run]) -> Vec<(Criterion, Comparison)> {
             out
         })
         .collect();
-    let mut criteria = Vec::new();
+    let mut sections = Vec::new();
     let mut family = Vec::new();
     // A pair of variants that two budgets share (the same steps under both) is tested once.
     let mut seen: Vec<(usize, usize)> = Vec::new();
     for &criterion in &s.criteria {
-        for &budget in &s.budgets {
-            let cells: Vec<&Cell> = cells_of(s, budget, criterion).collect();
-            for (i, a) in cells.iter().enumerate() {
-                for b in &cells[..i] {
-                    let (va, vb) = (&s.variants[a.variant], &s.variants[b.variant]);
-                    if va.agents != vb.agents
-                        || va.coordination.is_none()
-                        || seen.contains(&(a.variant, b.variant))
-                    {
-                        continue;
-                    }
-                    seen.push((a.variant, b.variant));
-                    let context = format!("{}, {} agents", budget_words(budget), va.agents);
-                    for (k, &measure) in MEASURES.iter().enumerate() {
-                        criteria.push(criterion);
-                        family.push(Comparison::new(
-                            &context,
-                            (va.scheme(), &values[a.variant][k]),
-                            (vb.scheme(), &values[b.variant][k]),
-                            measure,
-                        ));
+        for &layout in &s.layouts {
+            for &budget in &s.budgets {
+                let cells: Vec<&Cell> = cells_of(s, layout, budget, criterion).collect();
+                for (i, a) in cells.iter().enumerate() {
+                    for b in &cells[..i] {
+                        let (va, vb) = (&s.variants[a.variant], &s.variants[b.variant]);
+                        if va.agents != vb.agents
+                            || va.coordination.is_none()
+                            || seen.contains(&(a.variant, b.variant))
+                        {
+                            continue;
+                        }
+                        seen.push((a.variant, b.variant));
+                        let context = format!("{}, {} agents", budget_words(budget), va.agents);
+                        for (k, &measure) in MEASURES.iter().enumerate() {
+                            sections.push((criterion, layout));
+                            family.push(Comparison::new(
+                                &context,
+                                (va.scheme(), &values[a.variant][k]),
+                                (vb.scheme(), &values[b.variant][k]),
+                                measure,
+                            ));
+                        }
                     }
                 }
             }
         }
     }
     compare::adjust(&mut family);
-    criteria.into_iter().zip(family).collect()
+    sections
+        .into_iter()
+        .zip(family)
+        .map(|((c, l), x)| (c, l, x))
+        .collect()
 }
 
-/// The section of paired tests between schemes under `criterion`.
+/// The section of paired tests between schemes under `criterion` and `layout`.
 fn paired_tests(
     out: &mut String,
     s: &Sweep,
-    family: &[(Criterion, Comparison)],
-    criterion: Criterion,
+    family: &[(Criterion, Layout, Comparison)],
+    (criterion, layout): (Criterion, Layout),
 ) {
     let _ = writeln!(out, "\n### Paired tests between schemes\n");
     let these: Vec<&Comparison> = family
         .iter()
-        .filter(|(c, _)| *c == criterion)
-        .map(|(_, c)| c)
+        .filter(|(c, l, _)| *c == criterion && *l == layout)
+        .map(|(_, _, c)| c)
         .collect();
     if these.is_empty() {
         let _ = writeln!(
@@ -538,19 +586,25 @@ fn paired_tests(
         compare::method_words(
             family.len(),
             &format!(
-                "Every pair of schemes A, B of the same team size under the same budget is compared on the same realizations (the same sensors, starts and noise stream); the report's criteria ({}) are in one family. A realization gives one value per scheme and measure: the median over its sensors of the final location error and γ error, and its final tr F⁻¹ at the truth.",
-                s.criteria
-                    .iter()
-                    .map(|c| format!("`{}`", c.name()))
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                "Every pair of schemes A, B of the same team size under the same budget and start layout is compared on the same realizations (the same sensors, starts and noise stream); the report's criteria ({}) and layouts ({}) are in one family. A realization gives one value per scheme and measure: the median over its sensors of the final location error and γ error, and its final tr F⁻¹ at the truth.",
+                quoted(&s.criteria, |c| c.name()),
+                quoted(&s.layouts, |l| l.name())
             )
         )
     );
     compare::write_table(out, &these, Some("budget, agents"));
     let _ = writeln!(out);
-    let most = family.iter().map(|(_, c)| c.pairs).max().unwrap_or(0);
+    let most = family.iter().map(|(_, _, c)| c.pairs).max().unwrap_or(0);
     compare::write_findings(out, &these, family.len(), most);
+}
+
+/// `` `a`, `b` `` of the names of `items`.
+fn quoted<T>(items: &[T], name: impl Fn(&T) -> &'static str) -> String {
+    items
+        .iter()
+        .map(|x| format!("`{}`", name(x)))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -> String {
@@ -565,7 +619,7 @@ fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -
     let _ = writeln!(out, "# fimrh team experiment\n");
     let _ = writeln!(
         out,
-        "{} realizations of {} sensors; teams of {} agent(s) (the first n `[[agents]]` starts); planner `{}`, T = {}, λ = {}, beam = {}, seed = {}, criterion {}; one agent takes S = {} steps.",
+        "{} realizations of {} sensors; teams of {} agent(s); planner `{}`, T = {}, λ = {}, beam = {}, seed = {}, criterion {}; one agent takes S = {} steps.",
         config.realizations,
         config.world.sensors,
         team_sizes
@@ -578,14 +632,18 @@ fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -
         p.discount,
         p.beam,
         config.seed,
-        s.criteria
-            .iter()
-            .map(|c| format!("`{}`", c.name()))
-            .collect::<Vec<_>>()
-            .join(", "),
+        quoted(&s.criteria, |c| c.name()),
         config.steps
     );
     let _ = writeln!(out);
+    let first = config.agents.first().map_or([f64::NAN; 3], |a| a.start);
+    for &l in &s.layouts {
+        let at = match l {
+            Layout::Listed => String::new(),
+            Layout::Together => format!(", {first:?}"),
+        };
+        let _ = writeln!(out, "- layout `{l}`: {}{at}.", layout_words(l));
+    }
     for &b in &s.budgets {
         let per: Vec<String> = team_sizes
             .iter()
@@ -619,8 +677,16 @@ fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -
         );
     }
     let family = scheme_comparisons(s, runs);
-    for &criterion in &s.criteria {
-        let _ = writeln!(out, "## Criterion `{}`\n", criterion.name());
+    for (criterion, layout) in s
+        .criteria
+        .iter()
+        .flat_map(|&c| s.layouts.iter().map(move |&l| (c, l)))
+    {
+        let _ = writeln!(
+            out,
+            "## Criterion `{}`, layout `{layout}`\n",
+            criterion.name()
+        );
         let _ = writeln!(
             out,
             "### Final error per sensor (median [first quartile, third quartile] over sensors × realizations)\n"
@@ -631,7 +697,7 @@ fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -
         );
         let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
         for &budget in &s.budgets {
-            for c in cells_of(s, budget, criterion) {
+            for c in cells_of(s, layout, budget, criterion) {
                 let v = &s.variants[c.variant];
                 let (l, g) = errors(runs, c.variant);
                 let crlb: Vec<f64> = of_variant(runs, c.variant)
@@ -654,7 +720,7 @@ fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -
                 );
             }
         }
-        paired_tests(&mut out, s, &family, criterion);
+        paired_tests(&mut out, s, &family, (criterion, layout));
         let marks = checkpoints(config.steps);
         let _ = writeln!(
             out,
@@ -664,7 +730,7 @@ fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -
         let _ = writeln!(out, "| budget | agents | scheme | {} |", head.join(" | "));
         let _ = writeln!(out, "|---|---|---|{}", "---|".repeat(marks.len()));
         for &budget in &s.budgets {
-            for c in cells_of(s, budget, criterion) {
+            for c in cells_of(s, layout, budget, criterion) {
                 let v = &s.variants[c.variant];
                 let vals: Vec<String> = marks
                     .iter()
@@ -691,7 +757,7 @@ fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -
         let measured: Vec<&Cell> = s
             .budgets
             .iter()
-            .flat_map(|&b| cells_of(s, b, criterion))
+            .flat_map(|&b| cells_of(s, layout, b, criterion))
             .filter(|c| s.variants[c.variant].measures_gap(p.horizon))
             .collect();
         let _ = writeln!(out, "\n### Gap to the joint optimum\n");
@@ -781,21 +847,23 @@ fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -
     let _ = writeln!(out, "## Files\n");
     let _ = writeln!(
         out,
-        "- `runs.csv`: final per-sensor errors of every run; `costs.csv`: per run and step, tr F⁻¹ at the estimate, the planning time, and the planning step's base, planned and joint costs; `cost_per_step.csv`: median and quartiles of tr F⁻¹ per step, per budget, team and scheme."
+        "- `runs.csv`: final per-sensor errors of every run; `costs.csv`: per run and step, tr F⁻¹ at the estimate, the planning time, and the planning step's base, planned and joint costs; `cost_per_step.csv`: median and quartiles of tr F⁻¹ per step, per budget, team, scheme and layout. Each has a `layout` column (a one-agent run's is `listed`: it starts at the first start under either layout)."
     );
     for &criterion in &s.criteria {
-        for &budget in &s.budgets {
-            let stems: Vec<String> = ["location_error", "gamma_error", "costs"]
-                .iter()
-                .map(|w| format!("`{}`", figure_stem(w, budget, criterion)))
-                .collect();
-            let _ = writeln!(
-                out,
-                "- {}, `{}`: {} (.svg and .png).",
-                budget_words(budget),
-                criterion.name(),
-                stems.join(", ")
-            );
+        for &layout in &s.layouts {
+            for &budget in &s.budgets {
+                let stems: Vec<String> = ["location_error", "gamma_error", "costs"]
+                    .iter()
+                    .map(|w| format!("`{}`", figure_stem(w, layout, budget, criterion)))
+                    .collect();
+                let _ = writeln!(
+                    out,
+                    "- {}, `{}`, layout `{layout}`: {} (.svg and .png).",
+                    budget_words(budget),
+                    criterion.name(),
+                    stems.join(", ")
+                );
+            }
         }
     }
     out
@@ -804,6 +872,19 @@ fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn listed_figures_keep_their_names() {
+        let (b, c) = (Budget::Steps, Criterion::AOptimal);
+        assert_eq!(
+            figure_stem("costs", Layout::Listed, b, c),
+            "costs_steps_a_optimal"
+        );
+        assert_eq!(
+            figure_stem("costs", Layout::Together, b, c),
+            "costs_together_steps_a_optimal"
+        );
+    }
 
     #[test]
     fn checkpoints_cover_the_run() {
