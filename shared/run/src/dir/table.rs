@@ -117,6 +117,18 @@ impl Record<'_> {
     pub fn text(&self, k: usize) -> Result<String, DirError> {
         self.raw(k).map(str::to_string)
     }
+
+    /// The value of column `COLUMNS[k]` that `from` reads from its text; where `from` gives
+    /// `None`, an error saying the field holds no `what` ("a method").
+    pub fn named<T>(
+        &self,
+        k: usize,
+        what: &str,
+        from: impl FnOnce(&str) -> Option<T>,
+    ) -> Result<T, DirError> {
+        let v = self.raw(k)?;
+        from(v).ok_or_else(|| self.bad(self.columns[k], &format!("holds `{v}`, not {what}")))
+    }
 }
 
 /// Parse the table `text` (named `file` in messages) into rows of `R`. Columns are found by
@@ -215,5 +227,19 @@ mod tests {
         );
         let e = parse::<Two>("t.csv", "a,b\n1\n").expect_err("short line");
         assert_eq!(e.to_string(), "t.csv line 2: column `b` is missing");
+        let r = Record {
+            file: "t.csv",
+            line: 4,
+            fields: vec!["dp", "x"],
+            index: &[0, 1],
+            columns: &["method", "other"],
+        };
+        let name = |v: &str| (v == "dp").then_some(7);
+        assert_eq!(r.named(0, "a method", name).expect("dp"), 7);
+        let e = r.named(1, "a method", name).expect_err("x");
+        assert_eq!(
+            e.to_string(),
+            "t.csv line 4: column `other` holds `x`, not a method"
+        );
     }
 }
