@@ -2,13 +2,15 @@
 //! receding-horizon methods localise better than random motion; and the `[team_experiment]`
 //! sweep, checked against facts that do not come from its code (the rounding rule of equal
 //! measurements, the optimality of the joint search, the ½ guarantee of sequential planning
-//! under −log det, `fimrh sim` of the same team placed by hand).
+//! under −log det, `fimrh sim` of the same team placed by hand). Both sweeps run again as 3
+//! shards and merged give the single-host files, timings apart.
 
 use crate::common::{agent, fimrh, quick_config, read, scratch, stderr};
 use fimrh_core::config::{Budget, Layout, TeamExperimentConfig};
 use fimrh_core::fisher::Criterion;
 use fimrh_core::team::Coordination;
 use std::collections::HashMap;
+use std::path::Path;
 
 #[test]
 fn quick_experiment_writes_everything_and_rh_beats_random() {
@@ -24,6 +26,8 @@ fn quick_experiment_writes_everything_and_rh_beats_random() {
         "runs.csv",
         "costs.csv",
         "timing.csv",
+        "crlb.csv",
+        "trajectories.csv",
         "report.md",
         "trajectories.svg",
         "trajectories.png",
@@ -74,6 +78,242 @@ fn quick_experiment_writes_everything_and_rh_beats_random() {
     );
     assert!(!report.contains("lower than `random` ("), "{report}");
     paired_tests_section(&report, &runs);
+    let dir = scratch("experiment-shards");
+    shards_merge_to_the_whole(&dir, "config/quick.toml", &out);
+}
+
+/// Run `config` as 3 shards (one thread each) into `dir`, merge them (named in another order),
+/// and check the merged folder against the single-host folder `whole`: the same files, byte for
+/// byte, but for the `*_seconds` columns, the wall-time line and the report's timings.
+fn shards_merge_to_the_whole(dir: &Path, config: &str, whole: &Path) {
+    let parts: Vec<std::path::PathBuf> = (1..=3).map(|k| dir.join(format!("shard-{k}"))).collect();
+    let mut cells: Vec<u64> = Vec::new();
+    let mut total = 0;
+    for (k, part) in (1..=3).zip(&parts) {
+        let o = fimrh(&[
+            "experiment",
+            config,
+            "--out",
+            part.to_str().expect("utf-8"),
+            "--shard",
+            &format!("{k}/3"),
+            "--jobs",
+            "1",
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let m: serde_json::Value =
+            serde_json::from_str(&read(&part.join("manifest.json"))).expect("manifest.json");
+        assert_eq!(
+            (m["shard"].as_u64(), m["shards"].as_u64()),
+            (Some(k), Some(3))
+        );
+        assert_eq!(m["fimrh_version"], env!("CARGO_PKG_VERSION"));
+        total = m["total_cells"].as_u64().expect("total_cells");
+        let mine: Vec<u64> = m["cells"]
+            .as_array()
+            .expect("cells")
+            .iter()
+            .map(|c| c.as_u64().expect("cell"))
+            .collect();
+        // Every third cell of the sweep's order, from the k-th.
+        assert!(mine.iter().all(|c| c % 3 == k - 1), "shard {k}: {mine:?}");
+        cells.extend(mine);
+        assert!(!part.join("report.md").exists(), "a shard writes no report");
+    }
+    cells.sort_unstable();
+    assert_eq!(
+        cells,
+        (0..total).collect::<Vec<_>>(),
+        "disjoint, and all of them"
+    );
+    let merged = dir.join("merged");
+    let o = fimrh(&[
+        "merge",
+        "--out",
+        merged.to_str().expect("utf-8"),
+        parts[2].to_str().expect("utf-8"),
+        parts[0].to_str().expect("utf-8"),
+        parts[1].to_str().expect("utf-8"),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let names = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(d)
+            .expect("folder")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(names(&merged), names(whole));
+    for name in names(whole) {
+        let (a, b) = (whole.join(&name), merged.join(&name));
+        if name.ends_with(".csv") {
+            assert_eq!(mask_seconds(&read(&a)), mask_seconds(&read(&b)), "{name}");
+        } else if name == "report.md" {
+            let (a, b) = (mask_report(&read(&a)), mask_report(&read(&b)));
+            assert_eq!(a, b, "report.md");
+            assert!(a.contains("Wall time …"), "{a}");
+        } else {
+            let same = std::fs::read(&a).expect("file") == std::fs::read(&b).expect("file");
+            assert!(same, "{name} differs");
+        }
+    }
+    assert!(read(&merged.join("report.md")).contains("on 3 shards (merged by `fimrh merge`)"));
+}
+
+/// A csv with every field of its `*_seconds` columns replaced by `#`.
+fn mask_seconds(csv: &str) -> String {
+    let mut lines = csv.lines();
+    let head = lines.next().unwrap_or("");
+    let timed: Vec<bool> = head.split(',').map(|c| c.ends_with("_seconds")).collect();
+    let mut out = format!("{head}\n");
+    for l in lines {
+        let fields: Vec<&str> = l
+            .split(',')
+            .zip(timed.iter().chain(std::iter::repeat(&false)))
+            .map(|(f, &t)| if t { "#" } else { f })
+            .collect();
+        out.push_str(&fields.join(","));
+        out.push('\n');
+    }
+    out
+}
+
+/// A report with its timings masked: the wall-time line, every number of the method report's
+/// planning-time section, and the team report's planning-time column.
+fn mask_report(report: &str) -> String {
+    let mut out = String::new();
+    let (mut timing_section, mut timing_column) = (false, false);
+    for line in report.lines() {
+        if line.starts_with("## ") {
+            timing_section = line.starts_with("## One-step planning time");
+        }
+        timing_column = line.starts_with('|')
+            && (timing_column || line.contains("| planning per step (ms, mean) |"));
+        let masked = if line.starts_with("Wall time") {
+            "Wall time …".to_string()
+        } else if timing_section {
+            let mut m = String::new();
+            for c in line.chars() {
+                if !c.is_ascii_digit() {
+                    m.push(c);
+                } else if !m.ends_with('#') {
+                    m.push('#');
+                }
+            }
+            m
+        } else if timing_column && !line.starts_with("|---") {
+            let mut cells: Vec<&str> = line.split('|').collect();
+            let last = cells.len().saturating_sub(2);
+            cells[last] = " # ";
+            cells.join("|")
+        } else {
+            line.to_string()
+        };
+        out.push_str(&masked);
+        out.push('\n');
+    }
+    out
+}
+
+/// `fimrh merge` refuses, with exit code 2 and a message that says why, folders that are not
+/// every shard of one sweep once: different seeds, different configs, a shard missing or given
+/// twice, a folder that is no shard; and `--shard` must be K/N with 1 ≤ K ≤ N.
+#[test]
+fn merge_refuses_folders_that_are_not_one_sweep() {
+    let dir = scratch("merge-refusals");
+    let part = |name: &str, args: &[&str]| -> String {
+        let out = dir.join(name);
+        let out = out.to_str().expect("utf-8").to_string();
+        let mut all = vec![
+            "experiment",
+            "config/quick.toml",
+            "--out",
+            &out,
+            "--jobs",
+            "1",
+        ];
+        all.extend_from_slice(args);
+        let o = fimrh(&all);
+        assert_eq!(o.status.code(), Some(0), "{name}: {}", stderr(&o));
+        out
+    };
+    // One realization: 5 cells, one method each; shards 1/5 and 2/5 are `random` and `greedy`.
+    let a = part("a", &["--realizations", "1", "--shard", "1/5"]);
+    let seed_8 = part(
+        "seed-8",
+        &["--realizations", "1", "--shard", "2/5", "--seed", "8"],
+    );
+    let two = part(
+        "two-realizations",
+        &["--realizations", "2", "--shard", "2/5"],
+    );
+    let four = part("split-in-4", &["--realizations", "1", "--shard", "2/4"]);
+    // A shard whose config.toml was edited after its run.
+    let tampered = dir.join("tampered");
+    std::fs::create_dir_all(&tampered).expect("tampered dir");
+    for f in std::fs::read_dir(&a).expect("shard a") {
+        let f = f.expect("entry").path();
+        let name = f.file_name().expect("name");
+        std::fs::copy(&f, tampered.join(name)).expect("copy");
+    }
+    let text = read(&tampered.join("config.toml"));
+    std::fs::write(
+        tampered.join("config.toml"),
+        text.replacen("seed = ", "seed = 1", 1),
+    )
+    .expect("edit config.toml");
+    let tampered = tampered.to_str().expect("utf-8");
+    let merged = dir.join("merged");
+    let m = merged.to_str().expect("utf-8");
+    let not_a_shard = dir.join("empty");
+    std::fs::create_dir_all(&not_a_shard).expect("empty dir");
+    let empty = not_a_shard.to_str().expect("utf-8");
+    for (dirs, why) in [
+        (vec![&a[..], &seed_8[..]], "the shards ran different seeds"),
+        (vec![&a[..], &two[..]], "the shards ran different configs"),
+        (vec![&a[..]], "shard(s) 2/5, 3/5, 4/5, 5/5 missing"),
+        (vec![&a[..], &a[..]], "shard 1/5 is given twice"),
+        (vec![&a[..], empty], "is not a partial result folder"),
+        (
+            vec![&a[..], &four[..]],
+            "the shards split the sweep differently",
+        ),
+        (vec![tampered], "the file was changed after the run"),
+    ] {
+        let mut args = vec!["merge", "--out", m];
+        args.extend(dirs);
+        let o = fimrh(&args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(why), "{args:?}: {err}");
+        assert!(
+            !merged.join("report.md").exists(),
+            "{args:?} wrote a report"
+        );
+    }
+    // The output folder must not be one of the partial folders.
+    let o = fimrh(&["merge", "--out", &a, &a]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("is one of the partial folders"), "{err}");
+    assert!(!Path::new(&a).join("report.md").exists(), "{err}");
+    for bad in ["0/3", "4/3", "1/0", "3", "three", "-1/3", "2/"] {
+        let o = fimrh(&[
+            "experiment",
+            "config/quick.toml",
+            "--out",
+            m,
+            "--shard",
+            bad,
+        ]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "--shard {bad}: {err}");
+        assert!(
+            err.contains("--shard") && err.contains("must be K/N"),
+            "{err}"
+        );
+    }
 }
 
 /// The method sweep's paired tests on config/quick.toml (5 methods, 6 realizations): every pair
@@ -235,6 +475,7 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
         "runs.csv".to_string(),
         "costs.csv".to_string(),
         "cost_per_step.csv".to_string(),
+        "crlb.csv".to_string(),
         "report.md".to_string(),
     ];
     // The `listed` figures keep the names from before layouts.
@@ -405,20 +646,9 @@ fn team_experiment_sweeps_teams_schemes_and_budgets() {
     assert!(report.contains("The ½ guarantee holds"), "{report}");
     team_paired_tests(&report);
 
-    // Deterministic per seed: one thread gives the same results as the default pool.
-    let again = dir.join("again");
-    let o = fimrh(&[
-        "experiment",
-        cfg.to_str().expect("utf-8"),
-        "--out",
-        again.to_str().expect("utf-8"),
-        "--jobs",
-        "1",
-    ]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    for f in ["runs.csv", "cost_per_step.csv"] {
-        assert_eq!(read(&out.join(f)), read(&again.join(f)), "{f}");
-    }
+    // As 3 shards of one thread each, merged: the same results as the default pool on one
+    // host (deterministic per seed whatever --jobs is), figures and report.
+    shards_merge_to_the_whole(&dir.join("shards"), cfg.to_str().expect("utf-8"), &out);
 }
 
 /// A run of the team sweep is `fimrh sim` of its team placed by hand: for each layout, 2 agents
@@ -482,6 +712,28 @@ fn same_as_sim(dir: &std::path::Path, runs: &[HashMap<String, String>]) {
                 .collect();
             assert_eq!(swept, numbers(key), "{layout}, {n} agents: {column}");
         }
+        let crlb = csv_rows(&read(&dir.join("out").join("crlb.csv")));
+        let swept: Vec<f64> = crlb
+            .iter()
+            .filter(|r| {
+                r["realization"] == "1"
+                    && r["agents"] == n.to_string()
+                    && r["coordination"] == "sequential"
+                    && r["steps"] == steps.to_string()
+                    && r["criterion"] == "d_optimal"
+                    && r["layout"] == layout
+            })
+            .map(|r| r["trace_crlb_at_truth"].parse().expect("number"))
+            .collect();
+        let key = "\"trace_crlb_at_truth\": ";
+        let at = summary.find(key).expect(key) + key.len();
+        let end = at + summary[at..].find([',', '\n']).expect("end");
+        let truth: f64 = summary[at..end].trim().parse().expect("number");
+        assert_eq!(
+            swept,
+            vec![truth],
+            "{layout}, {n} agents: trace_crlb_at_truth"
+        );
     }
 }
 

@@ -61,7 +61,11 @@ impl From<fimrh_core::plan::PlanError> for CliError {
 
 impl From<fimrh_lab::LabError> for CliError {
     fn from(e: fimrh_lab::LabError) -> Self {
-        CliError::Failed(e.into())
+        match e {
+            // Partial folders that are not one whole sweep are the user's input.
+            fimrh_lab::LabError::Merge(e) => CliError::User(e.into()),
+            e => CliError::Failed(e.into()),
+        }
     }
 }
 

@@ -22,6 +22,10 @@ pub struct ExperimentArgs {
     /// Runs in parallel (default: one per core). Use 1 for undisturbed one-step timings.
     #[arg(long)]
     jobs: Option<usize>,
+    /// Run shard K of N (1 ≤ K ≤ N, so 1/4 … 4/4): every N-th cell of the sweep, into a
+    /// partial folder that `fimrh merge` joins with the other shards' (no figures or report).
+    #[arg(long, value_name = "K/N", allow_hyphen_values = true)]
+    shard: Option<fimrh_lab::shard::Shard>,
 }
 
 impl ExperimentArgs {
@@ -37,7 +41,10 @@ impl ExperimentArgs {
         if self.jobs == Some(0) {
             return Err(user("--jobs must be at least 1"));
         }
-        let done = fimrh_lab::experiment(&config, &self.out, self.jobs)?;
+        let done = match self.shard {
+            None => fimrh_lab::experiment(&config, &self.out, self.jobs)?,
+            Some(shard) => fimrh_lab::experiment_shard(&config, &self.out, self.jobs, shard)?,
+        };
         eprintln!("{done}");
         Ok(())
     }

@@ -4,6 +4,7 @@ mod args;
 mod bench;
 mod error;
 mod experiment;
+mod merge;
 mod plan;
 mod run;
 mod service;
@@ -28,6 +29,9 @@ enum Command {
     /// and report.md. A config with [team_experiment] sweeps team sizes, coordination schemes
     /// and budgets instead.
     Experiment(experiment::ExperimentArgs),
+    /// Merge the partial folders of `experiment --shard K/N` (all N shards) into the result
+    /// files, figures and report of the whole sweep.
+    Merge(merge::MergeArgs),
     /// One planning step from a JSON problem file; prints {"cost": …, "moves": […]}.
     Plan(plan::PlanArgs),
     /// The multi-process runtime: world, estimator, planner coordinator and N workers over
@@ -67,6 +71,7 @@ pub fn main() -> ExitCode {
     let outcome = match cli.command {
         Command::Sim(a) => a.execute(),
         Command::Experiment(a) => a.execute(),
+        Command::Merge(a) => a.execute(),
         Command::Plan(a) => a.execute(),
         Command::Run(a) => a.execute(),
         Command::Service { role } => role.execute(),

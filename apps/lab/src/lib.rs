@@ -5,16 +5,22 @@
 //! - [`team`]: with a `[team_experiment]` section, team sizes × coordination schemes × budgets
 //!   (× criteria), with the gap of every scheme's plan to the exact joint optimum;
 //! - [`sweep`]: runs the setups of either in parallel, with a progress bar;
+//! - [`shard`]: a sweep split across machines (`--shard K/N`), and the checks of [`merge`];
 //! - [`figures`]: the figures, as SVG and PNG;
 //! - `compare`: the paired tests between methods or schemes that both reports give.
+//!
+//! Both sweeps write their report and figures from the runs as their result files hold them,
+//! so a merge of partial folders writes what one host writes.
 
 pub(crate) mod compare;
 pub mod figures;
 pub mod paper;
+pub mod shard;
 pub mod sweep;
 pub mod team;
 
 use fimrh_core::config::Config;
+use shard::{MergeError, Shard};
 use std::path::{Path, PathBuf};
 
 /// Why an experiment could not be run or written.
@@ -51,6 +57,9 @@ pub enum LabError {
     /// The sweep's thread pool could not be started.
     #[error("cannot start the thread pool: {0}")]
     ThreadPool(String),
+    /// Partial folders that cannot be merged (the input's fault).
+    #[error(transparent)]
+    Merge(#[from] MergeError),
 }
 
 /// Run `fimrh experiment` on `config` into `out`: the team sweep if the config has a
@@ -61,4 +70,43 @@ pub fn experiment(config: &Config, out: &Path, jobs: Option<usize>) -> Result<St
         Some(t) => team::run(config, t, out, jobs),
         None => paper::run(config, out, jobs),
     }
+}
+
+/// [`experiment`]'s shard `shard`: every N-th cell of the sweep, in its order, into the partial
+/// folder `out` (the result rows of those cells, `config.toml` and `manifest.json`, no figures
+/// or report); [`merge`] joins the partial folders of all N shards.
+pub fn experiment_shard(
+    config: &Config,
+    out: &Path,
+    jobs: Option<usize>,
+    shard: Shard,
+) -> Result<String, LabError> {
+    match &config.team_experiment {
+        Some(t) => team::run_shard(config, t, out, jobs, shard),
+        None => paper::run_shard(config, out, jobs, shard),
+    }
+}
+
+/// Merge the partial folders `dirs` of every shard of one sweep into `out`: the same result
+/// files, figures and report as [`experiment`] writes on one host (timings apart). Refused
+/// with [`LabError::Merge`] unless they are all N shards, each once, of one config and seed
+/// written by this version.
+pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<String, LabError> {
+    let target = std::fs::canonicalize(out).ok();
+    if let Some(dir) = dirs
+        .iter()
+        .find(|d| target.is_some() && std::fs::canonicalize(d).ok() == target)
+    {
+        return Err(MergeError::Set(format!(
+            "the output folder {} is one of the partial folders; merge into another folder",
+            dir.display()
+        ))
+        .into());
+    }
+    let set = shard::read_set(dirs)?;
+    let done = match &set.config.team_experiment {
+        Some(t) => team::merge(&set, t, out)?,
+        None => paper::merge(&set, out)?,
+    };
+    Ok(format!("merged {} shards: {done}", set.parts.len()))
 }

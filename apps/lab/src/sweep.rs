@@ -61,3 +61,46 @@ pub fn run_all<S: Sync, R: Send>(
         threads: pool.current_num_threads(),
     })
 }
+
+/// The wall time of a sweep: one host's, or each shard's of a merged one.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Wall {
+    /// One run of the whole sweep.
+    Whole {
+        /// Wall-clock seconds.
+        seconds: f64,
+        /// Threads the runs shared.
+        threads: usize,
+    },
+    /// The shards `fimrh merge` joined, in shard order: (seconds, threads) of each.
+    Shards(Vec<(f64, usize)>),
+}
+
+impl Wall {
+    /// The reports' wall-time sentence.
+    pub(crate) fn sentence(&self) -> String {
+        match self {
+            Wall::Whole { seconds, threads } => {
+                format!("Wall time {seconds:.1} s with {threads} worker thread(s).")
+            }
+            Wall::Shards(shards) => {
+                let seconds: Vec<String> = shards.iter().map(|(s, _)| format!("{s:.1}")).collect();
+                let threads: Vec<String> = shards.iter().map(|(_, t)| t.to_string()).collect();
+                format!(
+                    "Wall time {} s on {} shards (merged by `fimrh merge`) with {} worker thread(s).",
+                    seconds.join(" + "),
+                    shards.len(),
+                    threads.join(", ")
+                )
+            }
+        }
+    }
+
+    /// Seconds in all.
+    pub(crate) fn seconds(&self) -> f64 {
+        match self {
+            Wall::Whole { seconds, .. } => *seconds,
+            Wall::Shards(shards) => shards.iter().map(|(s, _)| s).sum(),
+        }
+    }
+}

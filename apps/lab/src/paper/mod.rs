@@ -1,426 +1,156 @@
 //! The method sweep of `fimrh experiment`: every method over every realization, the paper's §V
-//! figures and a report.
+//! figures and a report. Its cells are (realization, method), realization by realization.
 
-use crate::compare::{self, Comparison, Measure, PerRealization};
-use crate::figures::{self, CostSeries, TrajectoryPanel};
-use crate::sweep::{run_all, Finished};
+mod report;
+mod rows;
+
+pub(crate) use report::{figure, stats3};
+
+use crate::shard::{self, MergeError, Shard, ShardSet};
+use crate::sweep::{run_all, Finished, Wall};
 use crate::LabError;
-use fimrh_core::closed_loop::{self, SimResult};
+use fimrh_core::closed_loop;
 use fimrh_core::config::Config;
 use fimrh_core::plan::Method;
-use fimrh_core::stats::{mean, median, quantile, std_dev};
 use fimrh_run::dir::write_atomic;
-use std::fmt::Write as _;
+use rows::Run;
 use std::path::Path;
 
-/// The paper's Table I: one-step time relative to RH DP (mean ± std).
-const PAPER_TABLE_I: [(Method, f64, f64); 5] = [
-    (Method::Random, 0.223, 0.029),
-    (Method::Greedy, 0.241, 0.026),
-    (Method::Prune, 0.651, 0.012),
-    (Method::Dp, 1.000, 0.027),
-    (Method::DpS, 2.209, 0.039),
-];
-
-/// One finished run.
-struct Run {
-    realization: usize,
-    method: Method,
-    result: SimResult,
+/// The cells of the sweep, in its order: every method of every realization.
+fn cells(config: &Config) -> Vec<(usize, Method)> {
+    let methods = &config.planner.methods;
+    (0..config.realizations)
+        .flat_map(|r| methods.iter().map(move |&m| (r, m)))
+        .collect()
 }
 
-/// Run the method sweep and write everything into `out`; returns a line that says what was done.
-pub fn run(config: &Config, out: &Path, jobs: Option<usize>) -> Result<String, LabError> {
-    let methods = config.planner.methods.clone();
-    let pairs: Vec<(usize, Method)> = (0..config.realizations)
-        .flat_map(|r| methods.iter().map(move |&m| (r, m)))
-        .collect();
-    let Finished {
-        runs,
-        wall,
-        threads,
-    } = run_all(&pairs, jobs, |&(realization, method)| {
+/// Run `cells` in parallel.
+fn run_cells(
+    config: &Config,
+    cells: &[(usize, Method)],
+    jobs: Option<usize>,
+) -> Result<Finished<Run>, LabError> {
+    run_all(cells, jobs, |&(realization, method)| {
         let result =
             closed_loop::simulate(config, method, realization).map_err(|source| LabError::Run {
                 run: format!("realization {realization}, method {method}"),
                 source,
             })?;
-        Ok(Run {
-            realization,
-            method,
-            result,
-        })
-    })?;
-    write_tables(out, &runs)?;
-    write_figures(out, config, &methods, &runs)?;
-    let report = report(config, &methods, &runs, wall, threads);
-    write_atomic(out, "report.md", &report)?;
+        Ok(Run::of(realization, method, &result))
+    })
+}
+
+/// Run the method sweep and write everything into `out`; returns a line that says what was done.
+pub fn run(config: &Config, out: &Path, jobs: Option<usize>) -> Result<String, LabError> {
+    let Finished {
+        runs,
+        wall,
+        threads,
+    } = run_cells(config, &cells(config), jobs)?;
+    let wall = Wall::Whole {
+        seconds: wall,
+        threads,
+    };
+    write_results(config, out, &runs, &wall)
+}
+
+/// Run shard `shard` of the sweep and write its partial folder into `out`.
+pub(crate) fn run_shard(
+    config: &Config,
+    out: &Path,
+    jobs: Option<usize>,
+    shard: Shard,
+) -> Result<String, LabError> {
+    let all = cells(config);
+    let mine: Vec<(usize, Method)> = shard.cells(all.len()).iter().map(|&i| all[i]).collect();
+    let f = run_cells(config, &mine, jobs)?;
+    rows::write(out, &f.runs)?;
+    shard::write_partial(out, config, shard, all.len(), f.wall, f.threads)?;
     Ok(format!(
-        "{} runs in {wall:.1} s; wrote {}",
-        runs.len(),
-        out.join("report.md").display()
+        "shard {shard}: {} of {} runs in {:.1} s; wrote {}",
+        f.runs.len(),
+        all.len(),
+        f.wall,
+        out.display()
     ))
 }
 
-fn write_tables(out: &Path, runs: &[Run]) -> Result<(), LabError> {
-    let mut rows = String::from("realization,method,sensor,loc_error,gamma_error,k_error\n");
-    let mut costs = String::from("realization,method,step,cost\n");
-    let mut timing = String::from("realization,method,step,plan_seconds,estimate_seconds\n");
-    for r in runs {
-        for (j, e) in r.result.errors().iter().enumerate() {
-            let _ = writeln!(
-                rows,
-                "{},{},{j},{},{},{}",
-                r.realization, r.method, e.0, e.1, e.2
-            );
-        }
-        for (step, c) in r.result.costs.iter().enumerate() {
-            let _ = writeln!(costs, "{},{},{step},{c}", r.realization, r.method);
-        }
-        for (step, e) in r.result.estimate_seconds.iter().enumerate() {
-            let p = r
-                .result
-                .plan_seconds
-                .get(step)
-                .map_or(String::new(), |p| p.to_string());
-            let _ = writeln!(timing, "{},{},{step},{p},{e}", r.realization, r.method);
-        }
-    }
-    write_atomic(out, "runs.csv", &rows)?;
-    write_atomic(out, "costs.csv", &costs)?;
-    write_atomic(out, "timing.csv", &timing)?;
-    Ok(())
-}
-
-fn of_method<'a>(runs: &'a [Run], m: Method) -> impl Iterator<Item = &'a Run> + 'a {
-    runs.iter().filter(move |r| r.method == m)
-}
-
-/// Per-sensor final errors of one method over all realizations.
-#[derive(Debug, Default)]
-struct Errors {
-    location: Vec<f64>,
-    gamma: Vec<f64>,
-    k: Vec<f64>,
-}
-
-fn errors(runs: &[Run], m: Method) -> Errors {
-    let mut out = Errors::default();
-    for r in of_method(runs, m) {
-        for e in r.result.errors() {
-            out.location.push(e.0);
-            out.gamma.push(e.1);
-            out.k.push(e.2);
-        }
-    }
-    out
-}
-
-fn write_figures(
-    out: &Path,
-    config: &Config,
-    methods: &[Method],
-    runs: &[Run],
-) -> Result<(), LabError> {
-    let panels: Vec<TrajectoryPanel> = methods
-        .iter()
-        .filter_map(|&m| of_method(runs, m).find(|r| r.realization == 0))
-        .map(|r| TrajectoryPanel {
-            method: r.method.name().to_string(),
-            path: r
-                .result
-                .trajectory
-                .iter()
-                .map(|p| p.position.into())
-                .collect(),
-            truth: r
-                .result
-                .truth
-                .iter()
-                .map(|s| s.params.position.into())
-                .collect(),
-            estimate: r
-                .result
-                .final_estimate()
-                .iter()
-                .map(|e| e.position.into())
-                .collect(),
-        })
-        .collect();
-    let w = &config.world;
-    figures::trajectories(out, "trajectories", &panels, [w.x, w.y, w.z])
-        .map_err(figure("trajectories"))?;
-    let series: Vec<CostSeries> = methods
-        .iter()
-        .map(|&m| {
-            let per_step = |q: f64| {
-                (0..config.steps)
-                    .map(|s| {
-                        quantile(
-                            &of_method(runs, m)
-                                .filter_map(|r| r.result.costs.get(s).copied())
-                                .collect::<Vec<_>>(),
-                            q,
-                        )
-                    })
-                    .collect()
+/// Merge the partial folders of `set` into `out`.
+pub(crate) fn merge(set: &ShardSet, out: &Path) -> Result<String, LabError> {
+    let config = &set.config;
+    let all = cells(config);
+    set.check_cells(all.len())?;
+    let mut slots: Vec<Option<Run>> = vec![None; all.len()];
+    for part in &set.parts {
+        for run in rows::read(&part.dir)? {
+            let key = (run.realization, run.method);
+            let here = part.dir.join(rows::CRLB);
+            let Some(i) = all.iter().position(|c| *c == key) else {
+                return Err(MergeError::invalid(
+                    here,
+                    format!(
+                        "holds realization {}, method {}, which the config's sweep does not have",
+                        key.0, key.1
+                    ),
+                )
+                .into());
             };
-            CostSeries {
-                method: m.name().to_string(),
-                median: per_step(0.5),
-                q1: per_step(0.25),
-                q3: per_step(0.75),
+            if !part.manifest.cells.contains(&i) {
+                return Err(MergeError::invalid(
+                    here,
+                    format!(
+                        "holds realization {}, method {} (cell {i}), not a cell of shard {}/{}",
+                        key.0, key.1, part.manifest.shard, part.manifest.shards
+                    ),
+                )
+                .into());
             }
-        })
-        .collect();
-    figures::cost_curves(out, "costs", &series).map_err(figure("costs"))?;
-    let per = |pick: fn(Errors) -> Vec<f64>| -> Vec<(String, Vec<f64>)> {
-        methods
-            .iter()
-            .map(|&m| (m.name().to_string(), pick(errors(runs, m))))
-            .collect()
-    };
-    for (stem, title, unit, values) in [
-        (
-            "location_error",
-            "Location error ‖ŝ − s‖",
-            "m",
-            per(|e| e.location),
-        ),
-        (
-            "gamma_error",
-            "γ error |estimate − truth|",
-            "",
-            per(|e| e.gamma),
-        ),
-        ("k_error", "K error |estimate − truth|", "dB", per(|e| e.k)),
-    ] {
-        figures::boxplots(out, stem, title, unit, &values, true).map_err(figure(stem))?;
-    }
-    Ok(())
-}
-
-/// Wrap a figure's error with its name.
-pub(crate) fn figure(stem: &str) -> impl FnOnce(figures::FigureError) -> LabError + '_ {
-    move |source| LabError::Figure {
-        stem: stem.to_string(),
-        source,
-    }
-}
-
-/// `median [first quartile, third quartile]` with three decimals.
-pub(crate) fn stats3(v: &[f64]) -> String {
-    format!(
-        "{:.3} [{:.3}, {:.3}]",
-        median(v),
-        quantile(v, 0.25),
-        quantile(v, 0.75)
-    )
-}
-
-/// The measures the paired tests compare, one value per run.
-const MEASURES: [Measure; 4] = [
-    Measure {
-        name: "location error",
-        unit: "m",
-    },
-    Measure {
-        name: "γ error",
-        unit: "",
-    },
-    Measure {
-        name: "K error",
-        unit: "dB",
-    },
-    Measure {
-        name: "final tr F⁻¹ at the truth",
-        unit: "",
-    },
-];
-
-/// A run's value of each of [`MEASURES`]: the median over sensors of the final location, γ and
-/// K errors, and the final tr F⁻¹ at the truth.
-fn run_measures(r: &SimResult) -> [f64; 4] {
-    let e = r.errors();
-    let med = |pick: fn(&(f64, f64, f64)) -> f64| median(&e.iter().map(pick).collect::<Vec<_>>());
-    [
-        med(|e| e.0),
-        med(|e| e.1),
-        med(|e| e.2),
-        r.trace_crlb_at_truth,
-    ]
-}
-
-/// Every pair of methods (the later in `methods` first) on every measure, adjusted together.
-fn comparisons(methods: &[Method], runs: &[Run]) -> Vec<Comparison> {
-    let values: Vec<[PerRealization; 4]> = methods
-        .iter()
-        .map(|&m| {
-            let mut v: [PerRealization; 4] = Default::default();
-            for r in of_method(runs, m) {
-                for (k, x) in run_measures(&r.result).into_iter().enumerate() {
-                    v[k].push((r.realization, x));
-                }
+            if run.errors.len() != config.world.sensors || run.costs.len() != config.steps {
+                return Err(MergeError::invalid(
+                    part.dir.clone(),
+                    format!(
+                        "realization {}, method {} has {} sensors and {} steps, the config {} and {}",
+                        key.0,
+                        key.1,
+                        run.errors.len(),
+                        run.costs.len(),
+                        config.world.sensors,
+                        config.steps
+                    ),
+                )
+                .into());
             }
-            v
-        })
-        .collect();
-    let mut family = Vec::new();
-    for i in 0..methods.len() {
-        for j in 0..i {
-            for (k, &measure) in MEASURES.iter().enumerate() {
-                family.push(Comparison::new(
-                    "",
-                    (methods[i].name(), &values[i][k]),
-                    (methods[j].name(), &values[j][k]),
-                    measure,
-                ));
-            }
+            slots[i] = Some(run);
+        }
+        if let Some(&i) = part.manifest.cells.iter().find(|&&i| slots[i].is_none()) {
+            let (r, m) = all[i];
+            return Err(MergeError::invalid(
+                part.dir.clone(),
+                format!("has no rows of realization {r}, method {m}, one of its cells"),
+            )
+            .into());
         }
     }
-    compare::adjust(&mut family);
-    family
+    let runs: Vec<Run> = slots.into_iter().flatten().collect();
+    write_results(config, out, &runs, &Wall::Shards(set.walls()))
 }
 
-/// The report's section of paired tests between methods.
-fn paired_tests(s: &mut String, methods: &[Method], runs: &[Run]) {
-    let family = comparisons(methods, runs);
-    let _ = writeln!(s, "\n## Paired tests between methods\n");
-    if family.is_empty() {
-        let _ = writeln!(s, "(One method only: nothing to compare.)");
-        return;
-    }
-    let _ = writeln!(
-        s,
-        "{}\n",
-        compare::method_words(
-            family.len(),
-            "Every pair of methods A, B is compared on the same realizations (the same sensors, start and noise stream). A realization gives one value per method and measure: the median over its sensors of the final location error, γ error and K error, and its final tr F⁻¹ at the truth."
-        )
-    );
-    let refs: Vec<&Comparison> = family.iter().collect();
-    compare::write_table(s, &refs, None);
-    let _ = writeln!(s);
-    let most = family.iter().map(|c| c.pairs).max().unwrap_or(0);
-    compare::write_findings(s, &refs, family.len(), most);
-}
-
-fn report(config: &Config, methods: &[Method], runs: &[Run], wall: f64, threads: usize) -> String {
-    let mut s = String::new();
-    let p = &config.planner;
-    let _ = writeln!(s, "# fimrh experiment\n");
-    let _ = writeln!(
-        s,
-        "{} realizations × {} methods, {} sensors, {} agent(s), {} steps, T = {}, beam = {}, λ = {}, β = {}, seed = {}, criterion {}, branch and bound {}.",
-        config.realizations,
-        methods.len(),
-        config.world.sensors,
-        config.agents.len(),
-        config.steps,
-        p.horizon,
-        p.beam,
-        p.discount,
-        p.beta,
-        config.seed,
-        p.criterion.name(),
-        if p.branch_and_bound { "on" } else { "off" }
-    );
-    let _ = writeln!(
-        s,
-        "Wall time {wall:.1} s with {threads} worker thread(s).\n"
-    );
-    let _ = writeln!(
-        s,
-        "## Final estimation error per sensor (median [first quartile, third quartile])\n"
-    );
-    let _ = writeln!(
-        s,
-        "| method | location error (m) | γ error | K error (dB) | final tr(F⁻¹) at the truth | final tr(F⁻¹) at the estimate |"
-    );
-    let _ = writeln!(s, "|---|---|---|---|---|---|");
-    for &m in methods {
-        let Errors {
-            location: l,
-            gamma: g,
-            k,
-        } = errors(runs, m);
-        let at = |pick: fn(&SimResult) -> f64| -> Vec<f64> {
-            of_method(runs, m).map(|r| pick(&r.result)).collect()
-        };
-        let _ = writeln!(
-            s,
-            "| {m} | {} | {} | {} | {} | {} |",
-            stats3(&l),
-            stats3(&g),
-            stats3(&k),
-            stats3(&at(|r| r.trace_crlb_at_truth)),
-            stats3(&at(|r| r.trace_crlb_at_estimate))
-        );
-    }
-    paired_tests(&mut s, methods, runs);
-    let _ = writeln!(s, "\n## One-step planning time relative to `dp`\n");
-    let step_times = |m: Method| -> Vec<Vec<f64>> {
-        of_method(runs, m)
-            .map(|r| r.result.plan_seconds.clone())
-            .collect()
-    };
-    let dp_means: Vec<f64> = step_times(Method::Dp).iter().map(|v| mean(v)).collect();
-    if dp_means.is_empty() {
-        let _ = writeln!(
-            s,
-            "(`dp` is not among the methods, so there is no reference.)"
-        );
-    } else {
-        let dp_mean = mean(&dp_means);
-        let _ = writeln!(s, "Ratio of mean one-step planning time to `dp`'s (± std over realizations of the per-realization ratio), beside the paper's Table I. `dp` here takes {:.3} ms per step on average.\n", dp_mean * 1e3);
-        let _ = writeln!(s, "The last column adds each step's estimation to its planning (the paper does not say which it timed).\n");
-        let _ = writeln!(s, "| method | mean planning step (ms) | median (ms) | planning relative to dp | paper's Table I | planning + estimation relative to dp |");
-        let _ = writeln!(s, "|---|---|---|---|---|---|");
-        let with_estimation = |m: Method| -> f64 {
-            let v: Vec<f64> = of_method(runs, m)
-                .flat_map(|r| {
-                    r.result
-                        .plan_seconds
-                        .iter()
-                        .zip(&r.result.estimate_seconds)
-                        .map(|(p, e)| p + e)
-                })
-                .collect();
-            mean(&v)
-        };
-        let dp_total = with_estimation(Method::Dp);
-        for &m in methods {
-            let per_real = step_times(m);
-            let all: Vec<f64> = per_real.iter().flatten().copied().collect();
-            let ratios: Vec<f64> = per_real
-                .iter()
-                .zip(&dp_means)
-                .map(|(v, d)| mean(v) / d)
-                .collect();
-            let paper = PAPER_TABLE_I
-                .iter()
-                .find(|(pm, _, _)| *pm == m)
-                .map_or("–".to_string(), |(_, a, b)| format!("{a:.3} ± {b:.3}"));
-            let _ = writeln!(
-                s,
-                "| {m} | {:.3} | {:.3} | {:.3} ± {:.3} | {paper} | {:.3} |",
-                mean(&all) * 1e3,
-                median(&all) * 1e3,
-                mean(&all) / dp_mean,
-                std_dev(&ratios),
-                with_estimation(m) / dp_total
-            );
-        }
-    }
-    let _ = writeln!(s, "\n## Figures\n");
-    for f in [
-        "trajectories",
-        "costs",
-        "location_error",
-        "gamma_error",
-        "k_error",
-    ] {
-        let _ = writeln!(s, "- `{f}.svg` / `{f}.png`");
-    }
-    s
+/// Write the result files, figures and report of the whole sweep's `runs` into `out`.
+fn write_results(
+    config: &Config,
+    out: &Path,
+    runs: &[Run],
+    wall: &Wall,
+) -> Result<String, LabError> {
+    let methods = &config.planner.methods;
+    rows::write(out, runs)?;
+    report::write_figures(out, config, methods, runs)?;
+    let report = report::report(config, methods, runs, wall);
+    write_atomic(out, "report.md", &report)?;
+    Ok(format!(
+        "{} runs in {:.1} s; wrote {}",
+        runs.len(),
+        wall.seconds(),
+        out.join("report.md").display()
+    ))
 }

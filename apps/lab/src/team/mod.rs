@@ -1,21 +1,21 @@
 //! `fimrh experiment` with a `[team_experiment]` section: team sizes × coordination schemes ×
 //! budgets (× planner criteria × start layouts) over every realization, with the gap of every
 //! scheme's plan to the exact joint optimum measured at each planning step where the joint
-//! search is feasible.
+//! search is feasible. Its cells are (variant, realization), variant by variant.
 
-use crate::compare::{self, Comparison, Measure, PerRealization};
-use crate::figures::{self, CostSeries};
-use crate::paper::{figure, stats3};
-use crate::sweep::{run_all, Finished};
+mod report;
+mod rows;
+
+use crate::shard::{self, MergeError, Shard, ShardSet};
+use crate::sweep::{run_all, Finished, Wall};
 use crate::LabError;
-use fimrh_core::closed_loop::{self, PlannedStep, SimResult};
+use fimrh_core::closed_loop::{self, PlannedStep};
 use fimrh_core::config::{Budget, Config, Layout, TeamExperimentConfig};
 use fimrh_core::fisher::Criterion;
 use fimrh_core::plan::PlanError;
-use fimrh_core::stats::{max, mean, median, min, quantile};
 use fimrh_core::team::{self, Coordination};
 use fimrh_run::dir::write_atomic;
-use std::fmt::Write as _;
+use rows::{Run, StepCost};
 use std::path::Path;
 
 /// One distinct run setup of the sweep (a run may serve several budgets: one agent takes the
@@ -154,26 +154,6 @@ fn sweep(config: &Config, t: &TeamExperimentConfig) -> Sweep {
     s
 }
 
-/// The team's costs at one planning step, under the run's criterion.
-#[derive(Debug, Clone, Copy)]
-struct StepCost {
-    /// Cost of the shared information before the plans.
-    base: f64,
-    /// Cost of the shared information plus what the scheme's plans add.
-    planned: f64,
-    /// The exact joint optimum at the same state, where measured.
-    joint: Option<f64>,
-}
-
-/// One finished run.
-struct Run {
-    variant: usize,
-    realization: usize,
-    result: SimResult,
-    /// One entry per planning step (after steps 1 ..= steps − 1).
-    planned: Vec<StepCost>,
-}
-
 fn run_one(
     config: &Config,
     variants: &[Variant],
@@ -208,27 +188,31 @@ fn run_one(
     Ok(Run {
         variant,
         realization,
-        result,
+        errors: result.errors(),
+        costs: result.costs,
+        plan_seconds: result.plan_seconds,
         planned,
+        trace_crlb_at_truth: result.trace_crlb_at_truth,
+        trace_crlb_at_estimate: result.trace_crlb_at_estimate,
     })
 }
 
-/// Run the sweep and write everything into `out`.
-pub fn run(
+/// The cells of the sweep, in its order: (variant, realization), every realization of the
+/// first variant first.
+fn cells(s: &Sweep, realizations: usize) -> Vec<(usize, usize)> {
+    (0..s.variants.len())
+        .flat_map(|v| (0..realizations).map(move |r| (v, r)))
+        .collect()
+}
+
+/// Run `cells` in parallel.
+fn run_cells(
     config: &Config,
-    t: &TeamExperimentConfig,
-    out: &Path,
+    s: &Sweep,
+    cells: &[(usize, usize)],
     jobs: Option<usize>,
-) -> Result<String, LabError> {
-    let s = sweep(config, t);
-    let pairs: Vec<(usize, usize)> = (0..s.variants.len())
-        .flat_map(|v| (0..config.realizations).map(move |r| (v, r)))
-        .collect();
-    let Finished {
-        runs,
-        wall,
-        threads,
-    } = run_all(&pairs, jobs, |&(variant, realization)| {
+) -> Result<Finished<Run>, LabError> {
+    run_all(cells, jobs, |&(variant, realization)| {
         let v = &s.variants[variant];
         run_one(config, &s.variants, variant, realization).map_err(|source| LabError::Run {
             run: format!(
@@ -241,655 +225,150 @@ pub fn run(
             ),
             source,
         })
-    })?;
-    write_tables(out, &s, &runs)?;
-    write_figures(out, &s, &runs)?;
-    let report = report(config, &s, &runs, wall, threads);
-    write_atomic(out, "report.md", &report)?;
+    })
+}
+
+/// Run the sweep and write everything into `out`.
+pub fn run(
+    config: &Config,
+    t: &TeamExperimentConfig,
+    out: &Path,
+    jobs: Option<usize>,
+) -> Result<String, LabError> {
+    let s = sweep(config, t);
+    let Finished {
+        runs,
+        wall,
+        threads,
+    } = run_cells(config, &s, &cells(&s, config.realizations), jobs)?;
+    let wall = Wall::Whole {
+        seconds: wall,
+        threads,
+    };
+    write_results(config, &s, out, &runs, &wall)
+}
+
+/// Run shard `shard` of the sweep and write its partial folder into `out`.
+pub(crate) fn run_shard(
+    config: &Config,
+    t: &TeamExperimentConfig,
+    out: &Path,
+    jobs: Option<usize>,
+    shard: Shard,
+) -> Result<String, LabError> {
+    let s = sweep(config, t);
+    let all = cells(&s, config.realizations);
+    let mine: Vec<(usize, usize)> = shard.cells(all.len()).iter().map(|&i| all[i]).collect();
+    let f = run_cells(config, &s, &mine, jobs)?;
+    rows::write(out, &s.variants, &f.runs)?;
+    shard::write_partial(out, config, shard, all.len(), f.wall, f.threads)?;
     Ok(format!(
-        "{} runs of {} variants in {wall:.1} s; wrote {}",
-        runs.len(),
-        s.variants.len(),
-        out.join("report.md").display()
+        "shard {shard}: {} of {} runs in {:.1} s; wrote {}",
+        f.runs.len(),
+        all.len(),
+        f.wall,
+        out.display()
     ))
 }
 
-fn of_variant(runs: &[Run], v: usize) -> impl Iterator<Item = &Run> + '_ {
-    runs.iter().filter(move |r| r.variant == v)
-}
-
-fn opt(x: Option<f64>) -> String {
-    x.map_or(String::new(), |v| v.to_string())
-}
-
-fn write_tables(out: &Path, s: &Sweep, runs: &[Run]) -> Result<(), LabError> {
-    let mut rows = String::from(
-        "realization,agents,coordination,steps,measurements,criterion,sensor,loc_error,gamma_error,k_error,layout\n",
-    );
-    let mut costs = String::from(
-        "realization,agents,coordination,steps,criterion,step,measurements,cost,plan_seconds,base_cost,planned_cost,joint_cost,layout\n",
-    );
-    for r in runs {
-        let v = &s.variants[r.variant];
-        let key = format!("{},{},{}", v.agents, v.scheme(), v.steps);
-        for (j, e) in r.result.errors().iter().enumerate() {
-            let _ = writeln!(
-                rows,
-                "{},{key},{},{},{j},{},{},{},{}",
-                r.realization,
-                v.measurements(),
-                v.criterion.name(),
-                e.0,
-                e.1,
-                e.2,
-                v.layout
-            );
-        }
-        for (step, c) in r.result.costs.iter().enumerate() {
-            let p = r.planned.get(step);
-            let _ = writeln!(
-                costs,
-                "{},{key},{},{step},{},{c},{},{},{},{},{}",
-                r.realization,
-                v.criterion.name(),
-                v.agents * (step + 1),
-                opt(r.result.plan_seconds.get(step).copied()),
-                opt(p.map(|p| p.base)),
-                opt(p.map(|p| p.planned)),
-                opt(p.and_then(|p| p.joint)),
-                v.layout
-            );
-        }
-    }
-    let mut per_step = String::from(
-        "criterion,budget,agents,coordination,step,measurements,median,q1,q3,layout\n",
-    );
-    for c in &s.cells {
-        let v = &s.variants[c.variant];
-        for step in 0..v.steps {
-            let at: Vec<f64> = of_variant(runs, c.variant)
-                .filter_map(|r| r.result.costs.get(step).copied())
-                .collect();
-            let _ = writeln!(
-                per_step,
-                "{},{},{},{},{step},{},{},{},{},{}",
-                c.criterion.name(),
-                c.budget,
+/// Merge the partial folders of `set` into `out`.
+pub(crate) fn merge(
+    set: &ShardSet,
+    t: &TeamExperimentConfig,
+    out: &Path,
+) -> Result<String, LabError> {
+    let config = &set.config;
+    let s = sweep(config, t);
+    let all = cells(&s, config.realizations);
+    set.check_cells(all.len())?;
+    let mut slots: Vec<Option<Run>> = vec![None; all.len()];
+    for part in &set.parts {
+        for run in rows::read(&part.dir, &s.variants)? {
+            let here = part.dir.join(rows::CRLB);
+            let v = &s.variants[run.variant];
+            let what = format!(
+                "realization {}, {} agent(s) {}, {}, {} steps, {}",
+                run.realization,
                 v.agents,
+                v.layout,
                 v.scheme(),
-                v.agents * (step + 1),
-                median(&at),
-                quantile(&at, 0.25),
-                quantile(&at, 0.75),
-                c.layout
+                v.steps,
+                v.criterion.name()
             );
-        }
-    }
-    write_atomic(out, "runs.csv", &rows)?;
-    write_atomic(out, "costs.csv", &costs)?;
-    write_atomic(out, "cost_per_step.csv", &per_step)?;
-    Ok(())
-}
-
-/// Per-sensor final errors of a variant over all realizations: (location, γ).
-fn errors(runs: &[Run], v: usize) -> (Vec<f64>, Vec<f64>) {
-    of_variant(runs, v)
-        .flat_map(|r| r.result.errors())
-        .map(|e| (e.0, e.1))
-        .unzip()
-}
-
-/// `<what>_<budget>_<criterion>` for the `listed` layout (the names from before layouts), and
-/// `<what>_<layout>_<budget>_<criterion>` for the others.
-fn figure_stem(what: &str, layout: Layout, budget: Budget, criterion: Criterion) -> String {
-    match layout {
-        Layout::Listed => format!("{what}_{budget}_{}", criterion.name()),
-        _ => format!("{what}_{layout}_{budget}_{}", criterion.name()),
-    }
-}
-
-fn layout_words(layout: Layout) -> &'static str {
-    match layout {
-        Layout::Listed => "n agents at the first n `[[agents]]` starts",
-        Layout::Together => "all n agents at the first `[[agents]]` start",
-    }
-}
-
-fn budget_words(budget: Budget) -> &'static str {
-    match budget {
-        Budget::Steps => "equal steps",
-        Budget::Measurements => "equal measurements",
-    }
-}
-
-fn cells_of(
-    s: &Sweep,
-    layout: Layout,
-    budget: Budget,
-    criterion: Criterion,
-) -> impl Iterator<Item = &Cell> + '_ {
-    s.cells
-        .iter()
-        .filter(move |c| c.layout == layout && c.budget == budget && c.criterion == criterion)
-}
-
-fn write_figures(out: &Path, s: &Sweep, runs: &[Run]) -> Result<(), LabError> {
-    for &criterion in &s.criteria {
-        for &layout in &s.layouts {
-            for &budget in &s.budgets {
-                let cells: Vec<&Cell> = cells_of(s, layout, budget, criterion).collect();
-                let label = |c: &Cell| s.variants[c.variant].label();
-                let (loc, gamma): (Vec<_>, Vec<_>) = cells
-                    .iter()
-                    .map(|c| {
-                        let (l, g) = errors(runs, c.variant);
-                        ((label(c), l), (label(c), g))
-                    })
-                    .unzip();
-                let words = match layout {
-                    Layout::Listed => format!("{}, {}", budget_words(budget), criterion.name()),
-                    _ => format!("{}, {}, {layout}", budget_words(budget), criterion.name()),
-                };
-                let stem = figure_stem("location_error", layout, budget, criterion);
-                let title = format!("Location error ‖ŝ − s‖ ({words})");
-                figures::boxplots(out, &stem, &title, "m", &loc, true).map_err(figure(&stem))?;
-                let stem = figure_stem("gamma_error", layout, budget, criterion);
-                let title = format!("γ error |estimate − truth| ({words})");
-                figures::boxplots(out, &stem, &title, "", &gamma, true).map_err(figure(&stem))?;
-                let series: Vec<CostSeries> = cells
-                    .iter()
-                    .map(|c| {
-                        let v = &s.variants[c.variant];
-                        let per_step = |q: f64| {
-                            (0..v.steps)
-                                .map(|step| {
-                                    quantile(
-                                        &of_variant(runs, c.variant)
-                                            .filter_map(|r| r.result.costs.get(step).copied())
-                                            .collect::<Vec<_>>(),
-                                        q,
-                                    )
-                                })
-                                .collect()
-                        };
-                        CostSeries {
-                            method: v.label(),
-                            median: per_step(0.5),
-                            q1: per_step(0.25),
-                            q3: per_step(0.75),
-                        }
-                    })
-                    .collect();
-                let stem = figure_stem("costs", layout, budget, criterion);
-                figures::cost_curves(out, &stem, &series).map_err(figure(&stem))?;
-            }
-        }
-    }
-    Ok(())
-}
-
-/// The gap of a scheme's plans to the joint optimum over all measured planning steps.
-#[derive(Debug, Default)]
-struct Gaps {
-    /// (J_scheme − J_joint) / J_joint, or J_scheme − J_joint for `d_optimal` (−log det F can
-    /// have either sign, so only the difference, in nats, is meaningful).
-    gap: Vec<f64>,
-    /// (J_base − J_scheme) / (J_base − J_joint): the scheme's share of the joint optimum's cost
-    /// reduction (the information gain for `d_optimal`).
-    share: Vec<f64>,
-    /// Planning steps at which the scheme's plan costs the joint optimum (within 1e-9).
-    at_optimum: usize,
-}
-
-fn gaps(runs: &[Run], v: usize, criterion: Criterion) -> Gaps {
-    let mut g = Gaps::default();
-    for r in of_variant(runs, v) {
-        for p in &r.planned {
-            let Some(joint) = p.joint else { continue };
-            let gap = match criterion {
-                Criterion::DOptimal => p.planned - joint,
-                _ => (p.planned - joint) / joint,
+            let Some(i) = all
+                .iter()
+                .position(|&c| c == (run.variant, run.realization))
+            else {
+                return Err(MergeError::invalid(
+                    here,
+                    format!("holds {what}, which the config's sweep does not have"),
+                )
+                .into());
             };
-            if gap <= 1e-9 {
-                g.at_optimum += 1;
+            if !part.manifest.cells.contains(&i) {
+                return Err(MergeError::invalid(
+                    here,
+                    format!(
+                        "holds {what} (cell {i}), not a cell of shard {}/{}",
+                        part.manifest.shard, part.manifest.shards
+                    ),
+                )
+                .into());
             }
-            g.gap.push(gap);
-            let reduction = p.base - joint;
-            if reduction > 0.0 {
-                g.share.push((p.base - p.planned) / reduction);
+            if run.errors.len() != config.world.sensors || run.costs.len() != v.steps {
+                return Err(MergeError::invalid(
+                    part.dir.clone(),
+                    format!(
+                        "{what} has {} sensors and {} steps, the sweep {} and {}",
+                        run.errors.len(),
+                        run.costs.len(),
+                        config.world.sensors,
+                        v.steps
+                    ),
+                )
+                .into());
             }
+            slots[i] = Some(run);
         }
-    }
-    g
-}
-
-/// The steps after which the cost table shows the median: 1, a quarter, half, three quarters
-/// and all of the one-agent steps.
-fn checkpoints(steps: usize) -> Vec<usize> {
-    let mut v: Vec<usize> = [
-        1,
-        steps.div_ceil(4),
-        steps.div_ceil(2),
-        (3 * steps).div_ceil(4),
-    ]
-    .into_iter()
-    .chain([steps])
-    .filter(|&k| k >= 1)
-    .collect();
-    v.dedup();
-    v
-}
-
-/// The measures the paired tests between schemes compare, one value per run.
-const MEASURES: [Measure; 3] = [
-    Measure {
-        name: "location error",
-        unit: "m",
-    },
-    Measure {
-        name: "γ error",
-        unit: "",
-    },
-    Measure {
-        name: "final tr F⁻¹ at the truth",
-        unit: "",
-    },
-];
-
-/// A run's value of each of [`MEASURES`]: the median over sensors of the final location and γ
-/// errors, and the final tr F⁻¹ at the truth.
-fn run_measures(r: &SimResult) -> [f64; 3] {
-    let e = r.errors();
-    let med = |pick: fn(&(f64, f64, f64)) -> f64| median(&e.iter().map(pick).collect::<Vec<_>>());
-    [med(|e| e.0), med(|e| e.1), r.trace_crlb_at_truth]
-}
-
-/// The paired tests of the report: under each criterion, layout and budget, every pair of
-/// schemes of one team size (the later scheme first) on every measure, adjusted together; each
-/// with its criterion and layout.
-fn scheme_comparisons(s: &Sweep, runs: &[Run]) -> Vec<(Criterion, Layout, Comparison)> {
-    let values: Vec<[PerRealization; 3]> = (0..s.variants.len())
-        .map(|v| {
-            let mut out: [PerRealization; 3] = Default::default();
-            for r in of_variant(runs, v) {
-                for (k, x) in run_measures(&r.result).into_iter().enumerate() {
-                    out[k].push((r.realization, x));
-                }
-            }
-            out
-        })
-        .collect();
-    let mut sections = Vec::new();
-    let mut family = Vec::new();
-    // A pair of variants that two budgets share (the same steps under both) is tested once.
-    let mut seen: Vec<(usize, usize)> = Vec::new();
-    for &criterion in &s.criteria {
-        for &layout in &s.layouts {
-            for &budget in &s.budgets {
-                let cells: Vec<&Cell> = cells_of(s, layout, budget, criterion).collect();
-                for (i, a) in cells.iter().enumerate() {
-                    for b in &cells[..i] {
-                        let (va, vb) = (&s.variants[a.variant], &s.variants[b.variant]);
-                        if va.agents != vb.agents
-                            || va.coordination.is_none()
-                            || seen.contains(&(a.variant, b.variant))
-                        {
-                            continue;
-                        }
-                        seen.push((a.variant, b.variant));
-                        let context = format!("{}, {} agents", budget_words(budget), va.agents);
-                        for (k, &measure) in MEASURES.iter().enumerate() {
-                            sections.push((criterion, layout));
-                            family.push(Comparison::new(
-                                &context,
-                                (va.scheme(), &values[a.variant][k]),
-                                (vb.scheme(), &values[b.variant][k]),
-                                measure,
-                            ));
-                        }
-                    }
-                }
-            }
-        }
-    }
-    compare::adjust(&mut family);
-    sections
-        .into_iter()
-        .zip(family)
-        .map(|((c, l), x)| (c, l, x))
-        .collect()
-}
-
-/// The section of paired tests between schemes under `criterion` and `layout`.
-fn paired_tests(
-    out: &mut String,
-    s: &Sweep,
-    family: &[(Criterion, Layout, Comparison)],
-    (criterion, layout): (Criterion, Layout),
-) {
-    let _ = writeln!(out, "\n### Paired tests between schemes\n");
-    let these: Vec<&Comparison> = family
-        .iter()
-        .filter(|(c, l, _)| *c == criterion && *l == layout)
-        .map(|(_, _, c)| c)
-        .collect();
-    if these.is_empty() {
-        let _ = writeln!(
-            out,
-            "No team size has two schemes here, so there is nothing to compare."
-        );
-        return;
-    }
-    let _ = writeln!(
-        out,
-        "{}\n",
-        compare::method_words(
-            family.len(),
-            &format!(
-                "Every pair of schemes A, B of the same team size under the same budget and start layout is compared on the same realizations (the same sensors, starts and noise stream); the report's criteria ({}) and layouts ({}) are in one family. A realization gives one value per scheme and measure: the median over its sensors of the final location error and γ error, and its final tr F⁻¹ at the truth.",
-                quoted(&s.criteria, |c| c.name()),
-                quoted(&s.layouts, |l| l.name())
-            )
-        )
-    );
-    compare::write_table(out, &these, Some("budget, agents"));
-    let _ = writeln!(out);
-    let most = family.iter().map(|(_, _, c)| c.pairs).max().unwrap_or(0);
-    compare::write_findings(out, &these, family.len(), most);
-}
-
-/// `` `a`, `b` `` of the names of `items`.
-fn quoted<T>(items: &[T], name: impl Fn(&T) -> &'static str) -> String {
-    items
-        .iter()
-        .map(|x| format!("`{}`", name(x)))
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
-fn report(config: &Config, s: &Sweep, runs: &[Run], wall: f64, threads: usize) -> String {
-    let mut out = String::new();
-    let p = &config.planner;
-    let team_sizes: Vec<usize> = {
-        let mut a: Vec<usize> = s.variants.iter().map(|v| v.agents).collect();
-        a.sort_unstable();
-        a.dedup();
-        a
-    };
-    let _ = writeln!(out, "# fimrh team experiment\n");
-    let _ = writeln!(
-        out,
-        "{} realizations of {} sensors; teams of {} agent(s); planner `{}`, T = {}, λ = {}, beam = {}, seed = {}, criterion {}; one agent takes S = {} steps.",
-        config.realizations,
-        config.world.sensors,
-        team_sizes
-            .iter()
-            .map(|n| n.to_string())
-            .collect::<Vec<_>>()
-            .join(", "),
-        p.method,
-        p.horizon,
-        p.discount,
-        p.beam,
-        config.seed,
-        quoted(&s.criteria, |c| c.name()),
-        config.steps
-    );
-    let _ = writeln!(out);
-    let first = config.agents.first().map_or([f64::NAN; 3], |a| a.start);
-    for &l in &s.layouts {
-        let at = match l {
-            Layout::Listed => String::new(),
-            Layout::Together => format!(", {first:?}"),
-        };
-        let _ = writeln!(out, "- layout `{l}`: {}{at}.", layout_words(l));
-    }
-    for &b in &s.budgets {
-        let per: Vec<String> = team_sizes
-            .iter()
-            .map(|&n| {
-                let k = b.steps(config.steps, n);
-                format!("{n} agent(s) {k} steps = {} measurements", n * k)
-            })
-            .collect();
-        let rule = match b {
-            Budget::Steps => "every team takes S steps, one measurement per agent per step",
-            Budget::Measurements => {
-                "n agents take ⌊S/n + ½⌋ steps (at least 1), so n × steps is the one-agent measurement count when n divides S"
-            }
-        };
-        let _ = writeln!(out, "- {}: {rule}: {}.", budget_words(b), per.join("; "));
-    }
-    let _ = writeln!(
-        out,
-        "\n{} runs ({} distinct variants × {} realizations) in {wall:.1} s wall time with {threads} worker thread(s).\n",
-        runs.len(),
-        s.variants.len(),
-        config.realizations
-    );
-    for &n in &s.skipped {
-        let _ = writeln!(
-            out,
-            "`joint` was skipped for {n} agents: agents × T = {n} × {} = {} > {} (it enumerates 24^(agents × T) team plans).\n",
-            p.horizon,
-            n * p.horizon,
-            team::MAX_JOINT_MOVES
-        );
-    }
-    let family = scheme_comparisons(s, runs);
-    for (criterion, layout) in s
-        .criteria
-        .iter()
-        .flat_map(|&c| s.layouts.iter().map(move |&l| (c, l)))
-    {
-        let _ = writeln!(
-            out,
-            "## Criterion `{}`, layout `{layout}`\n",
-            criterion.name()
-        );
-        let _ = writeln!(
-            out,
-            "### Final error per sensor (median [first quartile, third quartile] over sensors × realizations)\n"
-        );
-        let _ = writeln!(
-            out,
-            "| budget | agents | scheme | steps | measurements | location error (m) | γ error | final tr F⁻¹ at the truth | planning per step (ms, mean) |"
-        );
-        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
-        for &budget in &s.budgets {
-            for c in cells_of(s, layout, budget, criterion) {
-                let v = &s.variants[c.variant];
-                let (l, g) = errors(runs, c.variant);
-                let crlb: Vec<f64> = of_variant(runs, c.variant)
-                    .map(|r| r.result.trace_crlb_at_truth)
-                    .collect();
-                let plan_ms: Vec<f64> = of_variant(runs, c.variant)
-                    .flat_map(|r| r.result.plan_seconds.iter().map(|x| x * 1e3))
-                    .collect();
-                let _ = writeln!(
-                    out,
-                    "| {budget} | {} | {} | {} | {} | {} | {} | {:.1} | {:.2} |",
+        if let Some(&i) = part.manifest.cells.iter().find(|&&i| slots[i].is_none()) {
+            let (v, r) = all[i];
+            let v = &s.variants[v];
+            return Err(MergeError::invalid(
+                part.dir.clone(),
+                format!(
+                    "has no rows of realization {r}, {} agent(s) {}, {}, {} steps, {}, one of its cells",
                     v.agents,
+                    v.layout,
                     v.scheme(),
                     v.steps,
-                    v.measurements(),
-                    stats3(&l),
-                    stats3(&g),
-                    median(&crlb),
-                    mean(&plan_ms)
-                );
-            }
-        }
-        paired_tests(&mut out, s, &family, (criterion, layout));
-        let marks = checkpoints(config.steps);
-        let _ = writeln!(
-            out,
-            "\n### Median tr F⁻¹ at the estimate after step k (all budgets; `cost_per_step.csv` has every step and the quartiles)\n"
-        );
-        let head: Vec<String> = marks.iter().map(|k| format!("k = {k}")).collect();
-        let _ = writeln!(out, "| budget | agents | scheme | {} |", head.join(" | "));
-        let _ = writeln!(out, "|---|---|---|{}", "---|".repeat(marks.len()));
-        for &budget in &s.budgets {
-            for c in cells_of(s, layout, budget, criterion) {
-                let v = &s.variants[c.variant];
-                let vals: Vec<String> = marks
-                    .iter()
-                    .map(|&k| {
-                        if k > v.steps {
-                            "–".to_string()
-                        } else {
-                            let at: Vec<f64> = of_variant(runs, c.variant)
-                                .filter_map(|r| r.result.costs.get(k - 1).copied())
-                                .collect();
-                            format!("{:.1}", median(&at))
-                        }
-                    })
-                    .collect();
-                let _ = writeln!(
-                    out,
-                    "| {budget} | {} | {} | {} |",
-                    v.agents,
-                    v.scheme(),
-                    vals.join(" | ")
-                );
-            }
-        }
-        let measured: Vec<&Cell> = s
-            .budgets
-            .iter()
-            .flat_map(|&b| cells_of(s, layout, b, criterion))
-            .filter(|c| s.variants[c.variant].measures_gap(p.horizon))
-            .collect();
-        let _ = writeln!(out, "\n### Gap to the joint optimum\n");
-        if measured.is_empty() {
-            let _ = writeln!(
-                out,
-                "Not measured: no team of two or more agents has agents × T ≤ {}.",
-                team::MAX_JOINT_MOVES
-            );
-            continue;
-        }
-        let (gap_words, gap_unit) = match criterion {
-            Criterion::DOptimal => (
-                "J_scheme − J_joint in nats (J = −log det F, whose sign carries no meaning, so the gap is a difference: log det F_joint − log det F_scheme)",
-                "",
-            ),
-            _ => ("(J_scheme − J_joint) / J_joint", " %"),
-        };
-        let _ = writeln!(
-            out,
-            "At every planning step of every run of these schemes, the exact joint search ran on the same state (the same estimate, information and positions). J is the team planner's cost of the shared information plus everything the team's T-step plans add. Gap = {gap_words}; it is ≥ 0 because the joint search is exact. Share = (J_base − J_scheme) / (J_base − J_joint), J_base the cost before the plans: the part of the joint optimum's cost reduction the scheme achieves.\n"
-        );
-        if criterion == Criterion::DOptimal {
-            let _ = writeln!(
-                out,
-                "For −log det the reduction is the information gain log det(F + Σ plans) − log det F, a monotone submodular function of the planned measurements; planning in turn with an exact planner is the locally greedy rule over one sequence per agent, which keeps at least ½ of the optimal gain (Fisher, Nemhauser & Wolsey 1978). So the share of `sequential`, and of `rounds`, which starts from it and never raises the cost, must be ≥ 0.5.\n"
-            );
-        }
-        let _ = writeln!(
-            out,
-            "| budget | agents | scheme | planning steps | at the joint optimum | mean gap | median gap | max gap | min gap | median share | min share |"
-        );
-        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|");
-        let scale = if criterion == Criterion::DOptimal {
-            1.0
-        } else {
-            100.0
-        };
-        for c in &measured {
-            let v = &s.variants[c.variant];
-            let g = gaps(runs, c.variant, criterion);
-            let _ = writeln!(
-                out,
-                "| {} | {} | {} | {} | {:.1} % | {:.4}{gap_unit} | {:.4}{gap_unit} | {:.4}{gap_unit} | {:.3e} | {:.4} | {:.4} |",
-                c.budget,
-                v.agents,
-                v.scheme(),
-                g.gap.len(),
-                100.0 * g.at_optimum as f64 / g.gap.len().max(1) as f64,
-                mean(&g.gap) * scale,
-                median(&g.gap) * scale,
-                max(&g.gap) * scale,
-                min(&g.gap),
-                median(&g.share),
-                min(&g.share)
-            );
-        }
-        let _ = writeln!(
-            out,
-            "\n\"At the joint optimum\": the planning steps whose gap is at most 1e-9. The min gap column is the raw smallest gap (relative, or nats), printed in full so that rounding below zero would show. Each scheme is measured along its own trajectory, so the rows are different sets of states."
-        );
-        if criterion == Criterion::DOptimal {
-            let worst = measured
-                .iter()
-                .filter(|c| {
-                    matches!(
-                        s.variants[c.variant].coordination,
-                        Some(Coordination::Sequential | Coordination::Rounds)
-                    )
-                })
-                .map(|c| min(&gaps(runs, c.variant, criterion).share))
-                .fold(f64::INFINITY, f64::min);
-            if worst.is_finite() {
-                let verdict = if worst >= 0.5 - 1e-9 {
-                    "holds"
-                } else {
-                    "does NOT hold"
-                };
-                let _ = writeln!(
-                    out,
-                    "\nThe ½ guarantee {verdict} here: the smallest share of `sequential` and `rounds` is {worst:.4}."
-                );
-            }
-        }
-        let _ = writeln!(out);
-    }
-    let _ = writeln!(out, "## Files\n");
-    let _ = writeln!(
-        out,
-        "- `runs.csv`: final per-sensor errors of every run; `costs.csv`: per run and step, tr F⁻¹ at the estimate, the planning time, and the planning step's base, planned and joint costs; `cost_per_step.csv`: median and quartiles of tr F⁻¹ per step, per budget, team, scheme and layout. Each has a `layout` column (a one-agent run's is `listed`: it starts at the first start under either layout)."
-    );
-    for &criterion in &s.criteria {
-        for &layout in &s.layouts {
-            for &budget in &s.budgets {
-                let stems: Vec<String> = ["location_error", "gamma_error", "costs"]
-                    .iter()
-                    .map(|w| format!("`{}`", figure_stem(w, layout, budget, criterion)))
-                    .collect();
-                let _ = writeln!(
-                    out,
-                    "- {}, `{}`, layout `{layout}`: {} (.svg and .png).",
-                    budget_words(budget),
-                    criterion.name(),
-                    stems.join(", ")
-                );
-            }
+                    v.criterion.name()
+                ),
+            )
+            .into());
         }
     }
-    out
+    let runs: Vec<Run> = slots.into_iter().flatten().collect();
+    write_results(config, &s, out, &runs, &Wall::Shards(set.walls()))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn listed_figures_keep_their_names() {
-        let (b, c) = (Budget::Steps, Criterion::AOptimal);
-        assert_eq!(
-            figure_stem("costs", Layout::Listed, b, c),
-            "costs_steps_a_optimal"
-        );
-        assert_eq!(
-            figure_stem("costs", Layout::Together, b, c),
-            "costs_together_steps_a_optimal"
-        );
-    }
-
-    #[test]
-    fn checkpoints_cover_the_run() {
-        assert_eq!(checkpoints(30), vec![1, 8, 15, 23, 30]);
-        assert_eq!(checkpoints(2), vec![1, 2]);
-        assert_eq!(checkpoints(1), vec![1]);
-    }
+/// Write the result files, figures and report of the whole sweep's `runs` into `out`.
+fn write_results(
+    config: &Config,
+    s: &Sweep,
+    out: &Path,
+    runs: &[Run],
+    wall: &Wall,
+) -> Result<String, LabError> {
+    rows::write(out, &s.variants, runs)?;
+    report::write_per_step(out, s, runs)?;
+    report::write_figures(out, s, runs)?;
+    let report = report::report(config, s, runs, wall);
+    write_atomic(out, "report.md", &report)?;
+    Ok(format!(
+        "{} runs of {} variants in {:.1} s; wrote {}",
+        runs.len(),
+        s.variants.len(),
+        wall.seconds(),
+        out.join("report.md").display()
+    ))
 }
