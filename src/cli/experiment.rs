@@ -23,6 +23,10 @@ pub struct ExperimentArgs {
     /// Runs in parallel (default: one per core). Use 1 for undisturbed one-step timings.
     #[arg(long)]
     jobs: Option<usize>,
+    /// Run shard K of N (1 ≤ K ≤ N, so 1/4 … 4/4): every N-th cell of the sweep, into a
+    /// partial folder that `fimrh merge` joins with the other shards' (no figures or report).
+    #[arg(long, value_name = "K/N", allow_hyphen_values = true)]
+    shard: Option<fimrh_lab::shard::Shard>,
 }
 
 impl ExperimentArgs {
@@ -43,7 +47,10 @@ impl ExperimentArgs {
         }
         // The folder is checked (and an earlier experiment's files removed) before minutes of
         // computing.
-        let files = fimrh_lab::output_files(&config);
+        let mut files = fimrh_lab::output_files(&config);
+        if self.shard.is_some() {
+            files.extend(fimrh_lab::shard::FILES.map(String::from));
+        }
         let names: Vec<&str> = files.iter().map(String::as_str).collect();
         let _claim = fimrh_run::dir::claim(&self.out, &names)?;
         let runs = match &config.team_experiment {
@@ -58,7 +65,10 @@ impl ExperimentArgs {
             .find(|m| matches!(m, Method::Dp | Method::DpS))
             .unwrap_or(config.planner.method);
         warn_effort(&config, method, runs);
-        let done = fimrh_lab::experiment(&config, &self.out, self.jobs)?;
+        let done = match self.shard {
+            None => fimrh_lab::experiment(&config, &self.out, self.jobs)?,
+            Some(shard) => fimrh_lab::experiment_shard(&config, &self.out, self.jobs, shard)?,
+        };
         fimrh_run::say!("{done}");
         Ok(())
     }

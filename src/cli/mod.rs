@@ -5,6 +5,7 @@ mod bench;
 mod efficiency;
 mod error;
 mod experiment;
+mod merge;
 mod plan;
 mod run;
 mod service;
@@ -32,6 +33,9 @@ enum Command {
     /// The estimator against the Cramér–Rao bound: the trajectory of `sim` fixed, its noise
     /// redrawn and each draw refitted; writes efficiency.csv and report.md.
     Efficiency(efficiency::EfficiencyArgs),
+    /// Merge the partial folders of `experiment --shard K/N` (all N shards) into the result
+    /// files, figures and report of the whole sweep.
+    Merge(merge::MergeArgs),
     /// One planning step from a JSON problem file; prints {"cost": …, "moves": […]}.
     Plan(plan::PlanArgs),
     /// The multi-process runtime: world, estimator, planner coordinator and N workers over
@@ -76,6 +80,7 @@ pub fn main() -> ExitCode {
         Command::Sim(a) => a.execute(),
         Command::Experiment(a) => a.execute(),
         Command::Efficiency(a) => a.execute(),
+        Command::Merge(a) => a.execute(),
         Command::Plan(a) => a.execute(),
         Command::Run(a) => a.execute(),
         Command::Service { role } => role.execute(),
