@@ -18,16 +18,18 @@
 mod channel;
 mod messages;
 mod names;
+pub mod protocol;
 pub mod wire;
 
 pub use channel::{
-    cleanup_dead_nodes, dead_nodes, open_node, wait_until, Backlog, Control, IpcError, LiveNodes,
-    Nudger, Polling, Receiver, Sender, WaitMode, BURST_GAP, SPIN_WINDOW,
+    cleanup_dead_nodes, dead_nodes, live_nodes_named, open_node, wait_until, Backlog, Control,
+    IpcError, LiveNodes, Nudger, Polling, Receiver, Sender, WaitMode, BURST_GAP, SPIN_WINDOW,
 };
 pub use iceoryx2::identifiers::UniqueNodeId;
 pub use iceoryx2::prelude::ZeroCopySend;
 pub use messages::*;
 pub use names::{node, services_of_run, ServiceNames, SHUTDOWN_EVENT};
+pub use protocol::{PARTICIPANT_PREFIX, PROTOCOL_VERSION};
 
 /// The iceoryx2 node type every fimrh process uses.
 pub type Node = iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>;

@@ -6,12 +6,15 @@ mod receiver;
 mod sender;
 
 pub use control::{Control, Nudger};
-pub use nodes::{cleanup_dead_nodes, dead_nodes, open_node, wait_until, LiveNodes};
+pub use nodes::{
+    cleanup_dead_nodes, dead_nodes, live_nodes_named, open_node, wait_until, LiveNodes,
+};
 pub use receiver::{Polling, Receiver};
 pub use sender::Sender;
 
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
+use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
 use std::fmt::Debug;
 use std::time::Duration;
 
@@ -33,7 +36,7 @@ pub const SPIN_WINDOW: Duration = Duration::from_millis(200);
 /// each wait begins: the next job of a search, or the next move of a team, follows at once.
 pub const BURST_GAP: Duration = Duration::from_micros(100);
 /// The event id of a nudge ([`Nudger`]); a message's own notification has id 0.
-const NUDGE: EventId = EventId::new(2);
+pub(crate) const NUDGE: EventId = EventId::new(2);
 /// Longest a blocked receiver sleeps before it checks for a termination signal.
 const SIGNAL_CHECK: Duration = Duration::from_millis(50);
 /// Longest a send waits for a full receiver before it gives up on that receiver.
@@ -41,15 +44,15 @@ const SEND_PATIENCE: Duration = Duration::from_secs(10);
 /// Most samples a sender loans ahead of its sends ([`Sender::prepare`]): one per agent.
 const MAX_SPARE: usize = crate::MAX_AGENTS;
 /// Samples a subscriber buffers on a [`Backlog::Every`] channel.
-const BUFFER: usize = 1024;
+pub(crate) const BUFFER: usize = 1024;
 /// Most publishers (and notifiers) per service.
-const MAX_PUBLISHERS: usize = 80;
+pub(crate) const MAX_PUBLISHERS: usize = 80;
 /// Most subscribers (and listeners) per service.
-const MAX_SUBSCRIBERS: usize = 80;
+pub(crate) const MAX_SUBSCRIBERS: usize = 80;
 /// Most nodes per service. Every process of a run opens the control event; a process that was
 /// killed keeps its place until its resources are cleaned up, so there is room for restarts
 /// beyond the [`crate::MAX_WORKERS`] workers and the three stages (iceoryx2's default is 20).
-const MAX_NODES: usize = 80;
+pub(crate) const MAX_NODES: usize = 80;
 
 /// Failures of the IPC layer; each names the service or node.
 #[derive(Debug, thiserror::Error)]
@@ -132,8 +135,11 @@ fn service_name(name: &str) -> Result<ServiceName, IpcError> {
 /// What a receiver that falls behind is left with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Backlog {
-    /// Every message, in order: a send to a receiver that holds `BUFFER` (1024) unread
-    /// messages waits for it, for at most `SEND_PATIENCE` (10 s), and then fails.
+    /// Every message, in order, to every participant (a subscriber whose node name starts with
+    /// [`crate::PARTICIPANT_PREFIX`]): a send to a participant that holds `BUFFER` (1024)
+    /// unread messages waits for it, for at most `SEND_PATIENCE` (10 s), and then fails. A send
+    /// never waits for an observer (any other subscriber): a message its full buffer has no
+    /// room for does not reach it.
     Every,
     /// Only the newest message: a send replaces a message its receiver has not read, and never
     /// waits. For a channel where only the latest message matters (the planner's problems), so
@@ -166,7 +172,7 @@ fn open_pair<T: Debug + ZeroCopySend + 'static>(
         .subscriber_max_buffer_size(buffer)
         .history_size(0)
         .enable_safe_overflow(overflow)
-        .open_or_create()
+        .open_or_create_with_attributes(&protocol_attributes(name)?)
         .map_err(|e| open_err(name, e))?;
     Ok((pubsub, open_event(node, name)?))
 }
@@ -178,8 +184,21 @@ fn open_event(node: &Node<ipc::Service>, name: &str) -> Result<EventService, Ipc
         .max_notifiers(MAX_PUBLISHERS)
         .max_listeners(MAX_SUBSCRIBERS)
         .max_nodes(MAX_NODES)
-        .open_or_create()
+        .open_or_create_with_attributes(&protocol_attributes(name)?)
         .map_err(|e| open_err(name, e))
+}
+
+/// The protocol's attributes (version and limits, [`crate::protocol::attributes`]) as what an
+/// opener requires: a service created by this opener gets them, and one that lacks them or
+/// holds other values (another protocol version) cannot be opened.
+fn protocol_attributes(name: &str) -> Result<AttributeVerifier, IpcError> {
+    let mut v = AttributeVerifier::new();
+    for (key, value) in crate::protocol::attributes() {
+        let key = AttributeKey::try_from(key).map_err(|e| open_err(name, e))?;
+        let value = AttributeValue::try_from(value.as_str()).map_err(|e| open_err(name, e))?;
+        v = v.require(&key, &value).map_err(|e| open_err(name, e))?;
+    }
+    Ok(v)
 }
 
 #[cfg(test)]

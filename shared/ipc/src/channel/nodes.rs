@@ -5,7 +5,7 @@ use super::IpcError;
 use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::node::{NodeState, NodeView, NodeWaitFailure};
 use iceoryx2::prelude::*;
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::time::{Duration, Instant};
 
 /// Create the node of a role (stale resources of dead nodes are removed by iceoryx2 on
@@ -57,6 +57,38 @@ impl LiveNodes {
         });
         Self(ids)
     }
+}
+
+/// The names of the nodes on this host (alive or dead) whose details can be read.
+pub(super) fn node_names() -> HashMap<UniqueNodeId, String> {
+    let mut names = HashMap::new();
+    for_each_node(|state| {
+        let view = match &state {
+            NodeState::Alive(v) => v.details().as_ref().map(|d| (*v.id(), d)),
+            NodeState::Dead(v) => v.details().as_ref().map(|d| (*v.id(), d)),
+            _ => None,
+        };
+        if let Some((id, d)) = view {
+            names.insert(id, d.name().as_str().to_string());
+        }
+    });
+    names
+}
+
+/// The nodes of this host whose name is `name` and whose processes are alive.
+pub fn live_nodes_named(name: &str) -> Vec<UniqueNodeId> {
+    let mut ids = Vec::new();
+    for_each_node(|state| {
+        if let NodeState::Alive(v) = &state {
+            if v.details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == name)
+            {
+                ids.push(*v.id());
+            }
+        }
+    });
+    ids
 }
 
 /// How many nodes on this host are dead (their processes ended without cleaning up).

@@ -1,8 +1,15 @@
 //! The sending side of a channel ([`Sender`]): a publisher, the notifier of the paired event,
 //! and the samples it loans ahead of its sends.
+//!
+//! A sender tells its subscribers apart: participants (a subscriber whose node's name starts with
+//! [`PARTICIPANT_PREFIX`]) get every message, and a send waits for a participant whose buffer is
+//! full; observers (every other subscriber: iceoryx2's CLI, a Python client) get what their
+//! buffer has room for, and a send never waits for them. So an observer that stops reading can
+//! neither stall nor change a run.
 
-use super::nodes::LiveNodes;
+use super::nodes::{node_names, LiveNodes};
 use super::{open_err, open_pair, send_err, Backlog, IpcError, PubSub, MAX_SPARE, SEND_PATIENCE};
+use crate::PARTICIPANT_PREFIX;
 use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -10,7 +17,9 @@ use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::*;
 use iceoryx2::sample_mut::SampleMut;
 use std::cell::RefCell;
+use std::collections::{HashMap, HashSet};
 use std::fmt::Debug;
+use std::sync::{Arc, Mutex};
 
 /// The sending side of a channel: a publisher and the notifier of the paired event.
 pub struct Sender<T: Debug + ZeroCopySend + 'static> {
@@ -20,6 +29,18 @@ pub struct Sender<T: Debug + ZeroCopySend + 'static> {
     service: PubSub<T>,
     publisher: Publisher<ipc::Service, T, ()>,
     notifier: Notifier<ipc::Service>,
+    subscribers: RefCell<Subscribers>,
+}
+
+/// The subscribers a sender has seen, each classified once.
+#[derive(Debug, Default)]
+struct Subscribers {
+    /// Subscriber port id → participant?
+    known: HashMap<u128, bool>,
+    /// The participants' subscriber port ids, shared with the backpressure handler.
+    participants: Arc<Mutex<HashSet<u128>>>,
+    /// Participants connected at the last look.
+    connected: usize,
 }
 
 impl<T: Debug + ZeroCopySend + 'static> Debug for Sender<T> {
@@ -44,12 +65,22 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
         backlog: Backlog,
     ) -> Result<Self, IpcError> {
         let (service, event) = open_pair::<T>(node, name, backlog)?;
+        let subscribers = Subscribers::default();
+        let participants = Arc::clone(&subscribers.participants);
         let publisher = service
             .publisher_builder()
             .max_loaned_samples(MAX_SPARE + 1)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(|info: &BackpressureInfo| {
-                if info.elapsed_time < SEND_PATIENCE {
+            .set_backpressure_handler(move |info: &BackpressureInfo| {
+                // Every subscriber is looked at before each send, so one that is not known as a
+                // participant here is an observer (a subscriber that connected since cannot
+                // have filled its buffer yet).
+                let participant = participants
+                    .lock()
+                    .map_or(true, |p| p.contains(&info.receiver_port_id));
+                if !participant {
+                    BackpressureAction::DiscardData
+                } else if info.elapsed_time < SEND_PATIENCE {
                     std::thread::yield_now();
                     BackpressureAction::Retry
                 } else {
@@ -68,7 +99,43 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
             service,
             publisher,
             notifier,
+            subscribers: RefCell::new(subscribers),
         })
+    }
+
+    /// Look at the connected subscribers: classify the new ones (by their node's name, which
+    /// costs a look at every node of the host, once per new subscriber set), and count the
+    /// participants.
+    fn look(&self) {
+        let mut subs = self.subscribers.borrow_mut();
+        let mut unknown = Vec::new();
+        let mut connected = 0;
+        self.service.dynamic_config().list_subscribers(|d| {
+            match subs.known.get(&d.subscriber_id.value()) {
+                Some(true) => connected += 1,
+                Some(false) => {}
+                None => unknown.push((d.subscriber_id.value(), d.node_id)),
+            }
+            CallbackProgression::Continue
+        });
+        if !unknown.is_empty() {
+            let names = node_names();
+            let mut added = Vec::new();
+            for (id, node) in unknown {
+                let participant = names
+                    .get(&node)
+                    .is_some_and(|n| n.starts_with(PARTICIPANT_PREFIX));
+                subs.known.insert(id, participant);
+                if participant {
+                    connected += 1;
+                    added.push(id);
+                }
+            }
+            if let Ok(mut p) = subs.participants.lock() {
+                p.extend(added);
+            }
+        }
+        subs.connected = connected;
     }
 
     fn send_error(&self, e: impl std::error::Error + Send + Sync + 'static) -> IpcError {
@@ -99,22 +166,27 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
     }
 
     fn publish(&self, sample: SampleMut<ipc::Service, T, ()>) -> Result<(), IpcError> {
+        self.look();
         sample.send().map_err(|e| self.send_error(e))?;
         self.notifier.notify().map_err(|e| self.send_error(e))?;
         Ok(())
     }
 
-    /// Subscribers currently connected.
+    /// Participants currently subscribed (observers are not counted).
     pub fn subscribers(&self) -> usize {
-        self.service.dynamic_config().number_of_subscribers()
+        self.look();
+        self.subscribers.borrow().connected
     }
 
-    /// The nodes of the connected subscribers whose processes are alive (a killed process's
+    /// The nodes of the connected participants whose processes are alive (a killed process's
     /// subscriber stays connected until its stale resources are cleaned up).
     pub fn live_subscribers(&self, live: &LiveNodes) -> Vec<UniqueNodeId> {
+        self.look();
+        let subs = self.subscribers.borrow();
         let mut ids = Vec::new();
         self.service.dynamic_config().list_subscribers(|d| {
-            if live.0.contains(&d.node_id) {
+            let participant = subs.known.get(&d.subscriber_id.value()) == Some(&true);
+            if participant && live.0.contains(&d.node_id) {
                 ids.push(d.node_id);
             }
             CallbackProgression::Continue

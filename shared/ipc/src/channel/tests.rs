@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::{Estimate, Measurement, Move};
+use iceoryx2::service::attribute::AttributeKey;
 use std::time::Instant;
 
 fn service(what: &str) -> String {
@@ -156,4 +157,93 @@ fn a_receiver_polls_when_nudged_and_blocks_otherwise() {
     }
     nudger.nudge().expect("nudge");
     assert!(nudged.try_recv().expect("try_recv").is_none());
+}
+
+/// A send never waits for an observer (a subscriber on a node whose name does not start with
+/// `fimrh-`) that stops reading: far more sends than its buffer holds go through at once, and a
+/// participant beside it gets every one, in order. The observer is not counted among the
+/// sender's subscribers, and opens the service with iceoryx2's defaults.
+#[test]
+fn a_send_never_waits_for_an_observer_and_every_participant_gets_every_message() {
+    let node = open_node("fimrh-test-observed").expect("node");
+    let observer = NodeBuilder::new()
+        .name(&NodeName::new("observer-test").expect("name"))
+        .create::<ipc::Service>()
+        .expect("observer node");
+    let name = service("observed");
+    let tx = Sender::<Move>::open(&node, &name).expect("sender");
+    let participant = Receiver::<Move>::open(&node, &name).expect("participant");
+    let svc = observer
+        .service_builder(&ServiceName::new(&name).expect("name"))
+        .publish_subscribe::<Move>()
+        .open()
+        .expect("an observer opens with the defaults");
+    let idle = svc.subscriber_builder().create().expect("observer");
+    assert_eq!(tx.subscribers(), 1, "the observer is not counted");
+    let start = Instant::now();
+    for step in 0..3 * BUFFER as u64 {
+        tx.send(&Move {
+            step,
+            ..Move::default()
+        })
+        .expect("a send beside an observer that does not read");
+        let m = participant.recv(&node, WaitMode::Spin, Duration::from_secs(5));
+        assert_eq!(m.expect("the participant").step, step);
+    }
+    assert!(start.elapsed() < SEND_PATIENCE, "a send waited");
+    let first = idle.receive().expect("receive").expect("the observer holds its buffer");
+    assert_eq!(first.payload().step, 0, "the observer keeps what it had room for");
+}
+
+/// Every service carries the protocol version and the limits as attributes, and the payload
+/// types iceoryx2 records are the layout's.
+#[test]
+fn services_carry_the_protocol_attributes_and_the_layouts_types() {
+    let node = open_node("fimrh-test-attributes").expect("node");
+    let name = service("attributed");
+    let _tx = Sender::<Estimate>::open(&node, &name).expect("sender");
+    let details = ipc::Service::details(
+        &ServiceName::new(&name).expect("name"),
+        Config::global_config(),
+        MessagingPattern::PublishSubscribe,
+    )
+    .expect("details")
+    .expect("the service exists");
+    let attrs = details.static_details.attributes();
+    for (key, value) in crate::protocol::attributes() {
+        let key = AttributeKey::try_from(key).expect("key");
+        let got = attrs.key_value(&key, 0).map(|v| v.to_string());
+        assert_eq!(got, Some(value), "{key}");
+    }
+    let payload = &details
+        .static_details
+        .publish_subscribe()
+        .message_type_details()
+        .payload;
+    let layout = crate::protocol::messages()
+        .into_iter()
+        .find(|m| m.rust == "Estimate")
+        .expect("layout");
+    assert_eq!(payload.type_name().to_string(), layout.type_name);
+    assert_eq!(
+        (payload.size(), payload.alignment()),
+        (layout.size, layout.align)
+    );
+    assert_eq!(layout.type_name, "fimrh::Estimate");
+    let event = ipc::Service::details(
+        &ServiceName::new(&name).expect("name"),
+        Config::global_config(),
+        MessagingPattern::Event,
+    )
+    .expect("details")
+    .expect("the event service exists");
+    let key = AttributeKey::try_from(crate::protocol::ATTR_PROTOCOL).expect("key");
+    assert_eq!(
+        event
+            .static_details
+            .attributes()
+            .key_value(&key, 0)
+            .map(|v| v.to_string()),
+        Some(crate::PROTOCOL_VERSION.to_string())
+    );
 }
