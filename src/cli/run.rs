@@ -3,7 +3,7 @@
 use super::args::{at_most_workers, ProcessOptions};
 use super::error::{user, CliError};
 use clap::Args;
-use fimrh_core::config::MAX_WORKER_THREADS;
+use fimrh_core::config::{RoleHost, MAX_WORKER_THREADS};
 
 /// `fimrh run` arguments: the process options, and what only the launcher uses. Each flag
 /// overrides its key of the config's `[runtime]`.
@@ -38,6 +38,16 @@ pub struct RunArgs {
     #[arg(long, num_args = 0..=1, default_missing_value = "true",
           action = clap::ArgAction::Set, value_name = "BOOL")]
     pub restart_estimator: Option<bool>,
+    /// Who takes the world's role: `process` (started here) or `external` (start everything
+    /// else and wait, up to --timeout-s, for a program whose iceoryx2 node is `fimrh-world`;
+    /// docs/protocol.md) [default: runtime.world, process].
+    #[arg(long, value_name = "process|external")]
+    pub world: Option<RoleHost>,
+    /// Who takes the planner's role (the coordinator and its workers): `process` or
+    /// `external` (wait for a program whose node is `fimrh-coordinator`) [default:
+    /// runtime.planner, process].
+    #[arg(long, value_name = "process|external")]
+    pub planner: Option<RoleHost>,
 }
 
 impl RunArgs {
@@ -64,16 +74,28 @@ impl RunArgs {
         r.restart_workers = self.restart_workers.unwrap_or(r.restart_workers);
         r.restart_estimator = self.restart_estimator.unwrap_or(r.restart_estimator);
         r.pin_workers = self.pin_workers.unwrap_or(r.pin_workers);
+        r.world = self.world.unwrap_or(r.world);
+        r.planner = self.planner.unwrap_or(r.planner);
         ctx.config.validate()?;
         let done = fimrh_launch::launch(&ctx)?;
+        let s = &done.summary;
+        let workers = match ctx.config.runtime.planner {
+            RoleHost::Process => format!("{} worker(s)", ctx.config.runtime.workers),
+            RoleHost::External => "an external planner".to_string(),
+        };
         eprintln!(
-            "{}: {} steps with {} worker(s) in {:.2} s; wrote {}",
-            ctx.config.planner.method,
+            "{}: {} steps with {workers} in {:.2} s; wrote {}",
+            s.method,
             ctx.config.steps,
-            ctx.config.runtime.workers,
             done.wall,
             ctx.out.display()
         );
+        if let Some(note) = &s.note {
+            eprintln!(
+                "final tr(F⁻¹) at the estimate {:.4}; {note}",
+                s.trace_crlb_at_estimate
+            );
+        }
         Ok(())
     }
 }

@@ -2,6 +2,7 @@
 //! all when one fails or on a termination signal, and write the run's summary from the files they
 //! wrote.
 
+use crate::external::{self, Taken};
 use crate::options::{child_args, Role};
 use crate::supervisor::{Restart, Stop, Supervisor};
 use fimrh_core::config::Wait;
@@ -32,6 +33,21 @@ pub enum LaunchError {
         exe: PathBuf,
         /// The cause.
         source: std::io::Error,
+    },
+    /// No program took an external role in time.
+    #[error(
+        "no program took the {role} role within {timeout_s} s (an iceoryx2 node named `{node}` \
+         on run `{run_id}`); the other processes were stopped"
+    )]
+    NoTaker {
+        /// The role.
+        role: Role,
+        /// The node name the launcher waited for.
+        node: String,
+        /// The run id.
+        run_id: String,
+        /// Seconds waited.
+        timeout_s: f64,
     },
     /// The run ended before its work was done.
     #[error("{stop}; processes: {states}")]
@@ -98,10 +114,16 @@ pub fn launch(ctx: &RunContext) -> Result<Launched, LaunchError> {
     })?;
     let mut sup = Supervisor::new(out, exe.clone())?;
     let cpus = allowed_cpus();
-    for role in Role::all(runtime.workers) {
+    let (external, started): (Vec<Role>, Vec<Role>) = Role::all(runtime.workers)
+        .into_iter()
+        .partition(|r| r.external(runtime));
+    // An external world writes no measurement log, so a restarted estimator would have
+    // nothing to recover from.
+    let restart_estimator = runtime.restart_estimator && !Role::World.external(runtime);
+    for role in started {
         let (restart, cpu) = match role {
             Role::World | Role::Coordinator => (Restart::Never, None),
-            Role::Estimator => (Restart::when(runtime.restart_estimator), None),
+            Role::Estimator => (Restart::when(restart_estimator), None),
             Role::Worker(k) => {
                 let pin = runtime.pin_workers && runtime.wait == Wait::Spin && !cpus.is_empty();
                 (
@@ -113,6 +135,35 @@ pub fn launch(ctx: &RunContext) -> Result<Launched, LaunchError> {
         if let Err(source) = sup.spawn(role, child_args(role, ctx, cpu), restart) {
             sup.stop_all();
             return Err(LaunchError::Spawn { role, exe, source });
+        }
+    }
+    // The coordinator's node stands for the whole planner.
+    let external: Vec<Role> = external
+        .into_iter()
+        .filter(|r| !matches!(r, Role::Worker(_)))
+        .collect();
+    if !external.is_empty() {
+        external::announce(&ctx.run_id, &external, ctx.timeout());
+        match external::wait_for(&node, &external, ctx.timeout()) {
+            Taken::All => {}
+            Taken::Missing(role) => {
+                sup.stop_all();
+                sup.finish();
+                return Err(LaunchError::NoTaker {
+                    role,
+                    node: role.node_name(),
+                    run_id: ctx.run_id.clone(),
+                    timeout_s: ctx.timeout().as_secs_f64(),
+                });
+            }
+            Taken::Terminated => {
+                sup.stop_all();
+                sup.finish();
+                return Err(LaunchError::Failed {
+                    stop: Stop::Terminated,
+                    states: "stopped while waiting for an external role".into(),
+                });
+            }
         }
     }
     let stop = sup.supervise(&node);

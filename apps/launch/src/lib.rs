@@ -4,6 +4,7 @@
 //! the run when a process that holds state which cannot be rebuilt dies — records what happened
 //! (`events.csv`, `resources.csv`), and writes the run's summary.
 
+mod external;
 mod launcher;
 pub mod options;
 mod supervisor;

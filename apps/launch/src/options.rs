@@ -5,6 +5,7 @@
 //! command line only what is its own: the run id and folder, the realization where the role uses
 //! it (the world and the coordinator), and a worker's index and CPU.
 
+use fimrh_core::config::{RoleHost, RuntimeConfig};
 use fimrh_run::dir;
 use fimrh_run::RunContext;
 use std::fmt;
@@ -39,6 +40,28 @@ impl Role {
         let mut v = vec![Role::World, Role::Estimator, Role::Coordinator];
         v.extend((0..workers).map(Role::Worker));
         v
+    }
+
+    /// True if `runtime` leaves this role to an external program (`runtime.world`,
+    /// `runtime.planner` = `external`): the launcher starts no process for it.
+    pub fn external(self, runtime: &RuntimeConfig) -> bool {
+        let host = match self {
+            Role::World => runtime.world,
+            Role::Estimator => RoleHost::Process,
+            Role::Coordinator | Role::Worker(_) => runtime.planner,
+        };
+        host == RoleHost::External
+    }
+
+    /// The iceoryx2 node name of the role's process (what an external program that takes the
+    /// role must use).
+    pub fn node_name(self) -> String {
+        match self {
+            Role::World => fimrh_ipc::node::WORLD.to_string(),
+            Role::Estimator => fimrh_ipc::node::ESTIMATOR.to_string(),
+            Role::Coordinator => fimrh_ipc::node::COORDINATOR.to_string(),
+            Role::Worker(k) => fimrh_ipc::node::worker(k),
+        }
     }
 
     /// True if the run is over only when this process has finished its work (the workers are

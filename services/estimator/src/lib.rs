@@ -5,8 +5,8 @@
 //! continues with exactly the state an unfaulted one would have, and re-sends its last estimate
 //! in case the planner is waiting for it.
 
-use fimrh_core::closed_loop::EstimatorRole;
-use fimrh_core::config::Config;
+use fimrh_core::closed_loop::{EstimatorRole, TrajectoryPoint};
+use fimrh_core::config::{Config, RoleHost};
 use fimrh_core::fisher;
 use fimrh_core::model::NodeParams;
 use fimrh_core::nalgebra::Vector3;
@@ -68,6 +68,7 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
         seconds: 0.0,
         history: Vec::with_capacity(config.steps),
         log: Vec::with_capacity(config.steps),
+        trajectory: Vec::new(),
     };
     estimates.prepare(1)?;
     // Recovery: the subscriber exists now, so whatever the world sends from now on arrives
@@ -209,13 +210,19 @@ struct State {
     history: Vec<Vec<NodeParams>>,
     /// estimator.csv.
     log: Vec<EstimatorRow>,
+    /// Where every measurement was taken (trajectory.csv, which the estimator writes when the
+    /// world is an external program).
+    trajectory: Vec<TrajectoryPoint>,
 }
 
 impl State {
-    /// Write estimates.csv and estimator.csv.
+    /// Write estimates.csv and estimator.csv (and trajectory.csv, if the world is external).
     fn write(&self, ctx: &RunContext) -> Result<(), ServiceError> {
         dir::write_table(&ctx.out, dir::ESTIMATES, &EstimateRow::of(&self.history))?;
         dir::write_table(&ctx.out, dir::ESTIMATOR_LOG, &self.log)?;
+        if ctx.config.runtime.world == RoleHost::External {
+            dir::write_table(&ctx.out, dir::TRAJECTORY, &self.trajectory)?;
+        }
         Ok(())
     }
 
@@ -239,8 +246,16 @@ impl State {
         let role = self
             .estimator
             .get_or_insert_with(|| EstimatorRole::new(config, first.noise_var[..sensors].to_vec()));
+        let step = self.history.len();
         for (a, m) in ms.iter().enumerate() {
             self.positions[a] = m.position;
+            if config.runtime.world == RoleHost::External {
+                self.trajectory.push(TrajectoryPoint {
+                    step,
+                    agent: a,
+                    position: Vector3::from(m.position),
+                });
+            }
         }
         self.agents = ms.len();
         let e = role.step(

@@ -14,7 +14,8 @@ mod runtime;
 
 pub use envelope::EnvelopeConfig;
 pub use runtime::{
-    NoWorkers, PipelineCpu, RuntimeConfig, Wait, MAX_TIMEOUT_S, MAX_WORKERS, MAX_WORKER_THREADS,
+    NoWorkers, PipelineCpu, RoleHost, RuntimeConfig, Wait, MAX_TIMEOUT_S, MAX_WORKERS,
+    MAX_WORKER_THREADS,
 };
 
 /// The paper's §V setup, embedded so that `fimrh` runs with no config file.

@@ -166,6 +166,38 @@ impl<'de> Deserialize<'de> for PipelineCpu {
     }
 }
 
+/// Who takes a role of a run (`runtime.world`, `runtime.planner`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RoleHost {
+    /// `fimrh run` starts the role's process(es).
+    #[default]
+    Process,
+    /// `fimrh run` starts everything else and waits for another program to take the role (a
+    /// process whose iceoryx2 node has the role's name, see docs/protocol.md).
+    External,
+}
+
+impl RoleHost {
+    /// The name in configs and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            RoleHost::Process => "process",
+            RoleHost::External => "external",
+        }
+    }
+}
+
+impl std::str::FromStr for RoleHost {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        [RoleHost::Process, RoleHost::External]
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| format!("unknown value `{s}`, expected `process` or `external`"))
+    }
+}
+
 /// `[runtime]`: the settings of `fimrh run` and its processes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -190,6 +222,10 @@ pub struct RuntimeConfig {
     pub pin_workers: bool,
     /// Run thread k of the estimator's and the coordinator's thread pools on the k-th CPU.
     pub pin_pool: bool,
+    /// Who takes the world's role: `fimrh run`'s own process, or an external program.
+    pub world: RoleHost,
+    /// Who takes the planner's role (the coordinator and its workers).
+    pub planner: RoleHost,
 }
 
 impl Default for RuntimeConfig {
@@ -205,6 +241,8 @@ impl Default for RuntimeConfig {
             pipeline_cpu: PipelineCpu::Auto,
             pin_workers: true,
             pin_pool: true,
+            world: RoleHost::Process,
+            planner: RoleHost::Process,
         }
     }
 }

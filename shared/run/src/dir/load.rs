@@ -6,7 +6,7 @@ use super::{
     PLANNER_LOG, TRAJECTORY, TRUTH,
 };
 use fimrh_core::closed_loop::{SimResult, TrajectoryPoint};
-use fimrh_core::config::Config;
+use fimrh_core::config::{Config, RoleHost};
 use fimrh_core::fisher;
 use fimrh_core::model::{NodeParams, Sensor};
 use fimrh_core::nalgebra::Vector3;
@@ -15,11 +15,20 @@ use std::path::Path;
 
 /// The result of the run of `config` whose files are in `dir`: the same [`SimResult`] as
 /// `fimrh sim` computes in process, timings aside.
+///
+/// With an external world (`runtime.world`) the truth is unknown: `truth` is empty,
+/// tr F⁻¹ at the truth is NaN, and tr F⁻¹ at the estimate is the estimator's last one. With an
+/// external planner there is no planner.csv: no planning time or search counts.
 pub fn load(config: &Config, dir: &Path) -> Result<SimResult, DirError> {
-    let truth: Vec<Sensor> = read::<TruthRow>(dir, TRUTH)?
-        .into_iter()
-        .map(|r| r.truth)
-        .collect();
+    let known = config.runtime.world == RoleHost::Process;
+    let truth: Vec<Sensor> = if known {
+        read::<TruthRow>(dir, TRUTH)?
+            .into_iter()
+            .map(|r| r.truth)
+            .collect()
+    } else {
+        Vec::new()
+    };
     let trajectory: Vec<TrajectoryPoint> = read(dir, TRAJECTORY)?;
     let mut estimates: Vec<Vec<NodeParams>> = vec![Vec::new(); config.steps];
     for r in read::<EstimateRow>(dir, ESTIMATES)? {
@@ -35,7 +44,11 @@ pub fn load(config: &Config, dir: &Path) -> Result<SimResult, DirError> {
     let estimator: Vec<EstimatorRow> = read(dir, ESTIMATOR_LOG)?;
     let mut plan_seconds = vec![0.0; config.steps.saturating_sub(1)];
     let mut search = SearchStats::default();
-    for r in read::<PlannerRow>(dir, PLANNER_LOG)? {
+    let planned: Vec<PlannerRow> = match config.runtime.planner {
+        RoleHost::Process => read(dir, PLANNER_LOG)?,
+        RoleHost::External => Vec::new(),
+    };
+    for r in planned {
         if let Some(s) = plan_seconds.get_mut(r.step) {
             *s += r.seconds;
         }
@@ -58,10 +71,15 @@ pub fn load(config: &Config, dir: &Path) -> Result<SimResult, DirError> {
             prior, &positions, params, &noise,
         ))
     };
+    let (at_estimate, at_truth) = if known {
+        (at(&last), at(&truth_params))
+    } else {
+        (estimator.last().map_or(f64::NAN, |r| r.cost), f64::NAN)
+    };
     Ok(SimResult {
         method: config.planner.method,
-        trace_crlb_at_estimate: at(&last),
-        trace_crlb_at_truth: at(&truth_params),
+        trace_crlb_at_estimate: at_estimate,
+        trace_crlb_at_truth: at_truth,
         truth,
         trajectory,
         estimates,

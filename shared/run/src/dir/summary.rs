@@ -6,16 +6,17 @@ use super::{
     TRUTH,
 };
 use fimrh_core::closed_loop::SimResult;
-use fimrh_core::config::Config;
+use fimrh_core::config::{Config, RoleHost};
 use fimrh_core::stats::median;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// `summary.json`: the final errors per sensor, tr F⁻¹ of the final information at the estimate
-/// and at the truth, timings and search counts.
+/// and at the truth, timings and search counts. A run with an external world has no truth: it
+/// has no errors nor tr F⁻¹ at the truth, and says so in `note`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
-    /// The planner method.
+    /// The planner method (`external` for an external planner).
     pub method: String,
     /// The master seed.
     pub seed: u64,
@@ -27,16 +28,27 @@ pub struct Summary {
     pub agents: usize,
     /// Sensors.
     pub sensors: usize,
-    /// ‖ŝ − s‖ per sensor.
-    pub loc_error: Vec<f64>,
-    /// |γ̂ − γ| per sensor.
-    pub gamma_error: Vec<f64>,
-    /// |K̂ − K| per sensor.
-    pub k_error: Vec<f64>,
+    /// ‖ŝ − s‖ per sensor (none without the truth).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loc_error: Option<Vec<f64>>,
+    /// |γ̂ − γ| per sensor (none without the truth).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gamma_error: Option<Vec<f64>>,
+    /// |K̂ − K| per sensor (none without the truth).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_error: Option<Vec<f64>>,
+    /// The final estimate per sensor: [γ, K, x, y, z] (only without the truth; with it,
+    /// estimates.csv and the errors say it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_estimate: Option<Vec<[f64; 5]>>,
     /// tr F⁻¹ of the final information at the final estimate.
     pub trace_crlb_at_estimate: f64,
-    /// tr F⁻¹ of the final information at the truth.
-    pub trace_crlb_at_truth: f64,
+    /// tr F⁻¹ of the final information at the truth (none without the truth).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trace_crlb_at_truth: Option<f64>,
+    /// What the summary cannot say, and why (a run without the truth).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
     /// Seconds spent planning and estimating.
     pub timings: Timings,
     /// Search counts over the run.
@@ -68,21 +80,44 @@ pub struct Search {
 }
 
 impl Summary {
-    /// The summary of run `r` of realization `realization` of `config`.
+    /// The summary of run `r` of realization `realization` of `config`. A run whose truth is
+    /// unknown (`r.truth` empty: an external world) gets the final estimate instead of errors.
     pub fn of(config: &Config, realization: usize, r: &SimResult) -> Self {
         let errors = r.errors();
+        let known = !r.truth.is_empty();
+        let per = |f: fn(&(f64, f64, f64)) -> f64| known.then(|| errors.iter().map(f).collect());
+        let external_planner = config.runtime.planner == RoleHost::External;
         Self {
-            method: r.method.name().to_string(),
+            method: if external_planner {
+                RoleHost::External.name().to_string()
+            } else {
+                r.method.name().to_string()
+            },
             seed: config.seed,
             realization,
             steps: config.steps,
             agents: config.agents.len(),
-            sensors: r.truth.len(),
-            loc_error: errors.iter().map(|e| e.0).collect(),
-            gamma_error: errors.iter().map(|e| e.1).collect(),
-            k_error: errors.iter().map(|e| e.2).collect(),
+            sensors: if known {
+                r.truth.len()
+            } else {
+                r.final_estimate().len()
+            },
+            loc_error: per(|e| e.0),
+            gamma_error: per(|e| e.1),
+            k_error: per(|e| e.2),
+            final_estimate: (!known).then(|| {
+                r.final_estimate()
+                    .iter()
+                    .map(|p| [p.gamma, p.k, p.position.x, p.position.y, p.position.z])
+                    .collect()
+            }),
             trace_crlb_at_estimate: r.trace_crlb_at_estimate,
-            trace_crlb_at_truth: r.trace_crlb_at_truth,
+            trace_crlb_at_truth: known.then_some(r.trace_crlb_at_truth),
+            note: (!known).then(|| {
+                "the world was external, so the truth is unknown: the errors and tr F⁻¹ at the \
+                 truth need it; the final estimate and tr F⁻¹ at it are what can be known"
+                    .to_string()
+            }),
             timings: Timings {
                 plan_seconds_total: r.plan_seconds.iter().sum(),
                 plan_seconds_median: median(&r.plan_seconds),
