@@ -3,8 +3,10 @@
 mod args;
 mod bench;
 mod error;
+mod estimate;
 mod experiment;
 mod plan;
+mod protocol;
 mod run;
 mod service;
 mod sim;
@@ -45,6 +47,14 @@ enum Command {
     },
     /// Print the embedded default configuration (config/paper.toml).
     Config,
+    /// Fit the model to a recorded flight (a CSV of measurements), no planner; writes
+    /// estimates.csv, final.csv (with CRLB standard deviations) and figures.
+    Estimate(estimate::EstimateArgs),
+    /// The wire protocol for clients in other languages: `layout` prints it as JSON.
+    Protocol {
+        #[command(subcommand)]
+        what: protocol::Protocol,
+    },
 }
 
 /// Parse, run, and turn the outcome into an exit code.
@@ -71,6 +81,8 @@ pub fn main() -> ExitCode {
         Command::Run(a) => a.execute(),
         Command::Service { role } => role.execute(),
         Command::Bench { bench } => bench.execute(),
+        Command::Estimate(a) => a.execute(),
+        Command::Protocol { what } => what.execute(),
         Command::Config => {
             print!("{}", fimrh_core::config::PAPER_TOML);
             Ok(())

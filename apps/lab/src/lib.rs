@@ -10,6 +10,7 @@
 
 pub(crate) mod compare;
 pub mod figures;
+pub mod flight;
 pub mod paper;
 pub mod sweep;
 pub mod team;
