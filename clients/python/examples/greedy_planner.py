@@ -1,0 +1,121 @@
+"""Take the planner coordinator's place in a fimrh run: a greedy planner over the 24 moves,
+with numpy, that steers the agents from the estimates.
+
+    fimrh run CONFIG --out DIR --run-id demo --planner external &
+    python greedy_planner.py --run-id demo --config CONFIG
+
+For every estimate it picks, agent by agent, the move inside the flight envelope whose
+measurement lowers tr F⁻¹ the most (A-optimal, one step ahead), adding the chosen agents'
+measurements to the information before the next agent plans (sequential coordination). After
+the last step's estimate it announces the end of the run, as the coordinator does.
+"""
+
+import argparse
+import math
+import sys
+import time
+
+import numpy as np
+
+from fimrh_client import FimrhError, Move, Role
+from fimrh_client import config as fconfig
+
+LN10 = math.log(10.0)
+
+
+def gradients(x, params, noise_var):
+    """h_j = g_j(x)/σ_j for every sensor: g = [−log10 d, 1, γ (x − s)/(d² ln 10)]."""
+    s = params[:, 2:5]
+    diff = x[None, :] - s
+    d2 = np.maximum(np.sum(diff * diff, axis=1), 1e-12)
+    d = np.sqrt(d2)
+    g = np.empty((len(params), 5))
+    g[:, 0] = -np.log10(d)
+    g[:, 1] = 1.0
+    g[:, 2:5] = params[:, 0:1] * diff / (d2[:, None] * LN10)
+    return g / np.sqrt(noise_var)[:, None]
+
+
+def trace_after(info_inv, h):
+    """Σ_j tr((F_j + h_j h_jᵀ)⁻¹) by Sherman–Morrison, from B_j = F_j⁻¹."""
+    y = np.einsum("jab,jb->ja", info_inv, h)
+    u = np.einsum("ja,ja->j", h, y)
+    v = np.einsum("ja,ja->j", y, y)
+    return float(np.sum(np.trace(info_inv, axis1=1, axis2=2) - v / (1.0 + u)))
+
+
+def plan(estimate, deltas, env):
+    """One move index per agent, and its cost."""
+    n, agents = estimate.sensors, estimate.agents
+    params = np.array([list(estimate.params[j]) for j in range(n)])
+    noise = np.array([estimate.noise_var[j] for j in range(n)])
+    info = np.array([np.reshape(list(estimate.information[j]), (5, 5)) for j in range(n)])
+    separation = env[4]
+    chosen, taken = [], []
+    for a in range(agents):
+        x = np.array(list(estimate.positions[a]))
+        inv = np.linalg.inv(info)
+        best = None
+        for m, u in enumerate(deltas):
+            nxt = (x[0] + u[0], x[1] + u[1], x[2] + u[2])
+            if not fconfig.inside(nxt, env):
+                continue
+            if separation > 0 and any(math.dist(nxt, o) < separation for o in taken):
+                continue
+            cost = trace_after(inv, gradients(np.array(nxt), params, noise))
+            if best is None or cost < best[1]:
+                best = (m, cost, nxt)
+        if best is None:
+            raise FimrhError(f"agent {a} at {tuple(x)} has no move inside the envelope")
+        m, cost, nxt = best
+        h = gradients(np.array(nxt), params, noise)
+        info = info + np.einsum("ja,jb->jab", h, h)
+        chosen.append((m, cost))
+        taken.append(nxt)
+    return chosen
+
+
+def steer(run_id, cfg, timeout):
+    steps, agents = fconfig.steps(cfg), fconfig.agents(cfg)
+    deltas, env = fconfig.move_deltas(cfg), fconfig.envelope(cfg)
+    with Role(run_id, "coordinator", timeout=timeout) as planner:
+        estimates = planner.subscribe("estimates")
+        moves = planner.publisher("moves")
+        control = planner.control()
+        deadline = time.monotonic() + timeout
+        while moves.subscribers() < 1:
+            if time.monotonic() > deadline:
+                raise FimrhError("the world did not connect in time")
+            planner.check_signal()
+            time.sleep(0.01)
+        step = 0
+        while step < steps:
+            e = estimates.recv(timeout)
+            if e.step != step or e.agents != agents:
+                continue  # a stale or re-sent estimate
+            if step + 1 == steps:
+                break
+            for agent, (m, cost) in enumerate(plan(e, deltas, env)):
+                u = deltas[m]
+                moves.send(Move(step=step, agent=agent, index=m, u=u, cost=cost,
+                                sent_ns=time.clock_gettime_ns(time.CLOCK_MONOTONIC)))
+            step += 1
+        control.shutdown()
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--run-id", required=True)
+    p.add_argument("--config", required=True, help="the run's config (TOML)")
+    p.add_argument("--timeout", type=float, default=60.0)
+    a = p.parse_args()
+    try:
+        steer(a.run_id, fconfig.load(a.config), a.timeout)
+    except FimrhError as e:
+        print(f"greedy_planner: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,85 @@
+"""Stand in for the world of a fimrh run: replay a recorded flight (positions and RSS per
+sensor) from a CSV, for hardware-in-the-loop and real data.
+
+    fimrh run CONFIG --out DIR --run-id demo --world external &
+    python replay_world.py --run-id demo --config CONFIG --flight flight.csv
+
+The flight CSV has the columns time,agent,x,y,z,sensor,rss and optionally noise_var (the format
+of `fimrh estimate`); without noise_var give --noise-var. Each time is one step, with one row
+per agent and sensor. The replay follows the protocol's lockstep: it sends a step's
+measurements, waits for the planner's moves (and ignores them: the recorded flight says where
+the agents were), sends the next step, and after the last step waits for the shutdown.
+"""
+
+import argparse
+import sys
+import time
+
+from fimrh_client import FimrhError, Measurement, Role
+from fimrh_client import config as fconfig
+from fimrh_client import flight
+
+
+def monotonic_ns():
+    return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+
+
+def replay(run_id, cfg, steps_in, noise_var, timeout):
+    steps, agents, sensors = fconfig.steps(cfg), fconfig.agents(cfg), fconfig.sensors(cfg)
+    if len(steps_in) < steps:
+        raise FimrhError(f"the flight has {len(steps_in)} steps, the run needs {steps}")
+    with Role(run_id, "world", timeout=timeout) as world:
+        measurements = world.publisher("measurements")
+        moves = world.subscribe("moves")
+        control = world.control()
+        deadline = time.monotonic() + timeout
+        while measurements.subscribers() < 1 or moves.publishers() < 1:
+            if time.monotonic() > deadline:
+                raise FimrhError("the estimator and the planner did not connect in time")
+            world.check_signal()
+            time.sleep(0.01)
+        for k in range(steps):
+            t, samples = steps_in[k]
+            if [a for a, _, _ in samples] != list(range(agents)):
+                raise FimrhError(f"time {t}: the flight must have agents 0..{agents - 1}")
+            for agent, pos, rss in samples:
+                m = Measurement(step=k, agent=agent, sensors=sensors)
+                m.position[:] = pos
+                for j in range(sensors):
+                    m.rss[j], m.noise_var[j] = rss[j], noise_var[j]
+                m.sent_ns = monotonic_ns()
+                measurements.send(m)
+            if k + 1 == steps:
+                break
+            got = set()
+            while len(got) < agents:
+                mv = moves.recv(timeout)
+                if mv.step == k:
+                    got.add(mv.agent)
+        control.wait_shutdown(timeout)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--run-id", required=True)
+    p.add_argument("--config", required=True, help="the run's config (TOML)")
+    p.add_argument("--flight", required=True, help="the recorded flight (CSV)")
+    p.add_argument("--noise-var", type=float, help="every sensor's noise variance (dB²)")
+    p.add_argument("--timeout", type=float, default=60.0)
+    a = p.parse_args()
+    try:
+        cfg = fconfig.load(a.config)
+        steps, noise = flight.read(a.flight, fconfig.sensors(cfg))
+        if noise is None:
+            if a.noise_var is None or not a.noise_var > 0:
+                raise FimrhError("the flight has no noise_var column: give --noise-var")
+            noise = [a.noise_var] * fconfig.sensors(cfg)
+        replay(a.run_id, cfg, steps, noise, a.timeout)
+    except FimrhError as e:
+        print(f"replay_world: {e}", file=sys.stderr)
+        return 2 if "line" in str(e) else 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

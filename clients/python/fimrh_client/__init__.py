@@ -1,0 +1,54 @@
+"""fimrh_client: watch a fimrh run from Python, or take its world or planner role.
+
+    from fimrh_client import Run
+    with Run("demo") as run:
+        for e in run.watch("estimates"): print(e.step, e.trace)
+
+The message mirrors (`Measurement`, `Estimate`, `Move`, …) are built from the protocol's one
+description, `fimrh protocol layout` (see docs/protocol.md).
+"""
+
+from .errors import (
+    FimrhError,
+    FlightFileError,
+    ProtocolMismatch,
+    RunTimeout,
+    ServiceNotFound,
+    Stopped,
+)
+from .messages import (
+    DESCRIPTION,
+    LIMITS,
+    MESSAGES,
+    PROTOCOL_VERSION,
+    Estimate,
+    Job,
+    JobResult,
+    Measurement,
+    Move,
+    Problem,
+    WirePlan,
+)
+from .run import Role, Run
+
+__all__ = [
+    "DESCRIPTION",
+    "LIMITS",
+    "MESSAGES",
+    "PROTOCOL_VERSION",
+    "Estimate",
+    "FimrhError",
+    "FlightFileError",
+    "Job",
+    "JobResult",
+    "Measurement",
+    "Move",
+    "Problem",
+    "ProtocolMismatch",
+    "Role",
+    "Run",
+    "RunTimeout",
+    "ServiceNotFound",
+    "Stopped",
+    "WirePlan",
+]

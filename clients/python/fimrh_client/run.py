@@ -1,0 +1,400 @@
+"""A run's services, opened by run id: as an observer (`Run`), or as the process that takes a
+role (`Role`: the world or the planner coordinator).
+
+Observers open the services with no settings of their own, so they attach to a running system
+whatever its limits; their node name does not start with `fimrh-`, so a run never waits for them
+and a message their full buffer has no room for does not reach them (docs/protocol.md). A
+`Role` uses the role's node name (`fimrh-world`, `fimrh-coordinator`): it is a participant and
+gets every message, and it opens (or creates) each service with the protocol's settings and
+attributes, exactly as the Rust processes do.
+"""
+
+import atexit
+import os
+import time
+import weakref
+
+import iceoryx2 as iox2
+
+from .errors import ProtocolMismatch, RunTimeout, ServiceNotFound, Stopped
+from .messages import DESCRIPTION, PROTOCOL_VERSION, by_type_name, copy
+
+SETTINGS = DESCRIPTION["settings"]
+EVENTS = DESCRIPTION["events"]
+ATTRIBUTES = dict(DESCRIPTION["attributes"])
+NODES = DESCRIPTION["nodes"]
+PARTICIPANT_PREFIX = DESCRIPTION["participant_prefix"]
+_SERVICES = {s["name"]: s for s in DESCRIPTION["services"]}
+_SLICE_MS = 50
+
+_open_runs = weakref.WeakSet()
+
+
+@atexit.register
+def _close_all():
+    # A node left to interpreter shutdown may never be dropped and stay behind as a dead node.
+    for run in list(_open_runs):
+        run.close()
+
+
+def _service_spec(name):
+    spec = _SERVICES.get(name)
+    if spec is None and name.startswith("planner/jobs/"):
+        spec = _SERVICES["planner/jobs/{k}"]
+    if spec is None:
+        known = ", ".join(sorted(_SERVICES))
+        raise ServiceNotFound(f"no service `{name}` in the protocol (known: {known})")
+    return spec
+
+
+def _verifier(full):
+    v = iox2.AttributeVerifier.new()
+    pairs = ATTRIBUTES.items() if full else [("fimrh.protocol", str(PROTOCOL_VERSION))]
+    for k, val in pairs:
+        v = v.require(iox2.AttributeKey.new(k), iox2.AttributeValue.new(val))
+    return v
+
+
+def _explain(error, service):
+    text = str(error)
+    if "DoesNotExist" in text:
+        return ServiceNotFound(
+            f"`{service}` does not exist: is the run started, and is its run id right?"
+        )
+    if "Incompatible" in text or "DoesNotSupport" in text:
+        return ProtocolMismatch(
+            f"cannot open `{service}`: {text} (this client speaks protocol "
+            f"{PROTOCOL_VERSION}; compare `fimrh protocol layout`)"
+        )
+    return None
+
+
+class Inbox:
+    """A subscriber on one pub-sub service, with a listener on its event service."""
+
+    def __init__(self, run, name, cls, subscriber, listener):
+        self.name, self.cls, self._run = name, cls, run
+        self._subscriber, self._listener = subscriber, listener
+
+    def try_recv(self):
+        """The next message (a copy), or None."""
+        sample = self._subscriber.receive()
+        if sample is None:
+            return None
+        message = copy(sample.payload().contents)
+        sample.delete()
+        return message
+
+    def recv(self, timeout=60.0):
+        """Wait for the next message for at most `timeout` seconds."""
+        deadline = time.monotonic() + timeout
+        while True:
+            message = self.try_recv()
+            if message is not None:
+                return message
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise RunTimeout(f"nothing arrived on `{self.name}` within {timeout} s")
+            self._listener.timed_wait(iox2.Duration.from_millis(max(1, min(_SLICE_MS, int(left * 1e3)))))
+            self._run.check_signal()
+
+    def publishers(self):
+        """Publishers connected to the service."""
+        return self._run._service(self.name).dynamic_config.number_of_publishers
+
+    def close(self):
+        for port in (self._subscriber, self._listener):
+            port.delete()
+
+
+class Outbox:
+    """A publisher on one pub-sub service, with a notifier on its event service."""
+
+    def __init__(self, run, name, cls, publisher, notifier):
+        self.name, self.cls, self._run = name, cls, run
+        self._publisher, self._notifier = publisher, notifier
+
+    def send(self, message):
+        """Send a copy of `message` and notify the receivers (event id 0)."""
+        self._publisher.send_copy(message)
+        self._notifier.notify()
+
+    def subscribers(self):
+        """Subscribers connected to the service (participants and observers alike)."""
+        return self._run._service(self.name).dynamic_config.number_of_subscribers
+
+    def close(self):
+        for port in (self._publisher, self._notifier):
+            port.delete()
+
+
+class Control:
+    """The run's control event: the shutdown announcement (event id 1)."""
+
+    def __init__(self, run, notifier, listener):
+        self._run, self._notifier, self._listener = run, notifier, listener
+        self._seen = False
+
+    def _take(self, timeout_ms):
+        wait = iox2.Duration.from_millis(timeout_ms)
+        events = self._listener.timed_wait(wait) if timeout_ms else self._listener.try_wait()
+        for e in events:
+            if e.id.as_value == EVENTS["shutdown"]:
+                self._seen = True
+        return self._seen
+
+    def shutdown(self):
+        """Tell every process of the run that it is over."""
+        self._notifier.notify_with_custom_event_id(iox2.EventId.new(EVENTS["shutdown"]))
+
+    def shutdown_requested(self):
+        """True once a shutdown was announced."""
+        return self._seen or self._take(0)
+
+    def wait_shutdown(self, timeout=60.0):
+        """Block until the shutdown is announced."""
+        deadline = time.monotonic() + timeout
+        while not self._take(_SLICE_MS):
+            self._run.check_signal()
+            if time.monotonic() > deadline:
+                raise RunTimeout(f"no shutdown announced within {timeout} s")
+
+    def close(self):
+        for port in (self._notifier, self._listener):
+            if port is not None:
+                port.delete()
+
+
+class Run:
+    """The services of run `run_id` (names `fimrh/<run id>/…`), opened as an observer.
+
+    Use it as a context manager (or call `close()`), so that its iceoryx2 node goes when you are
+    done. `node_name` must not start with `fimrh-` (that would make it a participant: see
+    `Role`)."""
+
+    participant = False
+
+    def __init__(self, run_id, node_name=None, timeout=30.0):
+        if node_name is None:
+            node_name = f"observer-{os.getpid()}"
+        if node_name.startswith(PARTICIPANT_PREFIX) and not self.participant:
+            raise ValueError(
+                f"an observer's node name must not start with `{PARTICIPANT_PREFIX}`: "
+                "that prefix makes a participant, which a run waits for"
+            )
+        self.run_id, self.timeout = run_id, timeout
+        self.root = f"fimrh/{run_id}"
+        iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
+        self._node = iox2.NodeBuilder.new().name(iox2.NodeName.new(node_name)).create(
+            iox2.ServiceType.Ipc
+        )
+        self._services = {}
+        self._events = {}
+        self._ports = []
+        _open_runs.add(self)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        """Give back every port and the node."""
+        for port in reversed(self._ports):
+            port.close()
+        self._ports.clear()
+        self._services.clear()
+        self._events.clear()
+        self._node = None
+        _open_runs.discard(self)
+
+    def full_name(self, service):
+        """`fimrh/<run id>/<service>`."""
+        return f"{self.root}/{service}"
+
+    def check_signal(self):
+        """Raise `Stopped` if SIGINT or SIGTERM arrived."""
+        try:
+            self._node.wait(iox2.Duration.from_millis(0))
+        except Exception as e:  # iceoryx2's NodeWaitFailure
+            raise Stopped(f"stopped by a termination signal ({e})") from None
+
+    def exists(self, service):
+        """True if the run's pub-sub service `service` exists."""
+        return iox2.Service.does_exist(
+            iox2.ServiceName.new(self.full_name(service)),
+            iox2.config.global_config(),
+            iox2.MessagingPattern.PublishSubscribe,
+            iox2.ServiceType.Ipc,
+        )
+
+    def attributes(self, service):
+        """The attributes of `service` (protocol version and limits) as a dict, read from its
+        static config without opening it."""
+        details = iox2.Service.details(
+            iox2.ServiceName.new(self.full_name(service)),
+            iox2.config.global_config(),
+            iox2.MessagingPattern.PublishSubscribe,
+            iox2.ServiceType.Ipc,
+        )
+        if details is None:
+            raise ServiceNotFound(f"`{self.full_name(service)}` does not exist")
+        return {a.key.to_string(): a.value.to_string() for a in details.attributes().values}
+
+    def wait_for(self, service, timeout=None):
+        """Wait until the run's service `service` exists."""
+        timeout = self.timeout if timeout is None else timeout
+        deadline = time.monotonic() + timeout
+        while not self.exists(service):
+            if time.monotonic() > deadline:
+                raise ServiceNotFound(
+                    f"`{self.full_name(service)}` did not appear within {timeout} s: is the "
+                    "run started, and is its run id right?"
+                )
+            self.check_signal()
+            time.sleep(0.02)
+
+    def _service(self, name):
+        if name in self._services:
+            return self._services[name]
+        spec = _service_spec(name)
+        cls = by_type_name(spec["payload"])
+        full = self.full_name(name)
+        builder = self._node.service_builder(iox2.ServiceName.new(full)).publish_subscribe(cls)
+        try:
+            if self.participant:
+                svc = (
+                    builder.max_publishers(SETTINGS["max_publishers"])
+                    .max_subscribers(SETTINGS["max_subscribers"])
+                    .max_nodes(SETTINGS["max_nodes"])
+                    .subscriber_max_buffer_size(spec["buffer"])
+                    .history_size(SETTINGS["history_size"])
+                    .enable_safe_overflow(spec["safe_overflow"])
+                    .open_or_create_with_attributes(_verifier(True))
+                )
+            else:
+                self.wait_for(name)
+                svc = builder.open_with_attributes(_verifier(False))
+        except (ServiceNotFound, Stopped):
+            raise
+        except Exception as e:
+            raise (_explain(e, full) or e) from None
+        self._services[name] = svc
+        return svc
+
+    def _event(self, name):
+        if name in self._events:
+            return self._events[name]
+        full = self.full_name(name)
+        deadline = time.monotonic() + self.timeout
+        while True:
+            builder = self._node.service_builder(iox2.ServiceName.new(full)).event()
+            try:
+                if self.participant:
+                    ev = (
+                        builder.max_notifiers(SETTINGS["max_publishers"])
+                        .max_listeners(SETTINGS["max_subscribers"])
+                        .max_nodes(SETTINGS["max_nodes"])
+                        .open_or_create_with_attributes(_verifier(True))
+                    )
+                else:
+                    ev = builder.open_with_attributes(_verifier(False))
+                break
+            except Exception as e:
+                error = _explain(e, full) or e
+                # An observer may come before the participant that creates the service.
+                if not isinstance(error, ServiceNotFound) or time.monotonic() > deadline:
+                    raise error from None
+            self.check_signal()
+            time.sleep(0.02)
+        self._events[name] = ev
+        return ev
+
+    def subscribe(self, service, buffer=None):
+        """An `Inbox` on `service` (e.g. `measurements`, `estimates`, `moves`)."""
+        svc = self._service(service)
+        builder = svc.subscriber_builder()
+        if buffer is not None:
+            builder = builder.buffer_size(buffer)
+        inbox = Inbox(
+            self,
+            service,
+            by_type_name(_service_spec(service)["payload"]),
+            builder.create(),
+            self._event(service).listener_builder().create(),
+        )
+        self._ports.append(inbox)
+        return inbox
+
+    def control(self):
+        """The run's control event (shutdown). An observer only listens."""
+        ev = self._event("control")
+        notifier = ev.notifier_builder().create() if self.participant else None
+        c = Control(self, notifier, ev.listener_builder().create())
+        self._ports.append(c)
+        return c
+
+    def watch(self, service, timeout=None):
+        """Every message of `service` as it comes (copies), until the run is over (its
+        shutdown is announced) or nothing has come for `timeout` seconds (default: the run's
+        timeout). A message that came while this observer's buffer was full is missing."""
+        timeout = self.timeout if timeout is None else timeout
+        inbox = self.subscribe(service)
+        control = self.control()
+        quiet_since = time.monotonic()
+        while True:
+            message = inbox.try_recv()
+            if message is not None:
+                quiet_since = time.monotonic()
+                yield message
+                continue
+            if control.shutdown_requested():
+                while (message := inbox.try_recv()) is not None:
+                    yield message
+                return
+            if time.monotonic() - quiet_since > timeout:
+                raise RunTimeout(f"nothing arrived on `{self.full_name(service)}` for {timeout} s")
+            inbox._listener.timed_wait(iox2.Duration.from_millis(_SLICE_MS))
+            self.check_signal()
+
+
+class Role(Run):
+    """Take a role of run `run_id` as a participant: `world` or `coordinator` (the planner).
+
+    The node is named after the role (`fimrh-world`, `fimrh-coordinator`): `fimrh run --world
+    external` waits for that name, and senders wait for this process's subscribers when their
+    buffers are full, so it gets every message. Services are opened, or created if this process
+    is first, with the protocol's settings and attributes."""
+
+    participant = True
+
+    def __init__(self, run_id, role, timeout=60.0):
+        if role not in NODES or role in ("worker", "launcher"):
+            raise ValueError(f"role must be `world`, `estimator` or `coordinator`, got `{role}`")
+        self.role = role
+        super().__init__(run_id, node_name=NODES[role], timeout=timeout)
+
+    def publisher(self, service):
+        """An `Outbox` on `service`.
+
+        Its sends never wait: iceoryx2's Python API cannot tell participants from observers
+        (the Rust senders do, with a backpressure handler), and waiting for a full buffer would
+        let an observer stall the run. No participant loses a message for it: the run goes in
+        lockstep (a step's measurements, its estimate, its moves), so a participant holds at
+        most one unread message per agent against its buffer of 1,024."""
+        svc = self._service(service)
+        publisher = (
+            svc.publisher_builder()
+            .backpressure_strategy(iox2.BackpressureStrategy.DiscardData)
+            .create()
+        )
+        out = Outbox(
+            self,
+            service,
+            by_type_name(_service_spec(service)["payload"]),
+            publisher,
+            self._event(service).notifier_builder().create(),
+        )
+        self._ports.append(out)
+        return out
