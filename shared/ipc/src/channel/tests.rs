@@ -180,7 +180,7 @@ fn a_send_never_waits_for_an_observer_and_every_participant_gets_every_message()
         .expect("an observer opens with the defaults");
     let idle = svc.subscriber_builder().create().expect("observer");
     assert_eq!(tx.subscribers(), 1, "the observer is not counted");
-    let start = Instant::now();
+    // A send that waited for the observer would give up after SEND_PATIENCE and fail.
     for step in 0..3 * BUFFER as u64 {
         tx.send(&Move {
             step,
@@ -190,9 +190,22 @@ fn a_send_never_waits_for_an_observer_and_every_participant_gets_every_message()
         let m = participant.recv(&node, WaitMode::Spin, Duration::from_secs(5));
         assert_eq!(m.expect("the participant").step, step);
     }
-    assert!(start.elapsed() < SEND_PATIENCE, "a send waited");
-    let first = idle.receive().expect("receive").expect("the observer holds its buffer");
-    assert_eq!(first.payload().step, 0, "the observer keeps what it had room for");
+    let first = idle
+        .receive()
+        .expect("receive")
+        .expect("the observer holds its buffer");
+    assert_eq!(
+        first.payload().step,
+        0,
+        "the observer keeps what it had room for"
+    );
+    drop(first);
+    let mut held = 1;
+    while let Some(s) = idle.receive().expect("receive") {
+        assert_eq!(s.payload().step, held, "in order, from the first");
+        held += 1;
+    }
+    assert_eq!(held, BUFFER as u64, "a full buffer, and nothing after it");
 }
 
 /// Every service carries the protocol version and the limits as attributes, and the payload
