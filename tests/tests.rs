@@ -3,10 +3,12 @@
 
 mod common;
 mod config_rejection;
+mod estimate_cli;
 mod experiment;
 mod faults;
 mod garbage;
 mod in_process;
 mod plan_cli;
+mod protocol;
 mod runtime;
 mod sim_cli;
