@@ -28,6 +28,9 @@ use fimrh_run::dir::{self, EstimateRow, Fields, Record, Row};
 use std::collections::BTreeMap;
 use std::path::Path;
 
+/// The agents of the step being read: agent → (its first line, position, RSS per sensor).
+type Pending = BTreeMap<usize, (usize, [f64; 3], Vec<Option<f64>>)>;
+
 /// The columns a flight file must have.
 pub const REQUIRED: [&str; 7] = ["time", "agent", "x", "y", "z", "sensor", "rss"];
 
@@ -217,11 +220,8 @@ pub fn parse_flight(name: &str, text: &str, sensors: usize) -> Result<Flight, Fl
         steps: Vec::new(),
         noise_var: None,
     };
-    // Per step: agent → (first line, position, rss per sensor).
-    let mut current: BTreeMap<usize, (usize, [f64; 3], Vec<Option<f64>>)> = BTreeMap::new();
-    let close = |current: &mut BTreeMap<usize, (usize, [f64; 3], Vec<Option<f64>>)>,
-                 flight: &mut Flight|
-     -> Result<(), FlightError> {
+    let mut current = Pending::new();
+    let close = |current: &mut Pending, flight: &mut Flight| -> Result<(), FlightError> {
         let mut step = Vec::with_capacity(current.len());
         for (agent, (line, position, values)) in std::mem::take(current) {
             let rss: Option<Vec<f64>> = values.iter().copied().collect();
