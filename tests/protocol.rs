@@ -101,9 +101,10 @@ fn an_observer_that_never_reads_neither_stalls_nor_changes_a_run() {
         .expect("moves");
     let estimates = e.subscriber_builder().create().expect("subscriber");
     let moves = mv.subscriber_builder().create().expect("subscriber");
-    // An iceoryx2 subscriber connects to a publisher when it first looks at its samples; what a
-    // publisher that has gone since sent to a subscriber that never looked cannot be read back
-    // after the run. So each observer looks once (taking nothing) while its publisher is there.
+    // An iceoryx2 subscriber connects to the publishers there when it is created and when it
+    // looks for samples; what a publisher that came later and has gone since sent to a
+    // subscriber that never looked cannot be read after the run. So each observer looks once
+    // (taking nothing) while its publisher is there.
     while !(early.publishers() > 0
         && e.dynamic_config().number_of_publishers() > 0
         && mv.dynamic_config().number_of_publishers() > 0)

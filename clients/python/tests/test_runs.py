@@ -32,12 +32,23 @@ def test_a_subscriber_that_never_reads_changes_nothing(fimrh, tmp_path):
         attached_at = len(log.read_text().splitlines()) if log.exists() else 0
         code, _, err = finish(proc)
         assert code == 0, err
-        held = [sum(1 for _ in iter(i.try_recv, None)) for i in inboxes]
+        held = [list(iter(i.try_recv, None)) for i in inboxes]
     assert attached_at + 1024 < 1500, f"attached at step {attached_at}: too late to fill"
 
     for f in ("trajectory.csv", "estimates.csv"):
         assert (sim / f).read_text() == (out / f).read_text(), f
-    assert all(h >= 1 for h in held), held
+    # What the observers hold is a run of consecutive steps, no more than their buffers, and
+    # the measurements among it are the ones the run logged.
+    for messages in held:
+        steps = [m.step for m in messages]
+        assert 1 <= len(steps) <= 1024, len(steps)
+        assert steps == list(range(steps[0], steps[0] + len(steps))), steps[:3]
+    logged = [[float(v) for v in line.split(",")] for line in log.read_text().splitlines()[2:]]
+    assert len(logged) == 1500
+    for m in held[0]:
+        n = m.sensors
+        got = [m.step, m.agent, *m.position, *m.rss[:n], *m.noise_var[:n]]
+        assert got == logged[m.step], m.step
 
 
 def test_watch_follows_a_run_to_its_end(fimrh, tmp_path):
