@@ -17,6 +17,7 @@
 pub(crate) mod compare;
 pub mod efficiency;
 pub mod figures;
+pub mod flight;
 pub mod paper;
 pub mod shard;
 pub mod sweep;

@@ -18,18 +18,21 @@
 mod channel;
 mod messages;
 mod names;
+pub mod protocol;
 pub mod repair;
 pub mod signals;
 pub mod wire;
 
 pub use channel::{
-    check_signal, cleanup_dead_nodes, dead_nodes, open_node, wait_until, Backlog, Control,
-    IpcError, LiveNodes, Nudger, Polling, Receiver, Sender, WaitMode, BURST_GAP, SPIN_WINDOW,
+    check_signal, cleanup_dead_nodes, dead_nodes, live_nodes_named, open_node, wait_until, Backlog,
+    Control, IpcError, LiveNodes, Nudger, Polling, Receiver, Sender, WaitMode, BURST_GAP,
+    SPIN_WINDOW,
 };
 pub use iceoryx2::identifiers::UniqueNodeId;
 pub use iceoryx2::prelude::ZeroCopySend;
 pub use messages::*;
 pub use names::{node, services_of_run, ServiceNames, SHUTDOWN_EVENT};
+pub use protocol::{PARTICIPANT_PREFIX, PROTOCOL_VERSION};
 pub use repair::{repair_leftovers, Repair};
 pub use signals::Patience;
 

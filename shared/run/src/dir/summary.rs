@@ -6,13 +6,15 @@ use super::{
     TRUTH,
 };
 use fimrh_core::closed_loop::SimResult;
-use fimrh_core::config::Config;
+use fimrh_core::config::{Config, RoleHost};
 use fimrh_core::stats::median;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// `summary.json`: the final errors per sensor, tr F⁻¹ of the final information at the estimate
-/// and at the truth, timings, search counts, and the fits stopped at the iteration cap.
+/// and at the truth, timings, search counts, and the fits stopped at the iteration cap. A run with
+/// an external world has no truth: it has no errors nor tr F⁻¹ at the truth, and says so in
+/// `note`.
 ///
 /// JSON has no NaN or infinity (serde_json would write `null` for both): a number that is not
 /// finite is written as the string `"inf"`, `"-inf"` or `"nan"`, so it is neither lost nor
@@ -20,7 +22,7 @@ use std::path::Path;
 /// singular, which `estimator.prior = false` allows.)
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
-    /// The planner method.
+    /// The planner method (`external` for an external planner).
     pub method: String,
     /// The master seed.
     pub seed: u64,
@@ -32,21 +34,28 @@ pub struct Summary {
     pub agents: usize,
     /// Sensors.
     pub sensors: usize,
-    /// ‖ŝ − s‖ per sensor.
-    #[serde(with = "numbers")]
-    pub loc_error: Vec<f64>,
-    /// |γ̂ − γ| per sensor.
-    #[serde(with = "numbers")]
-    pub gamma_error: Vec<f64>,
-    /// |K̂ − K| per sensor.
-    #[serde(with = "numbers")]
-    pub k_error: Vec<f64>,
+    /// ‖ŝ − s‖ per sensor (none without the truth).
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "opt_numbers")]
+    pub loc_error: Option<Vec<f64>>,
+    /// |γ̂ − γ| per sensor (none without the truth).
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "opt_numbers")]
+    pub gamma_error: Option<Vec<f64>>,
+    /// |K̂ − K| per sensor (none without the truth).
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "opt_numbers")]
+    pub k_error: Option<Vec<f64>>,
+    /// The final estimate per sensor: [γ, K, x, y, z] (only without the truth; with it,
+    /// estimates.csv and the errors say it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_estimate: Option<Vec<[f64; 5]>>,
     /// tr F⁻¹ of the final information at the final estimate.
     #[serde(with = "number")]
     pub trace_crlb_at_estimate: f64,
-    /// tr F⁻¹ of the final information at the truth.
-    #[serde(with = "number")]
-    pub trace_crlb_at_truth: f64,
+    /// tr F⁻¹ of the final information at the truth (none without the truth).
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "opt_number")]
+    pub trace_crlb_at_truth: Option<f64>,
+    /// What the summary cannot say, and why (a run without the truth).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
     /// Seconds spent planning and estimating.
     pub timings: Timings,
     /// Search counts over the run.
@@ -85,21 +94,44 @@ pub struct Search {
 }
 
 impl Summary {
-    /// The summary of run `r` of realization `realization` of `config`.
+    /// The summary of run `r` of realization `realization` of `config`. A run whose truth is
+    /// unknown (`r.truth` empty: an external world) gets the final estimate instead of errors.
     pub fn of(config: &Config, realization: usize, r: &SimResult) -> Self {
         let errors = r.errors();
+        let known = !r.truth.is_empty();
+        let per = |f: fn(&(f64, f64, f64)) -> f64| known.then(|| errors.iter().map(f).collect());
+        let external_planner = config.runtime.planner == RoleHost::External;
         Self {
-            method: r.method.name().to_string(),
+            method: if external_planner {
+                RoleHost::External.name().to_string()
+            } else {
+                r.method.name().to_string()
+            },
             seed: config.seed,
             realization,
             steps: config.steps,
             agents: config.agents.len(),
-            sensors: r.truth.len(),
-            loc_error: errors.iter().map(|e| e.0).collect(),
-            gamma_error: errors.iter().map(|e| e.1).collect(),
-            k_error: errors.iter().map(|e| e.2).collect(),
+            sensors: if known {
+                r.truth.len()
+            } else {
+                r.final_estimate().len()
+            },
+            loc_error: per(|e| e.0),
+            gamma_error: per(|e| e.1),
+            k_error: per(|e| e.2),
+            final_estimate: (!known).then(|| {
+                r.final_estimate()
+                    .iter()
+                    .map(|p| [p.gamma, p.k, p.position.x, p.position.y, p.position.z])
+                    .collect()
+            }),
             trace_crlb_at_estimate: r.trace_crlb_at_estimate,
-            trace_crlb_at_truth: r.trace_crlb_at_truth,
+            trace_crlb_at_truth: known.then_some(r.trace_crlb_at_truth),
+            note: (!known).then(|| {
+                "the world was external, so the truth is unknown: the errors and tr F⁻¹ at the \
+                 truth need it; the final estimate and tr F⁻¹ at it are what can be known"
+                    .to_string()
+            }),
             timings: Timings {
                 plan_seconds_total: r.plan_seconds.iter().sum(),
                 // A run of one step plans nothing.
@@ -124,6 +156,7 @@ impl Summary {
             ("gamma_error", &self.gamma_error),
             ("k_error", &self.k_error),
         ] {
+            let Some(v) = v else { continue };
             if let Some(j) = v.iter().position(|x| !x.is_finite()) {
                 out.push(format!("{name}[{j}] = {}", v[j]));
             }
@@ -131,7 +164,10 @@ impl Summary {
         let t = &self.timings;
         for (name, v) in [
             ("trace_crlb_at_estimate", self.trace_crlb_at_estimate),
-            ("trace_crlb_at_truth", self.trace_crlb_at_truth),
+            (
+                "trace_crlb_at_truth",
+                self.trace_crlb_at_truth.unwrap_or(0.0),
+            ),
             ("timings.plan_seconds_total", t.plan_seconds_total),
             ("timings.plan_seconds_median", t.plan_seconds_median),
             ("timings.estimate_seconds_total", t.estimate_seconds_total),
@@ -229,9 +265,8 @@ mod number {
 
 /// [`number`] for each element of a list.
 mod numbers {
-    use super::number::Number;
     use serde::ser::SerializeSeq;
-    use serde::{Deserialize, Deserializer, Serializer};
+    use serde::Serializer;
 
     struct One(f64);
 
@@ -248,12 +283,43 @@ mod numbers {
         }
         seq.end()
     }
+}
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
-        Vec::<Number>::deserialize(d)?
-            .into_iter()
+/// [`number`] for an optional number (a field left out when `None`).
+mod opt_number {
+    use super::number::Number;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(v) => super::number::serialize(v, s),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        Option::<Number>::deserialize(d)?
             .map(Number::value)
-            .collect()
+            .transpose()
+    }
+}
+
+/// [`numbers`] for an optional list (a field left out when `None`).
+mod opt_numbers {
+    use super::number::Number;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &Option<Vec<f64>>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(v) => super::numbers::serialize(v, s),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Vec<f64>>, D::Error> {
+        Option::<Vec<Number>>::deserialize(d)?
+            .map(|v| v.into_iter().map(Number::value).collect())
+            .transpose()
     }
 }
 
@@ -288,11 +354,13 @@ mod tests {
             steps: 1,
             agents: 1,
             sensors: 2,
-            loc_error: vec![1.5, f64::NAN],
-            gamma_error: vec![0.0, 1.0],
-            k_error: vec![2.0, 3.0],
+            loc_error: Some(vec![1.5, f64::NAN]),
+            gamma_error: Some(vec![0.0, 1.0]),
+            k_error: Some(vec![2.0, 3.0]),
+            final_estimate: None,
             trace_crlb_at_estimate: f64::INFINITY,
-            trace_crlb_at_truth: 4.25,
+            trace_crlb_at_truth: Some(4.25),
+            note: None,
             timings: Timings {
                 plan_seconds_total: 0.0,
                 plan_seconds_median: 0.0,
@@ -315,7 +383,7 @@ mod tests {
         assert_eq!(v["trace_crlb_at_truth"], 4.25);
         assert!(!text.contains("null"), "{text}");
         let back: Summary = serde_json::from_str(&text).expect("read back");
-        assert!(back.loc_error[1].is_nan());
+        assert!(back.loc_error.as_ref().expect("errors")[1].is_nan());
         assert_eq!(back.trace_crlb_at_estimate, f64::INFINITY);
         assert_eq!(
             s.non_finite().len(),
@@ -323,7 +391,7 @@ mod tests {
             "loc_error, tr F⁻¹ at the estimate, a median: {:?}",
             s.non_finite()
         );
-        s.loc_error[1] = 0.25;
+        s.loc_error = Some(vec![1.5, 0.25]);
         s.trace_crlb_at_estimate = 1.0;
         s.timings.estimate_seconds_median = 0.5;
         assert!(s.non_finite().is_empty());
