@@ -40,7 +40,7 @@ impl EfficiencyArgs {
             realization: self.realization,
         };
         let done = efficiency::run(&config, &self.run.out, &options)?;
-        eprintln!("{done}");
+        fimrh_run::say!("{done}");
         Ok(())
     }
 }

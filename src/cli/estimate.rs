@@ -56,12 +56,12 @@ impl EstimateArgs {
         };
         let fit = flight::fit(&config, &f, noise_var);
         flight::write(&config, &f, &fit, &self.out)?;
-        println!("sensor,gamma,k,x,y,z,sd_gamma,sd_k,sd_x,sd_y,sd_z");
+        let mut table = String::from("sensor,gamma,k,x,y,z,sd_gamma,sd_k,sd_x,sd_y,sd_z\n");
         for r in &fit.last {
             let p = &r.params;
             let sd: Vec<String> = r.sd.iter().map(|v| format!("{v:.4}")).collect();
-            println!(
-                "{},{:.4},{:.4},{:.4},{:.4},{:.4},{}",
+            table.push_str(&format!(
+                "{},{:.4},{:.4},{:.4},{:.4},{:.4},{}\n",
                 r.sensor,
                 p.gamma,
                 p.k,
@@ -69,9 +69,11 @@ impl EstimateArgs {
                 p.position.y,
                 p.position.z,
                 sd.join(",")
-            );
+            ));
         }
-        eprintln!(
+        fimrh_run::say::stdout(&table)
+            .map_err(|e| CliError::Failed(anyhow::anyhow!("cannot write the estimate: {e}")))?;
+        fimrh_run::say!(
             "{} steps, {} measurements; final tr(F⁻¹) at the estimate {:.4}; wrote {}",
             f.steps.len(),
             f.steps.iter().map(Vec::len).sum::<usize>(),

@@ -20,7 +20,7 @@ impl MergeArgs {
     /// Check the partial folders and write the merged results.
     pub fn execute(self) -> Result<(), CliError> {
         let done = fimrh_lab::merge(&self.out, &self.dirs)?;
-        eprintln!("{done}");
+        fimrh_run::say!("{done}");
         Ok(())
     }
 }

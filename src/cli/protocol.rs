@@ -19,7 +19,9 @@ impl Protocol {
             Protocol::Layout => {
                 let text = serde_json::to_string_pretty(&fimrh_ipc::protocol::describe())
                     .map_err(|e| CliError::Failed(e.into()))?;
-                println!("{text}");
+                fimrh_run::say::stdout(&format!("{text}\n")).map_err(|e| {
+                    CliError::Failed(anyhow::anyhow!("cannot write the layout: {e}"))
+                })?;
             }
         }
         Ok(())

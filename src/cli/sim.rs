@@ -59,7 +59,7 @@ impl SimArgs {
 /// its convergence test passed; `where_` says where the count is.
 pub fn warn_if_capped(capped: usize, config: &Config, where_: &str) {
     if capped > 0 {
-        eprintln!(
+        fimrh_run::say!(
             "warning: {capped} of {} fits (sensors × steps) stopped at the estimator's cap of {} \
              iterations before converging; their estimates may be off the optimum ({where_})",
             config.world.sensors * config.steps,

@@ -20,8 +20,8 @@ pub enum Taken {
 /// Say which roles the launcher waits for, and the node name a process that takes one must have.
 pub fn announce(run_id: &str, roles: &[Role], timeout: Duration) {
     for role in roles {
-        eprintln!(
-            "fimrh run: waiting up to {:.0} s for a program to take the {role} role of run \
+        fimrh_run::say!(
+            "waiting up to {:.0} s for a program to take the {role} role of run \
              `{run_id}`: an iceoryx2 node named `{}` on the services `fimrh/{run_id}/…` \
              (docs/protocol.md; examples in clients/python/examples)",
             timeout.as_secs_f64(),
