@@ -6,6 +6,7 @@ pub mod closed_loop;
 pub mod config;
 pub mod estimate;
 pub mod fisher;
+pub mod isa;
 pub mod model;
 pub mod packed;
 pub mod plan;

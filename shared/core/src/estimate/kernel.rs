@@ -12,6 +12,7 @@
 //! Gauss–Newton matrix needs fifteen sums: Σ L², Σ L, Σ L c u_a, Σ c u_a and Σ c² u_a u_b
 //! (u = x − s), and the count for K. The gradient needs Σ r, Σ L r and Σ c u_a r.
 
+use crate::isa::Isa;
 use crate::model::MIN_DISTANCE;
 use nalgebra::{Matrix5, Vector3, Vector5};
 use std::f64::consts::LN_10;
@@ -300,14 +301,44 @@ pub struct Sums {
 /// Sums at θ ([`Sums`]) of the first min(positions, `rss`) measurements; without `rss`, the
 /// residual sums are 0 (for the information alone).
 pub fn sums(pos: &Positions, rss: Option<&[f64]>, theta: &Vector5<f64>) -> Sums {
+    sums_with(Isa::detect(), pos, rss, theta)
+}
+
+/// [`sums`] with the instructions of `isa` (the same bits at another speed; see [`crate::isa`]).
+#[allow(unsafe_code)]
+pub fn sums_with(isa: Isa, pos: &Positions, rss: Option<&[f64]>, theta: &Vector5<f64>) -> Sums {
+    #[cfg(target_arch = "x86_64")]
+    if isa.avx2_fma() {
+        // SAFETY: an `Isa` chooses AVX2 and FMA only on a CPU that has them.
+        return unsafe { sums_avx2(pos, rss, theta) };
+    }
+    sums_body::<false>(pos, rss, theta)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(unsafe_code)]
+unsafe fn sums_avx2(pos: &Positions, rss: Option<&[f64]>, theta: &Vector5<f64>) -> Sums {
+    sums_body::<true>(pos, rss, theta)
+}
+
+/// `AVX`: add the blocks with [`sums_block_avx2`] (only ever true on a CPU that has AVX2 and FMA).
+#[inline(always)]
+#[allow(unsafe_code)]
+fn sums_body<const AVX: bool>(pos: &Positions, rss: Option<&[f64]>, theta: &Vector5<f64>) -> Sums {
     let n = rss.map_or(pos.len(), |r| pos.len().min(r.len()));
     let mut s = [V::ZERO; 20];
+    let residuals = rss.is_some();
     for_blocks!(pos, rss.map(|r| &r[..n]), n, theta, |b| {
-        if rss.is_some() {
-            sums_block::<true>(&mut s, theta, &b);
+        #[cfg(target_arch = "x86_64")]
+        if AVX {
+            // SAFETY: AVX is true only when called from `sums_avx2`, on a CPU with AVX2 and FMA.
+            unsafe { sums_block_avx2(&mut s, theta, &b, residuals) };
         } else {
-            sums_block::<false>(&mut s, theta, &b);
+            sums_block_portable(&mut s, theta, &b, residuals);
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        sums_block_portable(&mut s, theta, &b, residuals);
     });
     let t = s.map(V::total);
     Sums {
@@ -325,10 +356,34 @@ pub fn sums(pos: &Positions, rss: Option<&[f64]>, theta: &Vector5<f64>) -> Sums 
     }
 }
 
-/// Add one block to the sums (in the order of [`sums`]'s array). Not inlined: on their own, the
-/// block's lanes vectorise cleanly, with the sums in memory, where inlined into the loop they
-/// were split across registers. `RESIDUALS`: also the sums with r⁰.
+/// [`sums_block`] compiled with AVX2 and FMA. Not inlined: on their own, the block's lanes
+/// vectorise cleanly, with the sums in memory, where inlined into the loop they were split
+/// across registers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
 #[inline(never)]
+#[allow(unsafe_code)]
+unsafe fn sums_block_avx2(s: &mut [V; 20], theta: &Vector5<f64>, b: &Block, residuals: bool) {
+    if residuals {
+        sums_block::<true>(s, theta, b);
+    } else {
+        sums_block::<false>(s, theta, b);
+    }
+}
+
+/// [`sums_block`] for the baseline instructions (not inlined, as [`sums_block_avx2`]).
+#[inline(never)]
+fn sums_block_portable(s: &mut [V; 20], theta: &Vector5<f64>, b: &Block, residuals: bool) {
+    if residuals {
+        sums_block::<true>(s, theta, b);
+    } else {
+        sums_block::<false>(s, theta, b);
+    }
+}
+
+/// Add one block to the sums (in the order of [`sums`]'s array). `RESIDUALS`: also the sums
+/// with r⁰.
+#[inline(always)]
 fn sums_block<const RESIDUALS: bool>(s: &mut [V; 20], theta: &Vector5<f64>, b: &Block) {
     let (mut ld, [mut qx, mut qy, mut qz]) = geometry(theta, b.x, b.y, b.z);
     let mut r = b.rss - (V::splat(theta[1]) - V::splat(theta[0]) * ld);
@@ -419,6 +474,45 @@ pub fn linearise(
 
 /// The objective ½ Σ r²/σ² alone: the same number as [`linearise`]'s, bit for bit.
 pub fn objective(pos: &Positions, rss: &[f64], noise_var: f64, theta: &Vector5<f64>) -> f64 {
+    objective_with(Isa::detect(), pos, rss, noise_var, theta)
+}
+
+/// [`objective`] with the instructions of `isa` (the same bits; see [`crate::isa`]).
+#[allow(unsafe_code)]
+pub fn objective_with(
+    isa: Isa,
+    pos: &Positions,
+    rss: &[f64],
+    noise_var: f64,
+    theta: &Vector5<f64>,
+) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if isa.avx2_fma() {
+        // SAFETY: an `Isa` chooses AVX2 and FMA only on a CPU that has them.
+        return unsafe { objective_avx2(pos, rss, noise_var, theta) };
+    }
+    objective_portable(pos, rss, noise_var, theta)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(unsafe_code)]
+unsafe fn objective_avx2(
+    pos: &Positions,
+    rss: &[f64],
+    noise_var: f64,
+    theta: &Vector5<f64>,
+) -> f64 {
+    objective_body(pos, rss, noise_var, theta)
+}
+
+#[inline(never)]
+fn objective_portable(pos: &Positions, rss: &[f64], noise_var: f64, theta: &Vector5<f64>) -> f64 {
+    objective_body(pos, rss, noise_var, theta)
+}
+
+#[inline(always)]
+fn objective_body(pos: &Positions, rss: &[f64], noise_var: f64, theta: &Vector5<f64>) -> f64 {
     let (gamma, k) = (V::splat(theta[0]), V::splat(theta[1]));
     let n = pos.len().min(rss.len());
     let mut s = V::ZERO;
@@ -522,6 +616,59 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// The sums and the objective compiled for AVX2 and FMA and the baseline copy agree bit
+    /// for bit, for block counts with and without a partial last block. Skipped (with a line on
+    /// stderr) on a CPU without AVX2 and FMA.
+    #[test]
+    fn both_instruction_sets_give_the_same_bits() {
+        if !Isa::detect().avx2_fma() {
+            eprintln!("skipped: this CPU has no AVX2 and FMA, so only the portable copy runs");
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for n in [1, 3, 4, 9, 64, 1001] {
+            let xs: Vec<Vector3<f64>> = (0..n)
+                .map(|_| {
+                    Vector3::new(
+                        rng.random_range(-100.0..100.0),
+                        rng.random_range(-100.0..100.0),
+                        rng.random_range(0.0..60.0),
+                    )
+                })
+                .collect();
+            let ys: Vec<f64> = (0..n).map(|_| rng.random_range(-70.0..-20.0)).collect();
+            let pos = Positions::from(xs.as_slice());
+            let theta = Vector5::new(
+                rng.random_range(5.0..10.0),
+                rng.random_range(-30.0..-10.0),
+                rng.random_range(-100.0..100.0),
+                rng.random_range(-100.0..100.0),
+                rng.random_range(0.0..10.0),
+            );
+            for rss in [Some(ys.as_slice()), None] {
+                let a = sums_with(Isa::detect(), &pos, rss, &theta);
+                let b = sums_with(Isa::PORTABLE, &pos, rss, &theta);
+                assert_eq!(format!("{a:?}"), format!("{b:?}"), "n = {n}");
+                let bits = |s: &Sums| {
+                    [s.l, s.ll, s.r, s.lr, s.rr]
+                        .into_iter()
+                        .chain(s.qu)
+                        .chain(s.lqu)
+                        .chain(s.qquu)
+                        .chain(s.qur)
+                        .map(f64::to_bits)
+                        .collect::<Vec<_>>()
+                };
+                assert_eq!(bits(&a), bits(&b), "n = {n}");
+            }
+            assert_eq!(
+                objective_with(Isa::detect(), &pos, &ys, 2.5, &theta).to_bits(),
+                objective_with(Isa::PORTABLE, &pos, &ys, 2.5, &theta).to_bits(),
+                "n = {n}"
+            );
         }
     }
 }

@@ -549,3 +549,56 @@ fn deadline_returns_a_plan_with_a_certified_gap() {
         (exact.moves, exact.cost, None)
     );
 }
+
+/// The search compiled for AVX2 and FMA and the baseline copy agree bit for bit: the best leaf
+/// of every subtree (cost bits and moves) and the exact cost of single plans, for every leaf
+/// cost, with and without a prior (the fast and the generic paths), with and without branch and
+/// bound. Skipped (with a line on stderr) on a CPU without AVX2 and FMA, where both are one copy.
+#[test]
+fn both_instruction_sets_give_the_same_bits() {
+    use crate::isa::Isa;
+    if !Isa::detect().avx2_fma() {
+        eprintln!("skipped: this CPU has no AVX2 and FMA, so only the portable copy runs");
+        return;
+    }
+    let mut compared = 0;
+    for seed in 0..3u64 {
+        for (method, criterion) in [
+            (Method::Dp, Criterion::AOptimal),
+            (Method::Dp, Criterion::DOptimal),
+            (Method::Dp, Criterion::EOptimal),
+            (Method::DpS, Criterion::AOptimal),
+        ] {
+            for prior in [true, false] {
+                for bnb in [true, false] {
+                    let mut p = random_problem(900 + seed, 4, 3, prior);
+                    p.settings = settings(method, 3, 0.9);
+                    p.settings.criterion = criterion;
+                    p.settings.branch_and_bound = bnb;
+                    let fast = SearchTree::new(&p, 3).expect("tree");
+                    assert!(fast.isa().avx2_fma());
+                    let portable = SearchTree::new(&p, 3)
+                        .expect("tree")
+                        .with_isa(Isa::PORTABLE);
+                    let what =
+                        format!("seed {seed} {method:?} {criterion:?} prior {prior} b&b {bnb}");
+                    for a in 0..24u8 {
+                        let (x, _) = fast.best_in_subtree(&[a], None).expect("fast");
+                        let (y, _) = portable.best_in_subtree(&[a], None).expect("portable");
+                        let (x, y) = (x.expect("a leaf"), y.expect("a leaf"));
+                        assert_eq!(x.cost.to_bits(), y.cost.to_bits(), "{what}, first move {a}");
+                        assert_eq!(x.moves, y.moves, "{what}, first move {a}");
+                        let plan = [a, (a * 7 + 3) % 24, (a * 5 + 11) % 24];
+                        let (x, y) = (
+                            fast.plan_cost(&plan).expect("fast"),
+                            portable.plan_cost(&plan).expect("portable"),
+                        );
+                        assert_eq!(x.to_bits(), y.to_bits(), "{what}, plan {plan:?}");
+                        compared += 2;
+                    }
+                }
+            }
+        }
+    }
+    assert_eq!(compared, 3 * 4 * 2 * 2 * 24 * 2);
+}

@@ -5,6 +5,7 @@
 
 use super::lattice::{gather, Kids, KID_PARAMS};
 use super::{LeafCost, Scratch, SearchTree};
+use crate::isa::dispatch;
 use crate::model::PARAMS;
 use crate::packed::{self, Packed, DIAG, UNPACK};
 use crate::plan::{Best, N_MOVES};
@@ -16,9 +17,27 @@ const CANCELLATION: f64 = 1e-6;
 const SHERMAN_MORRISON_LIMIT: f64 = 1e6;
 
 impl SearchTree {
-    /// Apply move `m` at depth `d` (the (d+1)-th move), filling depth d + 1.
-    #[inline]
-    pub(super) fn descend(&self, sc: &mut Scratch, d: usize, m: u8) {
+    dispatch! {
+        /// Apply move `m` at depth `d` (the (d+1)-th move), filling depth d + 1.
+        pub(super) fn descend / descend_avx2 / descend_portable
+            (&self, sc: &mut Scratch, d: usize, m: u8) = descend_body by self.isa
+    }
+
+    dispatch! {
+        /// The 24 leaf costs under depth `d` on the fast path (see [`Self::leaf_costs_fast_body`]).
+        fn leaf_costs_fast / leaf_costs_fast_avx2 / leaf_costs_fast_portable
+            (&self, sc: &mut Scratch, d: usize) -> [f64; N_MOVES] = leaf_costs_fast_body by self.isa
+    }
+
+    dispatch! {
+        /// The 24 leaf costs under depth `d` on the generic path (see
+        /// [`Self::leaf_costs_generic_body`]).
+        fn leaf_costs_generic / leaf_costs_generic_avx2 / leaf_costs_generic_portable
+            (&self, sc: &mut Scratch, d: usize) -> [f64; N_MOVES] = leaf_costs_generic_body by self.isa
+    }
+
+    #[inline(always)]
+    fn descend_body(&self, sc: &mut Scratch, d: usize, m: u8) {
         let nodes = self.nodes;
         let child = self.child(sc, d, m);
         sc.pos[d + 1] = child as u32;
@@ -129,7 +148,8 @@ impl SearchTree {
 
     /// The 24 leaf costs under depth `d` on the fast path: per node, y = B h, u = hᵀy, v = yᵀy
     /// for all 24 children at once.
-    fn leaf_costs_fast(&self, sc: &mut Scratch, d: usize) -> [f64; N_MOVES] {
+    #[inline(always)]
+    fn leaf_costs_fast_body(&self, sc: &mut Scratch, d: usize) -> [f64; N_MOVES] {
         let nodes = self.nodes;
         let w = self.weights[self.horizon];
         let parent = self.parent(sc, d);
@@ -213,7 +233,8 @@ impl SearchTree {
     /// The 24 leaf costs under depth `d` on the generic path: factorise each node's block of the
     /// parent once, then a rank-one update per leaf where it is safe, a direct factorisation
     /// where it is not.
-    fn leaf_costs_generic(&self, sc: &mut Scratch, d: usize) -> [f64; N_MOVES] {
+    #[inline(always)]
+    fn leaf_costs_generic_body(&self, sc: &mut Scratch, d: usize) -> [f64; N_MOVES] {
         let nodes = self.nodes;
         let w = self.weights[self.horizon];
         let parent = self.parent(sc, d);
@@ -281,7 +302,7 @@ impl SearchTree {
 
 /// For each child c: u[c] = hᵀ B h and v[c] = ‖B h‖², h = (k[0][c], σ⁻¹, k[1][c], k[2][c],
 /// k[3][c]). Straight loops over the 24 children with fused multiply-adds, so that they vectorise.
-#[inline]
+#[inline(always)]
 fn quadratic_forms(
     b: &Packed,
     inv_sd: f64,
@@ -315,7 +336,7 @@ fn quadratic_forms(
 }
 
 /// B h for a packed symmetric B.
-#[inline]
+#[inline(always)]
 fn sym_mul(b: &Packed, h: &[f64; PARAMS]) -> [f64; PARAMS] {
     let row = |i: [usize; PARAMS]| {
         b[i[0]].mul_add(

@@ -36,6 +36,7 @@ pub use exhaustive::Outcome;
 
 use super::{Method, PlanError, PlanProblem, MAX_DEPTH, MAX_HORIZON, N_MOVES};
 use crate::fisher::Criterion;
+use crate::isa::Isa;
 use crate::model::PARAMS;
 use crate::packed::{self, Packed};
 use bound::{dominating_matrix, Tangent};
@@ -102,6 +103,8 @@ pub struct SearchTree {
     points: Vec<Vector3<f64>>,
     /// Where other agents will be at each of the agent's steps (see [`PlanProblem::keep_away`]).
     keep_away: Vec<Vec<Vector3<f64>>>,
+    /// The instructions the leaf kernel and the moves down the tree run with.
+    isa: Isa,
 }
 
 /// One search's working memory, allocated once per search: per depth and node the information
@@ -318,6 +321,7 @@ impl SearchTree {
             separation: if separated { separation } else { 0.0 },
             points: if separated { points } else { Vec::new() },
             keep_away: problem.keep_away.clone(),
+            isa: Isa::detect(),
         })
     }
 
@@ -394,6 +398,18 @@ impl SearchTree {
     /// True when the search runs on the Sherman–Morrison fast path.
     pub fn is_fast(&self) -> bool {
         self.fast.is_some()
+    }
+
+    /// The same tree with its arithmetic run with `isa` (which gives the same bits, at another
+    /// speed; see [`crate::isa`]).
+    pub fn with_isa(mut self, isa: Isa) -> Self {
+        self.isa = isa;
+        self
+    }
+
+    /// The instructions the search runs with.
+    pub fn isa(&self) -> Isa {
+        self.isa
     }
 
     /// The same tree with branch and bound switched on or off.
