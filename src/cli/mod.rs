@@ -2,9 +2,13 @@
 
 mod args;
 mod bench;
+mod efficiency;
 mod error;
+mod estimate;
 mod experiment;
+mod merge;
 mod plan;
+mod protocol;
 mod run;
 mod service;
 mod sim;
@@ -29,6 +33,12 @@ enum Command {
     /// and report.md. A config with [team_experiment] sweeps team sizes, coordination schemes
     /// and budgets instead.
     Experiment(experiment::ExperimentArgs),
+    /// The estimator against the Cramér–Rao bound: the trajectory of `sim` fixed, its noise
+    /// redrawn and each draw refitted; writes efficiency.csv and report.md.
+    Efficiency(efficiency::EfficiencyArgs),
+    /// Merge the partial folders of `experiment --shard K/N` (all N shards) into the result
+    /// files, figures and report of the whole sweep.
+    Merge(merge::MergeArgs),
     /// One planning step from a JSON problem file; prints {"cost": …, "moves": […]}.
     Plan(plan::PlanArgs),
     /// The multi-process runtime: world, estimator, planner coordinator and N workers over
@@ -49,6 +59,14 @@ enum Command {
     },
     /// Print the embedded default configuration (config/paper.toml).
     Config,
+    /// Fit the model to a recorded flight (a CSV of measurements), no planner; writes
+    /// estimates.csv, final.csv (with CRLB standard deviations) and figures.
+    Estimate(estimate::EstimateArgs),
+    /// The wire protocol for clients in other languages: `layout` prints it as JSON.
+    Protocol {
+        #[command(subcommand)]
+        what: protocol::Protocol,
+    },
 }
 
 /// Parse, run, and turn the outcome into an exit code.
@@ -75,11 +93,15 @@ pub fn main() -> ExitCode {
     let outcome = match cli.command {
         Command::Sim(a) => a.execute(),
         Command::Experiment(a) => a.execute(),
+        Command::Efficiency(a) => a.execute(),
+        Command::Merge(a) => a.execute(),
         Command::Plan(a) => a.execute(),
         Command::Run(a) => a.execute(),
         Command::Service { role } => role.execute(),
         Command::Worker(a) => a.execute(),
         Command::Bench { bench } => bench.execute(),
+        Command::Estimate(a) => a.execute(),
+        Command::Protocol { what } => what.execute(),
         Command::Config => fimrh_run::say::stdout(fimrh_core::config::PAPER_TOML)
             .map_err(|e| error::CliError::Failed(anyhow::anyhow!("cannot write the config: {e}"))),
     };

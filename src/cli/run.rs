@@ -3,6 +3,7 @@
 use super::args::{at_most_workers, thread_count, warn_effort, ProcessOptions};
 use super::error::CliError;
 use clap::Args;
+use fimrh_core::config::RoleHost;
 
 /// `fimrh run` arguments: the process options, and what only the launcher uses. Each flag
 /// overrides its key of the config's `[runtime]`.
@@ -53,6 +54,16 @@ pub struct RunArgs {
     /// pool.secret_file; without it the run writes a fresh one to `pool-secret` in --out].
     #[arg(long)]
     pub secret_file: Option<std::path::PathBuf>,
+    /// Who takes the world's role: `process` (started here) or `external` (start everything
+    /// else and wait, up to --timeout-s, for a program whose iceoryx2 node is `fimrh-world`;
+    /// docs/protocol.md) [default: runtime.world, process].
+    #[arg(long, value_name = "process|external")]
+    pub world: Option<RoleHost>,
+    /// Who takes the planner's role (the coordinator and its workers): `process` or
+    /// `external` (wait for a program whose node is `fimrh-coordinator`) [default:
+    /// runtime.planner, process].
+    #[arg(long, value_name = "process|external")]
+    pub planner: Option<RoleHost>,
 }
 
 impl RunArgs {
@@ -80,18 +91,35 @@ impl RunArgs {
             // The processes of the run read it from wherever they run.
             p.secret_file = Some(std::path::absolute(f).unwrap_or(f.clone()));
         }
+        r.world = self.world.unwrap_or(r.world);
+        r.planner = self.planner.unwrap_or(r.planner);
         ctx.config.validate()?;
         super::worker::check_pool(&ctx)?;
         warn_effort(&ctx.config, ctx.config.planner.method, 1.0);
         let done = fimrh_launch::launch(&ctx)?;
+        let s = &done.summary;
+        let workers = match ctx.config.runtime.planner {
+            RoleHost::Process => format!("{} worker(s)", ctx.config.runtime.workers),
+            RoleHost::External => "an external planner".to_string(),
+        };
         fimrh_run::say!(
-            "{}: {} steps with {} worker(s) in {:.2} s; wrote {}",
-            ctx.config.planner.method,
+            "{}: {} steps with {workers} in {:.2} s; wrote {}",
+            s.method,
             ctx.config.steps,
-            ctx.config.runtime.workers,
             done.wall,
             ctx.out.display()
         );
+        super::sim::warn_if_capped(
+            done.summary.fits_capped,
+            &ctx.config,
+            "estimator.csv's `capped`, summary.json's `fits_capped`",
+        );
+        if let Some(note) = &s.note {
+            fimrh_run::say!(
+                "final tr(F⁻¹) at the estimate {:.4}; {note}",
+                s.trace_crlb_at_estimate
+            );
+        }
         Ok(())
     }
 }

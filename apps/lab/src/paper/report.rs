@@ -1,15 +1,13 @@
-//! The method sweep of `fimrh experiment`: every method over every realization, the paper's §V
-//! figures and a report.
+//! The method sweep's report and figures, written from the runs as the result files hold them.
 
+use super::rows::Run;
 use crate::compare::{self, Comparison, Measure, PerRealization};
 use crate::figures::{self, CostSeries, TrajectoryPanel};
-use crate::sweep::{run_all, Finished};
+use crate::sweep::Wall;
 use crate::LabError;
-use fimrh_core::closed_loop::{self, SimResult};
 use fimrh_core::config::Config;
 use fimrh_core::plan::Method;
 use fimrh_core::stats::{mean, median, quantile, std_dev};
-use fimrh_run::dir::write_atomic;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -21,76 +19,6 @@ const PAPER_TABLE_I: [(Method, f64, f64); 5] = [
     (Method::Dp, 1.000, 0.027),
     (Method::DpS, 2.209, 0.039),
 ];
-
-/// One finished run.
-struct Run {
-    realization: usize,
-    method: Method,
-    result: SimResult,
-}
-
-/// Run the method sweep and write everything into `out`; returns a line that says what was done.
-pub fn run(config: &Config, out: &Path, jobs: Option<usize>) -> Result<String, LabError> {
-    let methods = config.planner.methods.clone();
-    let pairs: Vec<(usize, Method)> = (0..config.realizations)
-        .flat_map(|r| methods.iter().map(move |&m| (r, m)))
-        .collect();
-    let Finished {
-        runs,
-        wall,
-        threads,
-    } = run_all(&pairs, jobs, |&(realization, method)| {
-        let result =
-            closed_loop::simulate(config, method, realization).map_err(|source| LabError::Run {
-                run: format!("realization {realization}, method {method}"),
-                source,
-            })?;
-        Ok(Run {
-            realization,
-            method,
-            result,
-        })
-    })?;
-    write_tables(out, &runs)?;
-    write_figures(out, config, &methods, &runs)?;
-    let report = report(config, &methods, &runs, wall, threads);
-    write_atomic(out, "report.md", &report)?;
-    Ok(format!(
-        "{} runs in {wall:.1} s; wrote {}",
-        runs.len(),
-        out.join("report.md").display()
-    ))
-}
-
-fn write_tables(out: &Path, runs: &[Run]) -> Result<(), LabError> {
-    let mut rows = String::from("realization,method,sensor,loc_error,gamma_error,k_error\n");
-    let mut costs = String::from("realization,method,step,cost\n");
-    let mut timing = String::from("realization,method,step,plan_seconds,estimate_seconds\n");
-    for r in runs {
-        for (j, e) in r.result.errors().iter().enumerate() {
-            let _ = writeln!(
-                rows,
-                "{},{},{j},{},{},{}",
-                r.realization, r.method, e.0, e.1, e.2
-            );
-        }
-        for (step, c) in r.result.costs.iter().enumerate() {
-            let _ = writeln!(costs, "{},{},{step},{c}", r.realization, r.method);
-        }
-        for (step, e) in r.result.estimate_seconds.iter().enumerate() {
-            let p = r
-                .result
-                .plan_seconds
-                .get(step)
-                .map_or(String::new(), |p| p.to_string());
-            let _ = writeln!(timing, "{},{},{step},{p},{e}", r.realization, r.method);
-        }
-    }
-    write_atomic(out, "runs.csv", &rows)?;
-    write_atomic(out, "costs.csv", &costs)?;
-    write_atomic(out, "timing.csv", &timing)?;
-    Ok(())
-}
 
 fn of_method<'a>(runs: &'a [Run], m: Method) -> impl Iterator<Item = &'a Run> + 'a {
     runs.iter().filter(move |r| r.method == m)
@@ -107,7 +35,7 @@ struct Errors {
 fn errors(runs: &[Run], m: Method) -> Errors {
     let mut out = Errors::default();
     for r in of_method(runs, m) {
-        for e in r.result.errors() {
+        for e in &r.errors {
             out.location.push(e.0);
             out.gamma.push(e.1);
             out.k.push(e.2);
@@ -116,7 +44,8 @@ fn errors(runs: &[Run], m: Method) -> Errors {
     out
 }
 
-fn write_figures(
+/// The figures: realization 0's trajectories, the cost curves and the box plots of the errors.
+pub(super) fn write_figures(
     out: &Path,
     config: &Config,
     methods: &[Method],
@@ -124,27 +53,12 @@ fn write_figures(
 ) -> Result<(), LabError> {
     let panels: Vec<TrajectoryPanel> = methods
         .iter()
-        .filter_map(|&m| of_method(runs, m).find(|r| r.realization == 0))
-        .map(|r| TrajectoryPanel {
-            method: r.method.name().to_string(),
-            path: r
-                .result
-                .trajectory
-                .iter()
-                .map(|p| p.position.into())
-                .collect(),
-            truth: r
-                .result
-                .truth
-                .iter()
-                .map(|s| s.params.position.into())
-                .collect(),
-            estimate: r
-                .result
-                .final_estimate()
-                .iter()
-                .map(|e| e.position.into())
-                .collect(),
+        .filter_map(|&m| of_method(runs, m).find_map(|r| r.trajectory.as_ref().map(|t| (m, t))))
+        .map(|(m, t)| TrajectoryPanel {
+            method: m.name().to_string(),
+            path: t.path.clone(),
+            truth: t.truth.clone(),
+            estimate: t.estimate.clone(),
         })
         .collect();
     let w = &config.world;
@@ -158,7 +72,7 @@ fn write_figures(
                     .map(|s| {
                         quantile(
                             &of_method(runs, m)
-                                .filter_map(|r| r.result.costs.get(s).copied())
+                                .filter_map(|r| r.costs.get(s).copied())
                                 .collect::<Vec<_>>(),
                             q,
                         )
@@ -240,8 +154,8 @@ const MEASURES: [Measure; 4] = [
 
 /// A run's value of each of [`MEASURES`]: the median over sensors of the final location, γ and
 /// K errors, and the final tr F⁻¹ at the truth.
-fn run_measures(r: &SimResult) -> [f64; 4] {
-    let e = r.errors();
+fn run_measures(r: &Run) -> [f64; 4] {
+    let e = &r.errors;
     let med = |pick: fn(&(f64, f64, f64)) -> f64| median(&e.iter().map(pick).collect::<Vec<_>>());
     [
         med(|e| e.0),
@@ -258,7 +172,7 @@ fn comparisons(methods: &[Method], runs: &[Run]) -> Vec<Comparison> {
         .map(|&m| {
             let mut v: [PerRealization; 4] = Default::default();
             for r in of_method(runs, m) {
-                for (k, x) in run_measures(&r.result).into_iter().enumerate() {
+                for (k, x) in run_measures(r).into_iter().enumerate() {
                     v[k].push((r.realization, x));
                 }
             }
@@ -305,7 +219,8 @@ fn paired_tests(s: &mut String, methods: &[Method], runs: &[Run]) {
     compare::write_findings(s, &refs, family.len(), most);
 }
 
-fn report(config: &Config, methods: &[Method], runs: &[Run], wall: f64, threads: usize) -> String {
+/// report.md.
+pub(super) fn report(config: &Config, methods: &[Method], runs: &[Run], wall: &Wall) -> String {
     let mut s = String::new();
     let p = &config.planner;
     let _ = writeln!(s, "# fimrh experiment\n");
@@ -325,10 +240,7 @@ fn report(config: &Config, methods: &[Method], runs: &[Run], wall: f64, threads:
         p.criterion.name(),
         if p.branch_and_bound { "on" } else { "off" }
     );
-    let _ = writeln!(
-        s,
-        "Wall time {wall:.1} s with {threads} worker thread(s).\n"
-    );
+    let _ = writeln!(s, "{}\n", wall.sentence());
     let _ = writeln!(
         s,
         "## Final estimation error per sensor (median [first quartile, third quartile])\n"
@@ -344,9 +256,7 @@ fn report(config: &Config, methods: &[Method], runs: &[Run], wall: f64, threads:
             gamma: g,
             k,
         } = errors(runs, m);
-        let at = |pick: fn(&SimResult) -> f64| -> Vec<f64> {
-            of_method(runs, m).map(|r| pick(&r.result)).collect()
-        };
+        let at = |pick: fn(&Run) -> f64| -> Vec<f64> { of_method(runs, m).map(pick).collect() };
         let _ = writeln!(
             s,
             "| {m} | {} | {} | {} | {} | {} |",
@@ -360,9 +270,7 @@ fn report(config: &Config, methods: &[Method], runs: &[Run], wall: f64, threads:
     paired_tests(&mut s, methods, runs);
     let _ = writeln!(s, "\n## One-step planning time relative to `dp`\n");
     let step_times = |m: Method| -> Vec<Vec<f64>> {
-        of_method(runs, m)
-            .map(|r| r.result.plan_seconds.clone())
-            .collect()
+        of_method(runs, m).map(|r| r.plan_seconds.clone()).collect()
     };
     let dp_means: Vec<f64> = step_times(Method::Dp).iter().map(|v| mean(v)).collect();
     if dp_means.is_empty() {
@@ -379,10 +287,9 @@ fn report(config: &Config, methods: &[Method], runs: &[Run], wall: f64, threads:
         let with_estimation = |m: Method| -> f64 {
             let v: Vec<f64> = of_method(runs, m)
                 .flat_map(|r| {
-                    r.result
-                        .plan_seconds
+                    r.plan_seconds
                         .iter()
-                        .zip(&r.result.estimate_seconds)
+                        .zip(&r.estimate_seconds)
                         .map(|(p, e)| p + e)
                 })
                 .collect();
