@@ -4,6 +4,7 @@
 
 use super::kernel::diag_variance;
 use super::{LeafCost, Scratch, SearchTree};
+use crate::isa::dispatch;
 use crate::model::PARAMS;
 use crate::packed::{self, Packed, DIAG};
 use crate::plan::{Best, PlanError, MAX_DEPTH, N_MOVES};
@@ -95,9 +96,16 @@ impl SearchTree {
             .as_ref()
     }
 
-    /// The tangent bound at the leaf of the full plan `point`, tabulated for the subtree of its
-    /// first `start` moves (0: the whole tree). `None` where the leaf's information is singular.
-    fn tangent(&self, point: &[u8], start: usize) -> Option<Tangent> {
+    dispatch! {
+        /// The tangent bound at the leaf of the full plan `point`, tabulated for the subtree of
+        /// its first `start` moves (0: the whole tree). `None` where the leaf's information is
+        /// singular.
+        fn tangent / tangent_avx2 / tangent_portable
+            (&self, point: &[u8], start: usize) -> Option<Tangent> = tangent_body by self.isa
+    }
+
+    #[inline(always)]
+    fn tangent_body(&self, point: &[u8], start: usize) -> Option<Tangent> {
         let (t, m) = (self.horizon, self.nodes);
         if point.len() != t || start > t {
             return None;

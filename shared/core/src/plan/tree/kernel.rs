@@ -24,16 +24,11 @@ impl SearchTree {
     }
 
     dispatch! {
-        /// The 24 leaf costs under depth `d` on the fast path (see [`Self::leaf_costs_fast_body`]).
-        fn leaf_costs_fast / leaf_costs_fast_avx2 / leaf_costs_fast_portable
-            (&self, sc: &mut Scratch, d: usize) -> [f64; N_MOVES] = leaf_costs_fast_body by self.isa
-    }
-
-    dispatch! {
-        /// The 24 leaf costs under depth `d` on the generic path (see
-        /// [`Self::leaf_costs_generic_body`]).
-        fn leaf_costs_generic / leaf_costs_generic_avx2 / leaf_costs_generic_portable
-            (&self, sc: &mut Scratch, d: usize) -> [f64; N_MOVES] = leaf_costs_generic_body by self.isa
+        /// Score the feasible children `moves` of the node at depth T − 1 of the current path
+        /// as leaves and fold them into `best`.
+        pub(super) fn leaves / leaves_avx2 / leaves_portable
+            (&self, sc: &mut Scratch, moves: std::ops::Range<usize>, best: &mut Option<Best>)
+            = leaves_body by self.isa
     }
 
     #[inline(always)]
@@ -108,9 +103,8 @@ impl SearchTree {
         direct_cost(self.leaf_cost, s)
     }
 
-    /// Score the feasible children `moves` of the node at depth T − 1 of the current path as
-    /// leaves and fold them into `best`.
-    pub(super) fn leaves(
+    #[inline(always)]
+    fn leaves_body(
         &self,
         sc: &mut Scratch,
         moves: std::ops::Range<usize>,
@@ -118,9 +112,9 @@ impl SearchTree {
     ) {
         let d = self.horizon - 1;
         let costs = if self.fast.is_some() {
-            self.leaf_costs_fast(sc, d)
+            self.leaf_costs_fast_body(sc, d)
         } else {
-            self.leaf_costs_generic(sc, d)
+            self.leaf_costs_generic_body(sc, d)
         };
         // The first of the lowest costs is the lexicographically smallest of the siblings.
         let lower = |a: usize, b: usize| if costs[b] < costs[a] { b } else { a };
