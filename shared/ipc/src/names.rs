@@ -116,8 +116,11 @@ pub mod node {
     }
 }
 
-/// The names of every iceoryx2 service of run `run_id` that exists on this host (what
-/// `iox2 service list` shows, filtered to the run).
+/// The names of the iceoryx2 services of run `run_id` on this host that a participant holds
+/// (what `iox2 service list` shows, filtered to the run): a service counts if a live node whose
+/// name starts with [`crate::PARTICIPANT_PREFIX`] is attached, or if its nodes cannot be read.
+/// Services that only observers hold do not count: an observer may attach before a run starts
+/// and never changes it (docs/protocol.md).
 pub fn services_of_run(run_id: &str) -> Vec<String> {
     use iceoryx2::prelude::*;
     crate::channel::nodes::quiet_defaults();
@@ -125,7 +128,7 @@ pub fn services_of_run(run_id: &str) -> Vec<String> {
     let mut found = Vec::new();
     let _ = ipc::Service::list(Config::global_config(), |s| {
         let name = s.static_details.name().to_string();
-        if name.starts_with(&prefix) {
+        if name.starts_with(&prefix) && held_by_a_participant(&s) {
             found.push(name);
         }
         CallbackProgression::Continue
@@ -133,6 +136,24 @@ pub fn services_of_run(run_id: &str) -> Vec<String> {
     found.sort();
     found.dedup();
     found
+}
+
+/// True unless every node attached to `s` is an observer or dead (unknown counts as held).
+fn held_by_a_participant(
+    s: &iceoryx2::service::ServiceDetails<iceoryx2::prelude::ipc::Service>,
+) -> bool {
+    use iceoryx2::node::{NodeState, NodeView};
+    let Some(dynamic) = &s.dynamic_details else {
+        return true;
+    };
+    dynamic.nodes.iter().any(|n| match n {
+        NodeState::Alive(v) => v
+            .details()
+            .as_ref()
+            .is_none_or(|d| d.name().as_str().starts_with(crate::PARTICIPANT_PREFIX)),
+        NodeState::Dead(_) => false,
+        NodeState::Inaccessible(_) | NodeState::Undefined(_) => true,
+    })
 }
 
 #[cfg(test)]
