@@ -6,7 +6,7 @@ use crate::external::{self, Taken};
 use crate::options::{child_args, Role};
 use crate::supervisor::{Restart, Stop, Supervisor};
 use fimrh_core::config::Wait;
-use fimrh_ipc::{node, open_node, repair_leftovers, services_of_run, IpcError};
+use fimrh_ipc::{node, open_node, repair_leftovers, services_held_of_run, IpcError};
 use fimrh_run::dir::{self, DirError, OutError, Summary};
 use fimrh_run::{allowed_cpus, say, RunContext};
 use std::os::unix::net::UnixListener;
@@ -171,7 +171,7 @@ pub fn launch(ctx: &RunContext) -> Result<Launched, LaunchError> {
     // Cleanup at start: what killed runs left in shared memory goes now, before this
     // process creates its node (a half-made segment would make the creation wait for ever).
     repair();
-    let live = services_of_run(&ctx.run_id);
+    let live = services_held_of_run(&ctx.run_id);
     if !live.is_empty() {
         return Err(LaunchError::RunIdInUse {
             run_id: ctx.run_id.clone(),

@@ -8,7 +8,7 @@ use std::time::Duration;
 /// How long a host goes unheard before its peer counts it gone: the lease each side announces
 /// (Zenoh times a link out by the lease the *other* side announced), with 4 keep-alives in it.
 /// A killed worker's socket closes at once; a cut link is noticed within this.
-pub const LEASE: Duration = Duration::from_millis(400);
+pub const LEASE: Duration = Duration::from_millis(300);
 
 /// Errors of the network side.
 #[derive(Debug, thiserror::Error)]

@@ -31,7 +31,7 @@ pub use channel::{
 pub use iceoryx2::identifiers::UniqueNodeId;
 pub use iceoryx2::prelude::ZeroCopySend;
 pub use messages::*;
-pub use names::{node, services_of_run, ServiceNames, SHUTDOWN_EVENT};
+pub use names::{node, services_held_of_run, services_of_run, ServiceNames, SHUTDOWN_EVENT};
 pub use protocol::{PARTICIPANT_PREFIX, PROTOCOL_VERSION};
 pub use repair::{repair_leftovers, Repair};
 pub use signals::Patience;

@@ -116,19 +116,31 @@ pub mod node {
     }
 }
 
-/// The names of the iceoryx2 services of run `run_id` on this host that a participant holds
-/// (what `iox2 service list` shows, filtered to the run): a service counts if a live node whose
-/// name starts with [`crate::PARTICIPANT_PREFIX`] is attached, or if its nodes cannot be read.
-/// Services that only observers hold do not count: an observer may attach before a run starts
-/// and never changes it (docs/protocol.md).
+/// The names of every iceoryx2 service of run `run_id` that exists on this host (what
+/// `iox2 service list` shows, filtered to the run), those that dead processes left included.
 pub fn services_of_run(run_id: &str) -> Vec<String> {
+    run_services(run_id, |_| true)
+}
+
+/// [`services_of_run`] that a participant holds: a live node whose name starts with
+/// [`crate::PARTICIPANT_PREFIX`] is attached, or its nodes cannot be read. Services that only
+/// observers (or dead nodes) hold do not count: an observer may attach before a run starts
+/// and never changes it (docs/protocol.md).
+pub fn services_held_of_run(run_id: &str) -> Vec<String> {
+    run_services(run_id, held_by_a_participant)
+}
+
+fn run_services(
+    run_id: &str,
+    keep: impl Fn(&iceoryx2::service::ServiceDetails<iceoryx2::prelude::ipc::Service>) -> bool,
+) -> Vec<String> {
     use iceoryx2::prelude::*;
     crate::channel::nodes::quiet_defaults();
     let prefix = format!("{}/", ServiceNames::new(run_id).root());
     let mut found = Vec::new();
     let _ = ipc::Service::list(Config::global_config(), |s| {
         let name = s.static_details.name().to_string();
-        if name.starts_with(&prefix) && held_by_a_participant(&s) {
+        if name.starts_with(&prefix) && keep(&s) {
             found.push(name);
         }
         CallbackProgression::Continue
