@@ -98,6 +98,14 @@ class Inbox:
             self._listener.timed_wait(iox2.Duration.from_millis(max(1, min(_SLICE_MS, int(left * 1e3)))))
             self._run.check_signal()
 
+    def connect(self):
+        """Connect to the service's publishers now, taking nothing; True if messages wait.
+
+        iceoryx2 connects a subscriber to the publishers that exist when it is created and
+        whenever it receives. An observer that subscribes before the run's publishers exist and
+        then never reads would hold nothing: it calls this once they do (see `publishers`)."""
+        return self._subscriber.has_samples()
+
     def publishers(self):
         """Publishers connected to the service."""
         return self._run._service(self.name).dynamic_config.number_of_publishers

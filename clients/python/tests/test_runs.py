@@ -28,6 +28,15 @@ def test_a_subscriber_that_never_reads_changes_nothing(fimrh, tmp_path):
     with Run(rid) as run:
         wait_for_services(run, ["measurements", "estimates", "moves"], proc)
         inboxes = [run.subscribe(s) for s in ("measurements", "estimates", "moves")]
+        # A subscriber connects to the publishers that exist when it is made or when it looks:
+        # look once, taking nothing, when every publisher is there; then never read again.
+        deadline = time.monotonic() + 60
+        while not all(i.publishers() >= 1 for i in inboxes):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the run's publishers did not appear"
+            time.sleep(0.001)
+        for i in inboxes:
+            i.connect()
         log = out / "measurements.csv"
         attached_at = len(log.read_text().splitlines()) if log.exists() else 0
         code, _, err = finish(proc)
