@@ -7,6 +7,8 @@
 use fimrh_core::config::Config;
 use fimrh_run::dir::{write_atomic, DirError};
 use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::hash::Hash;
 use std::path::{Path, PathBuf};
 
 /// The manifest of a partial folder.
@@ -363,6 +365,26 @@ pub(crate) fn read_set(dirs: &[PathBuf]) -> Result<ShardSet, MergeError> {
         config,
         parts: ordered,
     })
+}
+
+/// Take the rows of one run (`key`, named `run` in the error) of `file` from `groups`, checking
+/// that their `index` counts 0, 1, 2, … (what both sweeps' readers of a partial folder need).
+pub(crate) fn take_numbered<K: Eq + Hash, R>(
+    folder: &Path,
+    file: &str,
+    groups: &mut HashMap<K, Vec<R>>,
+    key: &K,
+    run: &str,
+    index: impl Fn(&R) -> usize,
+) -> Result<Vec<R>, MergeError> {
+    let rows = groups.remove(key).unwrap_or_default();
+    if rows.iter().enumerate().any(|(i, r)| index(r) != i) {
+        return Err(MergeError::invalid(
+            folder.join(file),
+            format!("the rows of {run} are not numbered 0, 1, 2, … in order"),
+        ));
+    }
+    Ok(rows)
 }
 
 #[cfg(test)]

@@ -379,17 +379,8 @@ fn take<R>(
     key: Key,
     index: impl Fn(&R) -> usize,
 ) -> Result<Vec<R>, MergeError> {
-    let rows = groups.remove(&key).unwrap_or_default();
-    if rows.iter().enumerate().any(|(i, r)| index(r) != i) {
-        return Err(MergeError::invalid(
-            folder.join(file),
-            format!(
-                "the rows of realization {}, method {} are not numbered 0, 1, 2, … in order",
-                key.0, key.1
-            ),
-        ));
-    }
-    Ok(rows)
+    let run = format!("realization {}, method {}", key.0, key.1);
+    crate::shard::take_numbered(folder, file, groups, &key, &run, index)
 }
 
 /// The runs of the result files in `folder`, in the order of `crlb.csv` (one row per run).

@@ -325,17 +325,8 @@ fn take<R>(
     key: Key,
     index: impl Fn(&R) -> usize,
 ) -> Result<Vec<R>, MergeError> {
-    let rows = groups.remove(&key).unwrap_or_default();
-    if rows.iter().enumerate().any(|(i, r)| index(r) != i) {
-        return Err(MergeError::invalid(
-            folder.join(file),
-            format!(
-                "the rows of realization {} of one run are not numbered 0, 1, 2, … in order",
-                key.0
-            ),
-        ));
-    }
-    Ok(rows)
+    let run = format!("realization {} of one run", key.0);
+    crate::shard::take_numbered(folder, file, groups, &key, &run, index)
 }
 
 /// The runs of the result files in `folder` (of a sweep of `variants`), in the order of
