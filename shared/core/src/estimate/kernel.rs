@@ -421,9 +421,7 @@ impl Sums {
         let inv = 1.0 / noise_var;
         let (dg, dk) = (gamma - self.theta[0], k - self.theta[1]);
         // Σ r², Σ L r, Σ r, Σ q u_a r.
-        let rr = self.rr + self.n * dk * dk + self.ll * dg * dg - 2.0 * dk * self.r
-            + 2.0 * dg * self.lr
-            - 2.0 * dk * dg * self.l;
+        let rr = self.squares(dg, dk);
         let lr = self.lr - dk * self.l + dg * self.ll;
         let r = self.r - self.n * dk + dg * self.l;
         let qur: [f64; 3] =
@@ -433,6 +431,18 @@ impl Sums {
             gradient: Vector5::new(lr, -r, -gamma * qur[0], -gamma * qur[1], -gamma * qur[2]) * inv,
             gauss_newton: self.gauss_newton(gamma) * inv,
         }
+    }
+
+    /// The objective alone at (γ, K, s): [`Sums::linearisation`]'s, bit for bit.
+    pub fn objective(&self, gamma: f64, k: f64, noise_var: f64) -> f64 {
+        0.5 * self.squares(gamma - self.theta[0], k - self.theta[1]) * (1.0 / noise_var)
+    }
+
+    /// Σ r² at γ₀ + δγ, K₀ + δK.
+    #[inline]
+    fn squares(&self, dg: f64, dk: f64) -> f64 {
+        self.rr + self.n * dk * dk + self.ll * dg * dg - 2.0 * dk * self.r + 2.0 * dg * self.lr
+            - 2.0 * dk * dg * self.l
     }
 
     /// Σ g gᵀ at (γ, s), g = [−L, 1, γ q u].
@@ -525,6 +535,69 @@ fn objective_body(pos: &Positions, rss: &[f64], noise_var: f64, theta: &Vector5<
         s += r * r;
     });
     0.5 * s.total() * (1.0 / noise_var)
+}
+
+/// The sums of [`Sums`] that do not involve the derivatives in s (Σ L, Σ L², Σ r⁰, Σ L r⁰,
+/// Σ (r⁰)² and the count; the others are 0): all that the objective at the best γ and K for
+/// the position of θ needs, at about a quarter of [`sums`]' arithmetic.
+pub fn linear_sums(pos: &Positions, rss: &[f64], theta: &Vector5<f64>) -> Sums {
+    linear_sums_with(Isa::detect(), pos, rss, theta)
+}
+
+/// [`linear_sums`] with the instructions of `isa` (the same bits; see [`crate::isa`]).
+#[allow(unsafe_code)]
+pub fn linear_sums_with(isa: Isa, pos: &Positions, rss: &[f64], theta: &Vector5<f64>) -> Sums {
+    #[cfg(target_arch = "x86_64")]
+    if isa.avx2_fma() {
+        // SAFETY: an `Isa` chooses AVX2 and FMA only on a CPU that has them.
+        return unsafe { linear_sums_avx2(pos, rss, theta) };
+    }
+    linear_sums_portable(pos, rss, theta)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(unsafe_code)]
+unsafe fn linear_sums_avx2(pos: &Positions, rss: &[f64], theta: &Vector5<f64>) -> Sums {
+    linear_sums_body(pos, rss, theta)
+}
+
+#[inline(never)]
+fn linear_sums_portable(pos: &Positions, rss: &[f64], theta: &Vector5<f64>) -> Sums {
+    linear_sums_body(pos, rss, theta)
+}
+
+#[inline(always)]
+fn linear_sums_body(pos: &Positions, rss: &[f64], theta: &Vector5<f64>) -> Sums {
+    let (gamma, k) = (V::splat(theta[0]), V::splat(theta[1]));
+    let n = pos.len().min(rss.len());
+    let mut s = [V::ZERO; 5];
+    for_blocks!(pos, Some(&rss[..n]), n, theta, |b| {
+        let mut ld = log_distance(theta, b.x, b.y, b.z);
+        let mut r = b.rss - (k - gamma * ld);
+        if let Some(w) = b.weight {
+            (ld, r) = (ld * w, r * w);
+        }
+        s[0] += ld;
+        s[1] += ld * ld;
+        s[2] += r;
+        s[3] += ld * r;
+        s[4] += r * r;
+    });
+    let t = s.map(V::total);
+    Sums {
+        theta: *theta,
+        n: n as f64,
+        l: t[0],
+        ll: t[1],
+        r: t[2],
+        lr: t[3],
+        rr: t[4],
+        qu: [0.0; 3],
+        lqu: [0.0; 3],
+        qur: [0.0; 3],
+        qquu: [0.0; 6],
+    }
 }
 
 /// The information Σ g gᵀ / σ² of measurements from `pos` of a node with parameters θ: the
@@ -669,6 +742,52 @@ mod tests {
                 objective_with(Isa::PORTABLE, &pos, &ys, 2.5, &theta).to_bits(),
                 "n = {n}"
             );
+            let a = linear_sums_with(Isa::detect(), &pos, &ys, &theta);
+            let b = linear_sums_with(Isa::PORTABLE, &pos, &ys, &theta);
+            assert_eq!(format!("{a:?}"), format!("{b:?}"), "n = {n}");
+        }
+    }
+
+    #[test]
+    fn linear_sums_are_the_full_sums_without_the_derivatives() {
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        for n in [1, 5, 30, 257] {
+            let xs: Vec<Vector3<f64>> = (0..n)
+                .map(|_| {
+                    Vector3::new(
+                        rng.random_range(-100.0..100.0),
+                        rng.random_range(-100.0..100.0),
+                        rng.random_range(11.0..60.0),
+                    )
+                })
+                .collect();
+            let ys: Vec<f64> = (0..n).map(|_| rng.random_range(-70.0..-20.0)).collect();
+            let pos = Positions::from(xs.as_slice());
+            let theta = Vector5::new(7.0, -20.0, 12.0, -40.0, 3.0);
+            let full = sums(&pos, Some(&ys), &theta);
+            let lin = linear_sums(&pos, &ys, &theta);
+            // The same arithmetic in the same order: the same bits.
+            for (a, b) in [
+                (full.n, lin.n),
+                (full.l, lin.l),
+                (full.ll, lin.ll),
+                (full.r, lin.r),
+                (full.lr, lin.lr),
+                (full.rr, lin.rr),
+            ] {
+                assert_eq!(a.to_bits(), b.to_bits(), "n = {n}");
+            }
+            // And the objective they give is the model's, measurement by measurement.
+            let node = NodeParams::from_vector(&theta);
+            let direct: f64 = xs
+                .iter()
+                .zip(&ys)
+                .map(|(x, y)| (y - node.mean_rss(x)).powi(2))
+                .sum::<f64>()
+                * 0.5
+                / 2.5;
+            let got = lin.linearisation(theta[0], theta[1], 2.5).objective;
+            assert!((got - direct).abs() <= 1e-10 * direct, "{got} vs {direct}");
         }
     }
 }

@@ -47,6 +47,37 @@ fn restricted(lin: &Linearisation, free: &[bool; 5], damping: f64) -> (Matrix5<f
     (a, b)
 }
 
+/// The damped step from θ on the free parameters, with its system (A, b) and the parameters it
+/// moves: a parameter on a bound
+/// that the step would push out of the box is held there and the step solved again, so that the
+/// clamp into the box never cuts a step computed as if that parameter moved. `None` where A is
+/// not positive definite.
+fn damped_step(
+    problem: &Problem,
+    theta: &Vector5<f64>,
+    lin: &Linearisation,
+    mut free: [bool; 5],
+    damping: f64,
+) -> Option<(Matrix5<f64>, Vector5<f64>, Vector5<f64>, [bool; 5])> {
+    let bounds = problem.bounds;
+    loop {
+        let (a, b) = restricted(lin, &free, damping);
+        let step = a.cholesky()?.solve(&b);
+        let mut held = false;
+        for i in 0..PARAMS {
+            let out = (theta[i] <= bounds.lo[i] && step[i] < 0.0)
+                || (theta[i] >= bounds.hi[i] && step[i] > 0.0);
+            if free[i] && out {
+                free[i] = false;
+                held = true;
+            }
+        }
+        if !held {
+            return Some((a, b, step, free));
+        }
+    }
+}
+
 /// The convergence test of the bounded problem at θ: the Gauss–Newton step on the free
 /// parameters, δ = −H_FF⁻¹ g_F (g_F the projected gradient), would lower the objective by
 /// ½ g_Fᵀ H_FF⁻¹ g_F ≤ [`DECREMENT_TOLERANCE`] · (1 + f), and move no parameter by more than
@@ -99,18 +130,16 @@ pub(crate) fn levenberg_marquardt(problem: &Problem, theta0: &Vector5<f64>) -> D
             if mu > MAX_DAMPING {
                 return end(theta, &lin, evaluations, Status::Stalled);
             }
-            let (a, b) = restricted(&lin, &free, mu);
-            let Some(chol) = a.cholesky() else {
+            let Some((a, b, step, held)) = damped_step(problem, &theta, &lin, free, mu) else {
                 mu *= nu;
                 nu *= 2.0;
                 continue;
             };
-            let step = chol.solve(&b);
             let (trial, t) = problem.project(&bounds.clamp(&(theta + step)));
             evaluations += 1;
             if t.objective.is_finite() && t.objective < lin.objective {
                 // The model's decrease −gᵀδ − ½ δᵀHδ = ½ (−gᵀδ + δᵀ μD δ), μD = A − H.
-                let damping = a - restricted(&lin, &free, 0.0).0;
+                let damping = a - restricted(&lin, &held, 0.0).0;
                 let predicted = 0.5 * (b.dot(&step) + step.dot(&(damping * step)));
                 let rho = (lin.objective - t.objective) / predicted.max(f64::MIN_POSITIVE);
                 mu *= (1.0 - (2.0 * rho - 1.0).powi(3)).max(1.0 / 3.0);

@@ -13,9 +13,11 @@
 //! written out here rather than taken from the `levenberg-marquardt` crate because that crate
 //! has no bounds. The sums over measurements are in [`kernel`].
 //!
-//! Each fit starts from the last estimate (warm start) and from points of a 5-D Kronecker
-//! sequence over the box, to escape the mirror ambiguities of distance-only data; the lowest
-//! objective wins, the earlier start on a tie.
+//! Each fit starts from the last estimate (warm start) and, to escape the mirror ambiguities of
+//! distance-only data, from the best basins of a scan of the whole box: the objective with γ and
+//! K projected out is a function of the position alone, evaluated on a grid ([`scan_starts`]);
+//! its local minima, best first, are the other starts. The lowest objective wins, the earlier
+//! start on a tie.
 
 mod cg;
 mod kernel;
@@ -31,7 +33,7 @@ use serde::{Deserialize, Serialize};
 
 /// Largest number of iterations of one descent; a descent stopped there is flagged
 /// ([`Status::Capped`]).
-pub const MAX_ITERATIONS: usize = 200;
+pub const MAX_ITERATIONS: usize = 1000;
 
 /// The box θ is constrained to: [γ, K, s_x, s_y, s_z] each as (low, high).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -193,6 +195,16 @@ impl Problem<'_> {
         (t, lin)
     }
 
+    /// The objective at the best γ and K in the box for the position s of θ, and that point:
+    /// [`Problem::project`]'s objective and point, from the cheaper [`kernel::linear_sums`].
+    pub fn projected_objective(&self, theta: &Vector5<f64>) -> (Vector5<f64>, f64) {
+        let sums = kernel::linear_sums(self.positions, self.rss, theta);
+        let (gamma, k) = self.best_linear(&sums);
+        let objective = sums.objective(gamma, k, self.noise_var);
+        let t = Vector5::new(gamma, k, theta[2], theta[3], theta[4]);
+        (t, objective + self.prior.map_or(0.0, |p| p.penalty(&t)))
+    }
+
     /// The (γ, K) in the box that minimise the objective at the sums' position: a convex
     /// quadratic in two variables, so the unconstrained minimum if it is in the box, else the
     /// best of the minima along the four edges.
@@ -323,9 +335,70 @@ const KRONECKER: [f64; PARAMS] = [
 /// the horizontal position, where distance-only data has its mirror images.
 const KRONECKER_AXIS: [usize; PARAMS] = [1, 3, 0, 2, 4];
 
-/// Start `index` of a fit: 0 is the warm start; the others are the points of a 5-D Kronecker
-/// sequence over the whole box. The solver replaces a start's γ and K at once by the best ones
-/// for its position ([`Problem::project`]), so what the sequence spreads is the position.
+/// Cells of the start scan along each horizontal axis.
+pub const SCAN_CELLS_XY: usize = 32;
+
+/// Cells of the start scan along the vertical axis.
+pub const SCAN_CELLS_Z: usize = 3;
+
+/// Cells of the start scan.
+pub const SCAN_CELLS: usize = SCAN_CELLS_XY * SCAN_CELLS_XY * SCAN_CELLS_Z;
+
+/// Up to `count` starts from a scan of the box: the objective at the centre of every cell of a
+/// [`SCAN_CELLS_XY`]² × [`SCAN_CELLS_Z`] grid over the position, with the best γ and K for each
+/// ([`Problem::project`]); then the cells no neighbour beats (the local minima of the grid, ties
+/// to the earlier cell), best first. A grid with fewer local minima gives fewer starts.
+fn scan_starts(problem: &Problem, count: usize) -> Vec<Vector5<f64>> {
+    if count == 0 {
+        return Vec::new();
+    }
+    let b = problem.bounds;
+    let centre = b.centre();
+    let dims = [SCAN_CELLS_XY, SCAN_CELLS_XY, SCAN_CELLS_Z];
+    let coords = |c: usize| [c % dims[0], c / dims[0] % dims[1], c / (dims[0] * dims[1])];
+    let cells: Vec<(f64, Vector5<f64>)> = (0..SCAN_CELLS)
+        .map(|c| {
+            let ix = coords(c);
+            let mut theta = centre;
+            for (a, (&i, &n)) in ix.iter().zip(&dims).enumerate() {
+                let v = if n > 1 {
+                    i as f64 / (n - 1) as f64
+                } else {
+                    0.5
+                };
+                theta[2 + a] = b.lo[2 + a] + v * (b.hi[2 + a] - b.lo[2 + a]);
+            }
+            let (t, f) = problem.projected_objective(&theta);
+            (if f.is_finite() { f } else { f64::INFINITY }, t)
+        })
+        .collect();
+    // (objective, cell) orders the cells, ties to the earlier one.
+    let order = |a: &usize, b: &usize| cells[*a].0.total_cmp(&cells[*b].0).then(a.cmp(b));
+    let is_minimum = |c: usize| {
+        let ix = coords(c).map(|i| i as isize);
+        (0..9).all(|k| {
+            let d = [k % 3, k / 3 % 3, 1].map(|v| v as isize - 1);
+            let nb: [isize; 3] = std::array::from_fn(|a| ix[a] + d[a]);
+            let inside = (0..3).all(|a| (0..dims[a] as isize).contains(&nb[a]));
+            if !inside || d == [0, 0, 0] {
+                return true;
+            }
+            let other = nb[0] as usize + dims[0] * (nb[1] as usize + dims[1] * nb[2] as usize);
+            order(&c, &other).is_lt()
+        })
+    };
+    let mut minima: Vec<usize> = (0..SCAN_CELLS)
+        .filter(|&c| cells[c].0.is_finite() && is_minimum(c))
+        .collect();
+    minima.sort_by(order);
+    minima.truncate(count);
+    minima.into_iter().map(|c| cells[c].1).collect()
+}
+
+/// Start `index` of a fit that the scan did not fill: 0 is the warm start; the others are the
+/// points of a 5-D Kronecker sequence over the whole box. The solver replaces a start's γ and K
+/// at once by the best ones for its position ([`Problem::project`]), so what the sequence
+/// spreads is the position.
 pub fn start_point(bounds: &Bounds, warm: &Vector5<f64>, index: usize) -> Vector5<f64> {
     if index == 0 {
         return *warm;
@@ -354,10 +427,15 @@ pub fn fit_node(
         prior: prior.as_ref(),
     };
     let warm_v = b.clamp(&warm.to_vector());
+    let starts = settings.starts.max(1);
+    let scanned = scan_starts(&problem, starts - 1);
     let mut best: Option<NodeFit> = None;
-    let mut evaluations = 0;
-    for s in 0..settings.starts.max(1) {
-        let theta0 = start_point(b, &warm_v, s);
+    let mut evaluations = if starts > 1 { SCAN_CELLS } else { 0 };
+    for s in 0..starts {
+        let theta0 = match s.checked_sub(1).and_then(|i| scanned.get(i)) {
+            Some(t) => *t,
+            None => start_point(b, &warm_v, s),
+        };
         let d = match settings.solver {
             Solver::Lm => levenberg_marquardt(&problem, &theta0),
             Solver::Cg => conjugate_gradients(&problem, &theta0),

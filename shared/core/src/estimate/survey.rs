@@ -10,7 +10,10 @@
 //! ```
 //!
 //! runs config/quick.toml with each seed and each of its methods (`FIMRH_SURVEY_OBJECTIVE=map`:
-//! with the MAP objective, against the reference with the same prior).
+//! with the MAP objective, against the reference with the same prior; `FIMRH_SURVEY_STARTS=N`:
+//! with `estimator.starts = N`; `FIMRH_SURVEY_DEBUG=1`: print both points of every miss, and
+//! whether the reference's own descent from the estimator's point stays there, i.e. whether it
+//! is a local minimum).
 
 use super::reference::Problem;
 use crate::closed_loop::simulate;
@@ -71,6 +74,14 @@ fn final_gaps(config: &Config, method: Method) -> Vec<Gap> {
             let best = p.global(0x5EED ^ (config.seed << 8) ^ j as u64);
             let theta: Vector5<f64> = est.to_vector();
             let f = p.value(&theta);
+            if std::env::var("FIMRH_SURVEY_DEBUG").is_ok() && f > best.value * (1.0 + 1e-6) {
+                let local = p.descend(&theta);
+                println!(
+                    "  debug seed {} sensor {j}: ours {theta:?} f {f}, ref {:?} f {}, \
+                     descent from ours f {} stationary {}",
+                    config.seed, best.theta, best.value, local.value, local.stationary
+                );
+            }
             Gap {
                 seed: config.seed,
                 method,
@@ -86,6 +97,9 @@ fn final_gaps(config: &Config, method: Method) -> Vec<Gap> {
 fn quick(seed: u64) -> Config {
     let mut c = Config::from_toml(QUICK_TOML).expect("quick.toml");
     c.seed = seed;
+    if let Ok(n) = std::env::var("FIMRH_SURVEY_STARTS") {
+        c.estimator.starts = n.parse().expect("FIMRH_SURVEY_STARTS");
+    }
     c
 }
 

@@ -248,3 +248,66 @@ fn map_objective_and_gradient_match_independent_arithmetic() {
         }
     }
 }
+
+/// Short flights along a line leave mirror images and bound-hugging basins (the ambiguities the
+/// start scan is for): from a warm start at the mirror image of the truth, every fit must reach
+/// the global optimum of the 64-start reference, or beat it.
+#[test]
+fn fits_of_ambiguous_flights_reach_the_reference_optimum() {
+    let b = bounds();
+    let noise = Normal::new(0.0, 2.0f64.sqrt()).expect("normal");
+    let mut misses = Vec::new();
+    for trial in 0..24u64 {
+        let mut rng = ChaCha8Rng::seed_from_u64(500 + trial);
+        let truth = NodeParams {
+            gamma: rng.random_range(5.0..10.0),
+            k: rng.random_range(-30.0..-10.0),
+            position: Vector3::new(
+                rng.random_range(-90.0..90.0),
+                rng.random_range(-90.0..90.0),
+                rng.random_range(0.0..10.0),
+            ),
+        };
+        // 8 to 15 measurements at 11–20 m along a line through the region: the fit cannot tell
+        // the node from its mirror image across the line, except through the noise.
+        let n = rng.random_range(8..16);
+        let (y0, dy) = (rng.random_range(-60.0..60.0), rng.random_range(-0.3..0.3));
+        let xs: Vec<Vector3<f64>> = (0..n)
+            .map(|i| {
+                let x = -90.0 + 180.0 * i as f64 / (n - 1) as f64;
+                Vector3::new(x, y0 + dy * x, rng.random_range(11.0..20.0))
+            })
+            .collect();
+        let ys: Vec<f64> = xs
+            .iter()
+            .map(|x| truth.mean_rss(x) + noise.sample(&mut rng))
+            .collect();
+        let mut mirror = truth;
+        mirror.position.y =
+            (2.0 * (y0 + dy * truth.position.x) - truth.position.y).clamp(-100.0, 100.0);
+        let fit = fit_node(
+            &Positions::from(xs.as_slice()),
+            &ys,
+            2.0,
+            &mirror,
+            &settings(),
+        );
+        let reference = super::reference::Problem {
+            positions: &xs,
+            rss: &ys,
+            noise_var: 2.0,
+            lo: b.lo,
+            hi: b.hi,
+            prior: None,
+        };
+        let best = reference.global(trial);
+        let ours = reference.value(&fit.params.to_vector());
+        if ours > best.value * (1.0 + 1e-6) {
+            misses.push((trial, ours, best.value, fit.start, fit.status));
+        }
+    }
+    assert!(
+        misses.is_empty(),
+        "fits above the reference's optimum: {misses:?}"
+    );
+}
