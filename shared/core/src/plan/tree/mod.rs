@@ -236,9 +236,10 @@ impl SearchTree {
             .collect();
         let mut leaf_slot = vec![u32::MAX; points.len()];
         let mut leaf_kids = Vec::new();
-        // With branch and bound few leaf parents are visited, each a few times: gathering their
-        // children when visited is cheaper than laying out every one.
-        if !s.branch_and_bound
+        // With branch and bound one agent's search visits few leaf parents, each a few times:
+        // gathering their children when visited is cheaper than laying out every one. In a
+        // team's tree every plan of the agents before the last revisits the same leaf parents.
+        if (!s.branch_and_bound || agents > 1)
             && parents.len() * m * std::mem::size_of::<Kids>() <= LEAF_LAYOUT_LIMIT
         {
             leaf_kids.reserve(parents.len() * m);
