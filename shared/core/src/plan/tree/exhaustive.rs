@@ -80,17 +80,6 @@ impl SearchTree {
                     continue;
                 }
                 self.descend(sc, d, m);
-                // In the last agent's moves of a team's tree the tangent points (set for the
-                // whole team plan) are far off; the dominating-matrix bound is not.
-                if d + 1 >= self.horizon - self.steps
-                    && self.agents() > 1
-                    && d + 1 < self.horizon - 1
-                    && best.is_some_and(|b| self.bound_at(sc, d + 1) > threshold(b.cost))
-                {
-                    stats.subtrees_pruned += 1;
-                    stats.leaves_skipped += self.leaves_under(d + 1);
-                    continue;
-                }
             } else {
                 self.descend(sc, d, m);
                 if self.prune_here(sc, d + 1, best) {

@@ -21,8 +21,7 @@
 //!
 //! Branch and bound skips a subtree only when a valid lower bound on its best leaf is above the
 //! best leaf found so far, so every search stays exact. From T = 4 the bound is the tangent plane
-//! of the convex cost (see [`Tangent`]), tested per node before any matrix work (in a team's
-//! tree, within the last agent's moves, also the dominating-matrix bound); below that, and
+//! of the convex cost (see [`Tangent`]), tested per node before any matrix work; below that, and
 //! for the D-optimal criterion, it is the dominating-matrix bound (see [`dominating_matrix`]). Every leaf's
 //! cost is computed by the same arithmetic whatever part of the tree a search covers, so
 //! splitting the search (threads, processes) cannot change the result.
