@@ -338,16 +338,19 @@ const KRONECKER_AXIS: [usize; PARAMS] = [1, 3, 0, 2, 4];
 /// Cells of the start scan along each horizontal axis.
 pub const SCAN_CELLS_XY: usize = 32;
 
-/// Cells of the start scan along the vertical axis.
-pub const SCAN_CELLS_Z: usize = 3;
+/// Cells of the start scan along the vertical axis: the box's bottom and top faces, where a
+/// column's two basins (the sensor height range is short beside the distances) have their
+/// minima.
+pub const SCAN_CELLS_Z: usize = 2;
 
 /// Cells of the start scan.
 pub const SCAN_CELLS: usize = SCAN_CELLS_XY * SCAN_CELLS_XY * SCAN_CELLS_Z;
 
-/// Up to `count` starts from a scan of the box: the objective at the centre of every cell of a
-/// [`SCAN_CELLS_XY`]² × [`SCAN_CELLS_Z`] grid over the position, with the best γ and K for each
-/// ([`Problem::project`]); then the cells no neighbour beats (the local minima of the grid, ties
-/// to the earlier cell), best first. A grid with fewer local minima gives fewer starts.
+/// Up to `count` starts from a scan of the box: the objective at every point of a
+/// [`SCAN_CELLS_XY`]² × [`SCAN_CELLS_Z`] grid over the position that includes the box's faces,
+/// with the best γ and K for each ([`Problem::project`]); then the points no neighbour beats
+/// (the local minima of the grid, ties to the earlier point), best first. A grid with fewer
+/// local minima gives fewer starts.
 fn scan_starts(problem: &Problem, count: usize) -> Vec<Vector5<f64>> {
     if count == 0 {
         return Vec::new();
