@@ -50,8 +50,10 @@ const TICK_PX: u32 = 24;
 const PATH_COLOR: RGBColor = RGBColor(31, 119, 180);
 /// Color of the sensor markers in the trajectory panels.
 const SENSOR_COLOR: RGBColor = RGBColor(214, 39, 40);
-/// Per-method colors of the cost curves and box plots (matplotlib's "tab10" without red).
-const PALETTE: [RGBColor; 8] = [
+/// Per-method colors of the cost curves and box plots: matplotlib's "tab10" without red (the
+/// sensors' color), then black, so that the team experiment's nine series (one agent, and four
+/// schemes for each of two larger teams) all differ.
+const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -60,6 +62,8 @@ const PALETTE: [RGBColor; 8] = [
     RGBColor(227, 119, 194),
     RGBColor(127, 127, 127),
     RGBColor(23, 190, 207),
+    RGBColor(188, 189, 34),
+    RGBColor(0, 0, 0),
 ];
 
 /// One panel of the trajectory figure: one method's flown path in one realization.
