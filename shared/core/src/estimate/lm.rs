@@ -47,18 +47,29 @@ fn restricted(lin: &Linearisation, free: &[bool; 5], damping: f64) -> (Matrix5<f
     (a, b)
 }
 
-/// The damped step from θ on the free parameters, with its system (A, b) and the parameters it
-/// moves: a parameter on a bound
-/// that the step would push out of the box is held there and the step solved again, so that the
-/// clamp into the box never cuts a step computed as if that parameter moved. `None` where A is
-/// not positive definite.
+/// A damped step and the system it solves.
+struct DampedStep {
+    /// The damped, restricted matrix A.
+    a: Matrix5<f64>,
+    /// The restricted right-hand side b = −g on the free parameters.
+    b: Vector5<f64>,
+    /// δ = A⁻¹ b.
+    step: Vector5<f64>,
+    /// The parameters the step moves.
+    free: [bool; 5],
+}
+
+/// The damped step from θ on the free parameters: a parameter on a bound that the step would
+/// push out of the box is held there and the step solved again, so that the clamp into the box
+/// never cuts a step computed as if that parameter moved. `None` where A is not positive
+/// definite.
 fn damped_step(
     problem: &Problem,
     theta: &Vector5<f64>,
     lin: &Linearisation,
     mut free: [bool; 5],
     damping: f64,
-) -> Option<(Matrix5<f64>, Vector5<f64>, Vector5<f64>, [bool; 5])> {
+) -> Option<DampedStep> {
     let bounds = problem.bounds;
     loop {
         let (a, b) = restricted(lin, &free, damping);
@@ -73,7 +84,7 @@ fn damped_step(
             }
         }
         if !held {
-            return Some((a, b, step, free));
+            return Some(DampedStep { a, b, step, free });
         }
     }
 }
@@ -130,7 +141,13 @@ pub(crate) fn levenberg_marquardt(problem: &Problem, theta0: &Vector5<f64>) -> D
             if mu > MAX_DAMPING {
                 return end(theta, &lin, evaluations, Status::Stalled);
             }
-            let Some((a, b, step, held)) = damped_step(problem, &theta, &lin, free, mu) else {
+            let Some(DampedStep {
+                a,
+                b,
+                step,
+                free: held,
+            }) = damped_step(problem, &theta, &lin, free, mu)
+            else {
                 mu *= nu;
                 nu *= 2.0;
                 continue;
