@@ -145,7 +145,7 @@ pub(crate) fn levenberg_marquardt(problem: &Problem, theta0: &Vector5<f64>) -> D
                 a,
                 b,
                 step,
-                free: held,
+                free: moved,
             }) = damped_step(problem, &theta, &lin, free, mu)
             else {
                 mu *= nu;
@@ -156,7 +156,7 @@ pub(crate) fn levenberg_marquardt(problem: &Problem, theta0: &Vector5<f64>) -> D
             evaluations += 1;
             if t.objective.is_finite() && t.objective < lin.objective {
                 // The model's decrease −gᵀδ − ½ δᵀHδ = ½ (−gᵀδ + δᵀ μD δ), μD = A − H.
-                let damping = a - restricted(&lin, &held, 0.0).0;
+                let damping = a - restricted(&lin, &moved, 0.0).0;
                 let predicted = 0.5 * (b.dot(&step) + step.dot(&(damping * step)));
                 let rho = (lin.objective - t.objective) / predicted.max(f64::MIN_POSITIVE);
                 mu *= (1.0 - (2.0 * rho - 1.0).powi(3)).max(1.0 / 3.0);
