@@ -17,7 +17,8 @@
 //! distance-only data, from the best basins of a scan of the whole box: the objective with γ and
 //! K projected out is a function of the position alone, evaluated on a grid ([`scan_starts`]);
 //! its local minima, best first, are the other starts. The lowest objective wins, the earlier
-//! start on a tie.
+//! start on a tie; the winner is then polished: descended again from half a grid cell to each
+//! side in x and y, since one cell can hold two basins.
 
 mod cg;
 mod kernel;
@@ -314,7 +315,7 @@ pub struct NodeFit {
     pub objective: f64,
     /// Residual evaluations spent over all starts.
     pub evaluations: usize,
-    /// Index of the winning start (0 = warm start).
+    /// Index of the winning start (0 = warm start; `starts + k`: the k-th polishing descent).
     pub start: usize,
     /// How the winning start's descent ended.
     pub status: Status,
@@ -432,6 +433,10 @@ pub fn fit_node(
     let warm_v = b.clamp(&warm.to_vector());
     let starts = settings.starts.max(1);
     let scanned = scan_starts(&problem, starts - 1);
+    let descend = |theta0: &Vector5<f64>| match settings.solver {
+        Solver::Lm => levenberg_marquardt(&problem, theta0),
+        Solver::Cg => conjugate_gradients(&problem, theta0),
+    };
     let mut best: Option<NodeFit> = None;
     let mut evaluations = if starts > 1 { SCAN_CELLS } else { 0 };
     for s in 0..starts {
@@ -439,10 +444,7 @@ pub fn fit_node(
             Some(t) => *t,
             None => start_point(b, &warm_v, s),
         };
-        let d = match settings.solver {
-            Solver::Lm => levenberg_marquardt(&problem, &theta0),
-            Solver::Cg => conjugate_gradients(&problem, &theta0),
-        };
+        let d = descend(&theta0);
         evaluations += d.evaluations;
         if d.objective.is_finite() && best.is_none_or(|f| d.objective < f.objective) {
             best = Some(NodeFit {
@@ -452,6 +454,29 @@ pub fn fit_node(
                 start: s,
                 status: d.status,
             });
+        }
+    }
+    // Polish: a scan cell can hold two basins, so the winner is descended again from half a
+    // cell to each side in x and y; a better end point replaces it.
+    if let (true, Some(winner)) = (starts > 1, best) {
+        let centre = winner.params.to_vector();
+        for (k, (axis, sign)) in [(2, -1.0), (2, 1.0), (3, -1.0), (3, 1.0)]
+            .into_iter()
+            .enumerate()
+        {
+            let mut theta0 = centre;
+            theta0[axis] += sign * 0.5 * (b.hi[axis] - b.lo[axis]) / (SCAN_CELLS_XY - 1) as f64;
+            let d = descend(&b.clamp(&theta0));
+            evaluations += d.evaluations;
+            if d.objective.is_finite() && best.is_none_or(|f| d.objective < f.objective) {
+                best = Some(NodeFit {
+                    params: NodeParams::from_vector(&d.theta),
+                    objective: d.objective,
+                    evaluations: 0,
+                    start: starts + k,
+                    status: d.status,
+                });
+            }
         }
     }
     let mut fit = best.unwrap_or(NodeFit {
