@@ -433,9 +433,23 @@ pub fn fit_node(
     let warm_v = b.clamp(&warm.to_vector());
     let starts = settings.starts.max(1);
     let scanned = scan_starts(&problem, starts - 1);
-    let descend = |theta0: &Vector5<f64>| match settings.solver {
-        Solver::Lm => levenberg_marquardt(&problem, theta0),
-        Solver::Cg => conjugate_gradients(&problem, theta0),
+    // One descent from `theta0`, start number `start`: it replaces `best` if it ends lower.
+    // Returns the residual evaluations it spent.
+    let descend = |theta0: &Vector5<f64>, start: usize, best: &mut Option<NodeFit>| {
+        let d = match settings.solver {
+            Solver::Lm => levenberg_marquardt(&problem, theta0),
+            Solver::Cg => conjugate_gradients(&problem, theta0),
+        };
+        if d.objective.is_finite() && best.is_none_or(|f| d.objective < f.objective) {
+            *best = Some(NodeFit {
+                params: NodeParams::from_vector(&d.theta),
+                objective: d.objective,
+                evaluations: 0,
+                start,
+                status: d.status,
+            });
+        }
+        d.evaluations
     };
     let mut best: Option<NodeFit> = None;
     let mut evaluations = if starts > 1 { SCAN_CELLS } else { 0 };
@@ -444,21 +458,11 @@ pub fn fit_node(
             Some(t) => *t,
             None => start_point(b, &warm_v, s),
         };
-        let d = descend(&theta0);
-        evaluations += d.evaluations;
-        if d.objective.is_finite() && best.is_none_or(|f| d.objective < f.objective) {
-            best = Some(NodeFit {
-                params: NodeParams::from_vector(&d.theta),
-                objective: d.objective,
-                evaluations: 0,
-                start: s,
-                status: d.status,
-            });
-        }
+        evaluations += descend(&theta0, s, &mut best);
     }
     // Polish: a scan cell can hold two basins, so the winner is descended again from half a
     // cell to each side in x and y; a better end point replaces it.
-    if let (true, Some(winner)) = (starts > 1, best) {
+    if let Some(winner) = best.filter(|_| starts > 1) {
         let centre = winner.params.to_vector();
         for (k, (axis, sign)) in [(2, -1.0), (2, 1.0), (3, -1.0), (3, 1.0)]
             .into_iter()
@@ -466,17 +470,7 @@ pub fn fit_node(
         {
             let mut theta0 = centre;
             theta0[axis] += sign * 0.5 * (b.hi[axis] - b.lo[axis]) / (SCAN_CELLS_XY - 1) as f64;
-            let d = descend(&b.clamp(&theta0));
-            evaluations += d.evaluations;
-            if d.objective.is_finite() && best.is_none_or(|f| d.objective < f.objective) {
-                best = Some(NodeFit {
-                    params: NodeParams::from_vector(&d.theta),
-                    objective: d.objective,
-                    evaluations: 0,
-                    start: starts + k,
-                    status: d.status,
-                });
-            }
+            evaluations += descend(&b.clamp(&theta0), starts + k, &mut best);
         }
     }
     let mut fit = best.unwrap_or(NodeFit {
