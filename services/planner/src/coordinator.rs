@@ -361,8 +361,8 @@ const SLOW_FACTOR: u32 = 8;
 ///
 /// The problem goes out first and the jobs right after it. Each worker builds the tree and works
 /// out the beam incumbent itself (the same one everywhere), so nothing serial is left here: the
-/// coordinator building the tree and the incumbent before dealing was about 8 ms of a 54 ms
-/// step at T = 5 on 2 workers.
+/// coordinator building the tree and the incumbent before dealing was a large part of a short
+/// step.
 #[allow(clippy::too_many_arguments)]
 fn distributed(
     ctx: &RunContext,
@@ -423,7 +423,7 @@ fn distributed(
         // lost workers to work around).
         check_signal(node)?;
         // Liveness is looked at when no answer came for SCAN_EVERY, and at least every
-        // FULL_SCAN_EVERY (a scan lists every node on the host: about 1.4 ms here).
+        // FULL_SCAN_EVERY (a scan lists every node on the host, which is not cheap).
         if silent
             || workers
                 .last_scan

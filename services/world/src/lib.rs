@@ -31,8 +31,8 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
     let node = open_node(node::WORLD)?;
     let measurements = Sender::<Measurement>::open(&node, &names.measurements())?;
     // With spin, the world polls for its moves from its send on: it is woken by nothing else.
-    // (Polling only once nudged by the estimator after its send was measured too: the
-    // overhead per step was 2–4 µs higher here.) It nudges the coordinator
+    // (Polling only once nudged by the estimator after its send made the overhead per step
+    // higher.) It nudges the coordinator
     // once its measurements are out, so that the coordinator polls for the next estimate.
     let moves = Receiver::<Move>::open(&node, &names.moves())?;
     let nudge_planner = match ctx.wait() {
@@ -91,7 +91,7 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
             report.measurements += 1;
         }
         // The coordinator starts polling for the estimate now: a yield can keep this process
-        // off the CPU for a tick (4 ms here) while the estimator computes beside it.
+        // off the CPU for a scheduler tick while the estimator computes beside it.
         if let Some(n) = &nudge_planner {
             n.nudge()?;
         }

@@ -372,10 +372,9 @@ pub fn exact_incumbent(
 
 /// The move prefixes that split an exhaustive search of horizon `horizon` into subtrees for a
 /// pool: depth 1 (24 subtrees) up to T = 5, depth 2 (576) beyond; empty below T = 2, where the
-/// whole search is too small to hand out. With branch and bound a T = 5 search takes tens of
-/// milliseconds, and 576 jobs of ~80 µs each cost about as much in messages as in search: on 2
-/// workers 24 jobs gave a 1.6–1.7× speedup over 1 worker and 576 jobs 1.23×
-/// (`fimrh bench runtime`).
+/// whole search is too small to hand out. With branch and bound a T = 5 search is so short that
+/// 576 jobs spend about as much time in messages as in search, so it is dealt as 24 (see
+/// docs/performance.md, "Planner pool").
 pub fn split_prefixes(horizon: usize) -> Vec<Vec<u8>> {
     let n = N_MOVES as u8;
     match horizon {

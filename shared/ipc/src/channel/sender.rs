@@ -202,9 +202,9 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
 
 impl<T: Debug + ZeroCopySend + Copy + Default + 'static> Sender<T> {
     /// Loan samples ahead of the sends, until `n` (at most one per agent) are waiting. A send then
-    /// only writes and publishes: the loan costs 2–3 µs when the caches are cold after a long
-    /// compute (measured here), which is better spent before that compute than after it, on the
-    /// way to the receiver.
+    /// only writes and publishes: a loan is slow when the caches are cold after a long compute,
+    /// and that time is better spent before the compute than after it, on the way to the
+    /// receiver.
     pub fn prepare(&self, n: usize) -> Result<(), IpcError> {
         let mut spare = self.spare.borrow_mut();
         while spare.len() < n.min(MAX_SPARE) {
