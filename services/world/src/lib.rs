@@ -32,8 +32,8 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
     let measurements = Sender::<Measurement>::open(&node, &names.measurements())?;
     // With spin, the world polls for its moves from its send on: it is woken by nothing else.
     // (Polling only once nudged by the estimator after its send made the overhead per step
-    // higher.) It nudges the coordinator
-    // once its measurements are out, so that the coordinator polls for the next estimate.
+    // higher.) It nudges the coordinator once its measurements are out, so that the
+    // coordinator polls for the next estimate.
     let moves = Receiver::<Move>::open(&node, &names.moves())?;
     let nudge_planner = match ctx.wait() {
         WaitMode::Spin => Some(Nudger::open(&node, &names.estimates())?),
