@@ -9,8 +9,10 @@ description, `fimrh protocol layout` (see docs/protocol.md).
 """
 
 from .errors import (
+    ConfigError,
     FimrhError,
     FlightFileError,
+    NoHistory,
     ProtocolMismatch,
     RunTimeout,
     ServiceNotFound,
@@ -36,6 +38,7 @@ __all__ = [
     "LIMITS",
     "MESSAGES",
     "PROTOCOL_VERSION",
+    "ConfigError",
     "Estimate",
     "FimrhError",
     "FlightFileError",
@@ -43,6 +46,7 @@ __all__ = [
     "JobResult",
     "Measurement",
     "Move",
+    "NoHistory",
     "Problem",
     "ProtocolMismatch",
     "Role",

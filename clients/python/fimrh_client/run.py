@@ -7,16 +7,30 @@ and a message their full buffer has no room for does not reach them (docs/protoc
 `Role` uses the role's node name (`fimrh-world`, `fimrh-coordinator`): it is a participant and
 gets every message, and it opens (or creates) each service with the protocol's settings and
 attributes, exactly as the Rust processes do.
+
+Signals: from the moment a `Run` (or `Role`) is opened, iceoryx2's handler owns SIGINT and
+SIGTERM. Every wait of the client (`Inbox.recv`, `Run.watch`, `Control.wait_shutdown`,
+`Run.wait_for`, and the service lookups) checks it and raises `Stopped`; so does
+`Run.check_signal`, for loops of your own. Other signals iceoryx2 catches (SIGCONT after
+Ctrl-Z and `fg`, SIGUSR1) interrupt a wait but do not end it; iceoryx2 keeps only the last
+signal, so a SIGINT followed by such a signal before the client looks is lost. A
+KeyboardInterrupt during a wait (a program that put Python's own SIGINT handler back) is a
+`Stopped` too.
+
+History: a run's services keep none (history size 0), so an observer gets only what is sent
+after it subscribed; `Run.watch` warns (`NoHistory`) when its first message is not the run's
+first step.
 """
 
 import atexit
 import os
 import time
+import warnings
 import weakref
 
 import iceoryx2 as iox2
 
-from .errors import ProtocolMismatch, RunTimeout, ServiceNotFound, Stopped
+from .errors import FimrhError, NoHistory, ProtocolMismatch, RunTimeout, ServiceNotFound, Stopped
 from .messages import DESCRIPTION, PROTOCOL_VERSION, by_type_name, copy
 
 SETTINGS = DESCRIPTION["settings"]
@@ -26,6 +40,7 @@ NODES = DESCRIPTION["nodes"]
 PARTICIPANT_PREFIX = DESCRIPTION["participant_prefix"]
 _SERVICES = {s["name"]: s for s in DESCRIPTION["services"]}
 _SLICE_MS = 50
+_CTRL_C = "stopped by SIGINT (KeyboardInterrupt)"
 
 _open_runs = weakref.WeakSet()
 
@@ -86,17 +101,21 @@ class Inbox:
         return message
 
     def recv(self, timeout=60.0):
-        """Wait for the next message for at most `timeout` seconds."""
+        """Wait for the next message for at most `timeout` seconds; `Stopped` on SIGINT or
+        SIGTERM, `RunTimeout` when nothing came."""
         deadline = time.monotonic() + timeout
-        while True:
-            message = self.try_recv()
-            if message is not None:
-                return message
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise RunTimeout(f"nothing arrived on `{self.name}` within {timeout} s")
-            self._listener.timed_wait(iox2.Duration.from_millis(max(1, min(_SLICE_MS, int(left * 1e3)))))
-            self._run.check_signal()
+        try:
+            while True:
+                self._run.check_signal()
+                message = self.try_recv()
+                if message is not None:
+                    return message
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise RunTimeout(f"nothing arrived on `{self.name}` within {timeout} s")
+                self._run._wait(self._listener, max(1, min(_SLICE_MS, int(left * 1e3))))
+        except KeyboardInterrupt:
+            raise Stopped(_CTRL_C) from None
 
     def connect(self):
         """Connect to the service's publishers now, taking nothing; True if messages wait.
@@ -144,9 +163,7 @@ class Control:
         self._seen = False
 
     def _take(self, timeout_ms):
-        wait = iox2.Duration.from_millis(timeout_ms)
-        events = self._listener.timed_wait(wait) if timeout_ms else self._listener.try_wait()
-        for e in events:
+        for e in self._run._wait(self._listener, timeout_ms):
             if e.id.as_value == EVENTS["shutdown"]:
                 self._seen = True
         return self._seen
@@ -160,12 +177,14 @@ class Control:
         return self._seen or self._take(0)
 
     def wait_shutdown(self, timeout=60.0):
-        """Block until the shutdown is announced."""
+        """Block until the shutdown is announced; `Stopped` on SIGINT or SIGTERM."""
         deadline = time.monotonic() + timeout
-        while not self._take(_SLICE_MS):
-            self._run.check_signal()
-            if time.monotonic() > deadline:
-                raise RunTimeout(f"no shutdown announced within {timeout} s")
+        try:
+            while not self._take(_SLICE_MS):
+                if time.monotonic() > deadline:
+                    raise RunTimeout(f"no shutdown announced within {timeout} s")
+        except KeyboardInterrupt:
+            raise Stopped(_CTRL_C) from None
 
     def close(self):
         for port in (self._notifier, self._listener):
@@ -200,6 +219,10 @@ class Run:
         self._events = {}
         self._ports = []
         _open_runs.add(self)
+        # iceoryx2 installs its SIGINT and SIGTERM handler at a node's first wait: install it
+        # now, so that a signal that comes before the first wait is a `Stopped` at the next
+        # one, not a KeyboardInterrupt somewhere, or (SIGTERM) death without a word.
+        self.check_signal()
 
     def __enter__(self):
         return self
@@ -222,11 +245,48 @@ class Run:
         return f"{self.root}/{service}"
 
     def check_signal(self):
-        """Raise `Stopped` if SIGINT or SIGTERM arrived."""
+        """Raise `Stopped` if SIGINT or SIGTERM arrived (since the last check)."""
         try:
-            self._node.wait(iox2.Duration.from_millis(0))
-        except Exception as e:  # iceoryx2's NodeWaitFailure
-            raise Stopped(f"stopped by a termination signal ({e})") from None
+            for _ in range(2):
+                try:
+                    self._node.wait(iox2.Duration.from_millis(0))
+                    return
+                except iox2.NodeWaitFailure as e:
+                    if "TerminationRequest" in str(e):
+                        raise Stopped(
+                            "stopped by a termination signal (SIGINT or SIGTERM)"
+                        ) from None
+                    # `Interrupt`: a signal cut the sleep short; iceoryx2 still holds it, so
+                    # a second look tells a termination from any other signal.
+        except KeyboardInterrupt:
+            raise Stopped(_CTRL_C) from None
+
+    def _wait(self, listener, timeout_ms):
+        """The events `listener` gets within `timeout_ms` (0: those waiting now), none if a
+        signal cut the wait short; `Stopped` if that signal was SIGINT or SIGTERM."""
+        try:
+            try:
+                if timeout_ms:
+                    events = listener.timed_wait(iox2.Duration.from_millis(timeout_ms))
+                else:
+                    events = listener.try_wait()
+            except iox2.ListenerWaitError as e:
+                if "Interrupt" not in str(e):
+                    raise FimrhError(f"cannot wait for events: iceoryx2 says {e}") from None
+                events = []  # a signal; check_signal says which kind
+            self.check_signal()
+            return events
+        except KeyboardInterrupt:
+            raise Stopped(_CTRL_C) from None
+
+    def _sleep(self, seconds):
+        """Sleep, `Stopped` on SIGINT or SIGTERM (before or during)."""
+        self.check_signal()
+        try:
+            time.sleep(seconds)
+        except KeyboardInterrupt:
+            raise Stopped(_CTRL_C) from None
+        self.check_signal()
 
     def exists(self, service):
         """True if the run's pub-sub service `service` exists."""
@@ -260,8 +320,7 @@ class Run:
                     f"`{self.full_name(service)}` did not appear within {timeout} s: is the "
                     "run started, and is its run id right?"
                 )
-            self.check_signal()
-            time.sleep(0.02)
+            self._sleep(0.02)
 
     def _service(self, name):
         if name in self._services:
@@ -314,8 +373,7 @@ class Run:
                 # An observer may come before the participant that creates the service.
                 if not isinstance(error, ServiceNotFound) or time.monotonic() > deadline:
                     raise error from None
-            self.check_signal()
-            time.sleep(0.02)
+            self._sleep(0.02)
         self._events[name] = ev
         return ev
 
@@ -346,25 +404,56 @@ class Run:
     def watch(self, service, timeout=None):
         """Every message of `service` as it comes (copies), until the run is over (its
         shutdown is announced) or nothing has come for `timeout` seconds (default: the run's
-        timeout). A message that came while this observer's buffer was full is missing."""
+        timeout). `Stopped` on SIGINT or SIGTERM.
+
+        There is no history: the run's services keep none (history size 0), so only what is
+        sent after this subscribes arrives. Start the observer before the run (it waits for
+        the run's services to appear); one started later misses the steps before it came, and
+        this warns (`NoHistory`) when the first message's `step` is not 0. A message that came
+        while this observer's buffer was full is missing too."""
         timeout = self.timeout if timeout is None else timeout
+        try:
+            yield from self._watch(service, timeout)
+        except KeyboardInterrupt:  # inside this generator: during one of its waits
+            raise Stopped(_CTRL_C) from None
+
+    def _watch(self, service, timeout):
         inbox = self.subscribe(service)
         control = self.control()
         quiet_since = time.monotonic()
+        first = True
         while True:
-            message = inbox.try_recv()
-            if message is not None:
-                quiet_since = time.monotonic()
-                yield message
-                continue
-            if control.shutdown_requested():
-                while (message := inbox.try_recv()) is not None:
-                    yield message
-                return
-            if time.monotonic() - quiet_since > timeout:
-                raise RunTimeout(f"nothing arrived on `{self.full_name(service)}` for {timeout} s")
-            inbox._listener.timed_wait(iox2.Duration.from_millis(_SLICE_MS))
             self.check_signal()
+            message = inbox.try_recv()
+            if message is None and control.shutdown_requested():
+                # The run is over: what is still buffered, then the end.
+                message = inbox.try_recv()
+                if message is None:
+                    return
+            elif message is None:
+                if time.monotonic() - quiet_since > timeout:
+                    raise RunTimeout(
+                        f"nothing arrived on `{self.full_name(service)}` for {timeout} s"
+                    )
+                self._wait(inbox._listener, _SLICE_MS)
+                continue
+            if first:
+                first = False
+                self._warn_if_late(service, message)
+            quiet_since = time.monotonic()
+            yield message
+
+    def _warn_if_late(self, service, message):
+        step = getattr(message, "step", 0)
+        if step > 0:
+            warnings.warn(
+                NoHistory(
+                    f"`{self.full_name(service)}`: the first message this observer got is of "
+                    f"step {step}; what the run sent before it subscribed is gone (a run's "
+                    "services keep no history), so start an observer before the run"
+                ),
+                stacklevel=4,  # the loop over watch()
+            )
 
 
 class Role(Run):
