@@ -7,20 +7,88 @@ with numpy, that steers the agents from the estimates.
 For every estimate it picks, agent by agent, the move inside the flight envelope whose
 measurement lowers tr F⁻¹ the most (A-optimal, one step ahead), adding the chosen agents'
 measurements to the information before the next agent plans (sequential coordination). After
-the last step's estimate it announces the end of the run, as the coordinator does.
+the last step's estimate it announces the end of the run, as the coordinator does. Its moves
+are those of `fimrh sim CONFIG --method greedy`.
+
+That is all it implements, and it refuses (exit code 2, before it takes the role) a config
+that asks for more: `planner.criterion` other than `a_optimal`, `planner.discount` other than
+1, with two or more agents `planner.coordination` other than `sequential`, and
+`estimator.prior = false` (the information of the first steps is then singular). It plans
+greedy whatever `planner.method` says (and so ignores `horizon`, `beam`, `beta`,
+`branch_and_bound` and `deadline_ms`, as `greedy` does), and says so when it is not `greedy`.
 """
 
 import argparse
+import json
 import math
 import sys
 import time
 
 import numpy as np
 
-from fimrh_client import FimrhError, Move, Role
+from fimrh_client import ConfigError, FimrhError, Move, Role
 from fimrh_client import config as fconfig
 
 LN10 = math.log(10.0)
+
+
+def unsupported(cfg):
+    """What the config asks for that this planner does not do: one line per key."""
+    get, show = fconfig.get, json.dumps  # show a value as TOML writes it (false, "joint", 0.9)
+    out = []
+    criterion = get(cfg, "planner.criterion", "a_optimal")
+    if criterion != "a_optimal":
+        out.append(
+            f"planner.criterion = {show(criterion)}: this planner minimises tr F⁻¹ only "
+            "(`a_optimal`)"
+        )
+    discount = get(cfg, "planner.discount")
+    if isinstance(discount, bool) or not isinstance(discount, (int, float)) or discount != 1:
+        out.append(
+            f"planner.discount = {show(discount)}: this planner gives its planned measurement "
+            "weight 1 (`greedy` weighs it by the discount), so it needs discount = 1"
+        )
+    coordination = get(cfg, "planner.coordination", "sequential")
+    agents = fconfig.agents(cfg)
+    if agents > 1 and coordination != "sequential":
+        out.append(
+            f"planner.coordination = {show(coordination)} with {agents} agents: this planner "
+            "coordinates `sequential` only (each agent counts the earlier agents' moves)"
+        )
+    prior = get(cfg, "estimator.prior", True)
+    if prior is not True:
+        out.append(
+            f"estimator.prior = {show(prior)}: this planner inverts the information, which is "
+            "singular without the prior until enough measurements came; it needs prior = true"
+        )
+    return out
+
+
+def notes(cfg):
+    """What the config says that this planner does not use, without changing its moves."""
+    method = fconfig.get(cfg, "planner.method", "greedy")
+    if method == "greedy":
+        return []
+    return [
+        f"planner.method = {json.dumps(method)}: this planner plans greedy (one move ahead) "
+        "anyway; its moves are those of `fimrh sim CONFIG --method greedy`"
+    ]
+
+
+def settings(cfg):
+    """(steps, agents, moves, envelope) of the config; a `ConfigError` for anything this
+    planner cannot do or read."""
+    try:
+        refused = unsupported(cfg)
+        if refused:
+            raise ConfigError(
+                "the config asks for what this planner does not implement:\n  "
+                + "\n  ".join(refused)
+            )
+        steps, agents = fconfig.steps(cfg), fconfig.agents(cfg)
+        return steps, agents, fconfig.move_deltas(cfg), fconfig.envelope(cfg)
+    except (TypeError, ValueError, IndexError) as e:
+        raise ConfigError(f"a value of the config has the wrong type or shape: {e}") from None
 
 
 def gradients(x, params, noise_var):
@@ -54,7 +122,10 @@ def plan(estimate, deltas, env):
     chosen, taken = [], []
     for a in range(agents):
         x = np.array(list(estimate.positions[a]))
-        inv = np.linalg.inv(info)
+        try:
+            inv = np.linalg.inv(info)
+        except np.linalg.LinAlgError:
+            raise FimrhError(f"step {estimate.step}: the information is singular") from None
         best = None
         for m, u in enumerate(deltas):
             nxt = (x[0] + u[0], x[1] + u[1], x[2] + u[2])
@@ -75,9 +146,8 @@ def plan(estimate, deltas, env):
     return chosen
 
 
-def steer(run_id, cfg, timeout):
-    steps, agents = fconfig.steps(cfg), fconfig.agents(cfg)
-    deltas, env = fconfig.move_deltas(cfg), fconfig.envelope(cfg)
+def steer(run_id, settings, timeout):
+    steps, agents, deltas, env = settings
     with Role(run_id, "coordinator", timeout=timeout) as planner:
         estimates = planner.subscribe("estimates")
         moves = planner.publisher("moves")
@@ -91,7 +161,11 @@ def steer(run_id, cfg, timeout):
         step = 0
         while step < steps:
             e = estimates.recv(timeout)
-            if e.step != step or e.agents != agents:
+            if e.agents != agents:
+                raise FimrhError(
+                    f"the run has {e.agents} agents, the config {agents}: give the run's config"
+                )
+            if e.step != step:
                 continue  # a stale or re-sent estimate
             if step + 1 == steps:
                 break
@@ -109,8 +183,18 @@ def main():
     p.add_argument("--config", required=True, help="the run's config (TOML)")
     p.add_argument("--timeout", type=float, default=60.0)
     a = p.parse_args()
+    if not 0 < a.timeout < math.inf:
+        p.error(f"--timeout must be a positive number of seconds, got {a.timeout}")
     try:
-        steer(a.run_id, fconfig.load(a.config), a.timeout)
+        cfg = fconfig.load(a.config)
+        chosen = settings(cfg)
+    except ConfigError as e:
+        print(f"greedy_planner: {e}", file=sys.stderr)
+        return 2
+    for note in notes(cfg):
+        print(f"greedy_planner: note: {note}", file=sys.stderr)
+    try:
+        steer(a.run_id, chosen, a.timeout)
     except FimrhError as e:
         print(f"greedy_planner: {e}", file=sys.stderr)
         return 1

@@ -15,7 +15,7 @@ import argparse
 import sys
 import time
 
-from fimrh_client import FimrhError, Measurement, Role
+from fimrh_client import ConfigError, FimrhError, Measurement, Role
 from fimrh_client import config as fconfig
 from fimrh_client import flight
 
@@ -26,8 +26,6 @@ def monotonic_ns():
 
 def replay(run_id, cfg, steps_in, noise_var, timeout):
     steps, agents, sensors = fconfig.steps(cfg), fconfig.agents(cfg), fconfig.sensors(cfg)
-    if len(steps_in) < steps:
-        raise FimrhError(f"the flight has {len(steps_in)} steps, the run needs {steps}")
     with Role(run_id, "world", timeout=timeout) as world:
         measurements = world.publisher("measurements")
         moves = world.subscribe("moves")
@@ -67,17 +65,27 @@ def main():
     p.add_argument("--noise-var", type=float, help="every sensor's noise variance (dB²)")
     p.add_argument("--timeout", type=float, default=60.0)
     a = p.parse_args()
-    try:
+    if not 0 < a.timeout < float("inf"):
+        p.error(f"--timeout must be a positive number of seconds, got {a.timeout}")
+    try:  # the inputs: a fault here is exit code 2
         cfg = fconfig.load(a.config)
         steps, noise = flight.read(a.flight, fconfig.sensors(cfg))
         if noise is None:
-            if a.noise_var is None or not a.noise_var > 0:
-                raise FimrhError("the flight has no noise_var column: give --noise-var")
+            if a.noise_var is None or not 0 < a.noise_var < float("inf"):
+                raise ConfigError("the flight has no noise_var column: give --noise-var (> 0)")
             noise = [a.noise_var] * fconfig.sensors(cfg)
+        if len(steps) < fconfig.steps(cfg):
+            raise ConfigError(
+                f"the flight has {len(steps)} steps, the run needs {fconfig.steps(cfg)}"
+            )
+    except FimrhError as e:
+        print(f"replay_world: {e}", file=sys.stderr)
+        return 2
+    try:
         replay(a.run_id, cfg, steps, noise, a.timeout)
     except FimrhError as e:
         print(f"replay_world: {e}", file=sys.stderr)
-        return 2 if "line" in str(e) else 1
+        return 1
     return 0
 
 

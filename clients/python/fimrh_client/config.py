@@ -1,33 +1,63 @@
 """The parts of a fimrh config (TOML; a run folder's config.toml holds the resolved one) that a
-client taking a role needs: steps, agents, sensors, moves and the flight envelope."""
+client taking a role needs: steps, agents, sensors, moves and the flight envelope.
+
+A file that cannot be read or parsed, or lacks a key asked for, is a `ConfigError` naming the
+file or the key. Values are not checked against their ranges here: `fimrh run` checks the
+same config (docs/configuration.md)."""
 
 import math
-import tomllib
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python < 3.11: the same parser, from PyPI
+    import tomli as tomllib
+
+from .errors import ConfigError
+
+_MISSING = object()
 
 
 def load(path):
     """The config at `path` as a dict."""
-    with open(path, "rb") as f:
-        return tomllib.load(f)
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except OSError as e:
+        raise ConfigError(f"cannot read the config {path}: {e.strerror or e}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"the config {path} is not valid TOML: {e}") from None
+
+
+def get(cfg, key, default=_MISSING):
+    """The value of a dotted `key` (`planner.discount`), or `default`; without a default a
+    missing key is a `ConfigError`."""
+    value = cfg
+    for part in key.split("."):
+        if not isinstance(value, dict) or part not in value:
+            if default is _MISSING:
+                raise ConfigError(f"the config has no `{key}`")
+            return default
+        value = value[part]
+    return value
 
 
 def steps(cfg):
-    return int(cfg["steps"])
+    return int(get(cfg, "steps"))
 
 
 def agents(cfg):
-    return len(cfg["agents"])
+    return len(get(cfg, "agents"))
 
 
 def sensors(cfg):
-    return int(cfg["world"]["sensors"])
+    return int(get(cfg, "world.sensors"))
 
 
 def move_deltas(cfg):
     """The 24 moves' displacements, index 3a + v, with the runtime's own arithmetic
     (direction a·45° counter-clockwise from +x, vertical step −climb, 0, +climb)."""
-    r = float(cfg["moves"]["step_length"])
-    h = float(cfg["moves"]["climb"])
+    r = float(get(cfg, "moves.step_length"))
+    h = float(get(cfg, "moves.climb"))
     rd = r * math.sqrt(0.5)  # = Rust FRAC_1_SQRT_2 (sqrt is correctly rounded)
     lattice = [(1, 0, 0, 0), (0, 0, 1, 1), (0, 1, 0, 0), (0, 0, -1, 1),
                (-1, 0, 0, 0), (0, 0, -1, -1), (0, -1, 0, 0), (0, 0, 1, -1)]
@@ -44,7 +74,7 @@ def envelope(cfg):
     env = cfg.get("envelope", {})
     floor = env.get("floor")
     if floor is None:
-        floor = float(cfg["world"]["z"][1]) + float(env.get("sensor_clearance", 1.0))
+        floor = float(get(cfg, "world.z")[1]) + float(env.get("sensor_clearance", 1.0))
     return floor, env.get("ceiling"), env.get("x"), env.get("y"), float(env.get("separation", 0.0))
 
 

@@ -14,7 +14,11 @@ def read(path, sensors):
     """The steps of the flight in `path`: a list of (time, [(agent, (x, y, z), [rss per sensor])]
     in agent order]) and the noise variance per sensor (None without the column)."""
     steps, noise = [], [None] * sensors
-    with open(path, newline="", encoding="utf-8") as f:
+    try:
+        f = open(path, newline="", encoding="utf-8")
+    except OSError as e:
+        raise FlightFileError(f"cannot read the flight {path}: {e.strerror or e}") from None
+    with f:
         rows = (r for r in csv.reader(f) if r and not r[0].lstrip().startswith("#"))
         header = [h.strip() for h in next(rows, [])]
         missing = [c for c in COLUMNS if c not in header]

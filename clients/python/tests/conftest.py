@@ -32,11 +32,29 @@ def quick_config(tmp_path, name="config.toml", **changes):
     """config/quick.toml with top-level or section keys replaced (`steps=…`, `horizon=…`)."""
     text = (ROOT / "config" / "quick.toml").read_text()
     for key, value in changes.items():
-        value = f'"{value}"' if isinstance(value, str) else str(value)
+        if isinstance(value, bool):
+            value = "true" if value else "false"
+        else:
+            value = f'"{value}"' if isinstance(value, str) else str(value)
         text, n = re.subn(rf"(?m)^{key} = .*$", f"{key} = {value}", text, count=1)
         assert n == 1, key
     path = tmp_path / name
     path.write_text(text)
+    return path
+
+
+def team_config(tmp_path, coordination=None, name="config.toml", extra="", **changes):
+    """quick_config with a second agent (at the opposite corner), `planner.coordination` set
+    (or left to its default) and `extra` TOML appended (e.g. an `[envelope]` table)."""
+    path = quick_config(tmp_path, name=name, **changes)
+    text = path.read_text()
+    first = "start = [100.0, -100.0, 50.0]\n"
+    assert text.count(first) == 1
+    text = text.replace(first, first + "\n[[agents]]\nstart = [-100.0, 100.0, 50.0]\n")
+    if coordination is not None:
+        text, n = re.subn(r"(?m)^(\[planner\]\n)", rf'\1coordination = "{coordination}"\n', text)
+        assert n == 1
+    path.write_text(text + extra)
     return path
 
 

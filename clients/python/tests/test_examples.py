@@ -4,7 +4,16 @@ greedy planner for the coordinator, the monitor and the watcher observe."""
 import json
 import subprocess
 
-from conftest import EXAMPLES, ROOT, example, finish, quick_config, run_id, start_run
+from conftest import (
+    EXAMPLES,
+    ROOT,
+    example,
+    finish,
+    quick_config,
+    run_id,
+    start_run,
+    team_config,
+)
 
 from fimrh_client import config as fconfig
 from fimrh_client import flight
@@ -61,6 +70,25 @@ def test_greedy_planner_steers_the_agents(fimrh, tmp_path):
     subprocess.run([fimrh, "sim", str(cfg), "--out", str(sim), "--method", "greedy"], check=True,
                    capture_output=True)
     assert (sim / "trajectory.csv").read_text() == (out / "trajectory.csv").read_text()
+
+
+def test_greedy_planner_steers_a_team_as_sim_does(fimrh, tmp_path):
+    # Two agents, sequential (the default), kept apart by a separation: what it implements.
+    cfg = team_config(tmp_path, steps=12, extra="\n[envelope]\nseparation = 15.0\n")
+    out, rid = tmp_path / "run", run_id("team")
+    run = start_run(fimrh, cfg, out, rid, "--planner", "external")
+    planner = example("greedy_planner.py", "--run-id", rid, "--config", str(cfg))
+    code, _, err = finish(run)
+    pcode, _, perr = finish(planner)
+    assert code == 0, err
+    assert pcode == 0, perr
+    assert 'note: planner.method = "dp"' in perr, perr
+    sim = tmp_path / "sim"
+    subprocess.run([fimrh, "sim", str(cfg), "--out", str(sim), "--method", "greedy"], check=True,
+                   capture_output=True)
+    trajectory = (out / "trajectory.csv").read_text()
+    assert len(trajectory.splitlines()) == 1 + 2 * 12
+    assert (sim / "trajectory.csv").read_text() == trajectory
 
 
 def test_monitor_draws_frames(fimrh, tmp_path):
