@@ -1,13 +1,14 @@
 """Against real `fimrh run` processes: an observer that never reads cannot stall or change a
 run; `Run.watch` follows a run to its end; the run's services carry the protocol's attributes."""
 
+import math
 import subprocess
 import time
 
-from conftest import finish, quick_config, run_id, start_run
+from conftest import example, finish, quick_config, run_id, start_run
 
 import fimrh_client
-from fimrh_client import Run
+from fimrh_client import Measurement, Role, Run
 
 
 def wait_for_services(run, names, proc, timeout=60):
@@ -87,3 +88,74 @@ def test_an_observer_with_a_participant_name_is_refused():
         assert "must not start with" in str(e)
     else:
         raise AssertionError("accepted")
+
+
+# Five sensors of the model rss = K − γ log10 d (γ, K, x, y, z), inside quick.toml's box.
+SENSORS = [(6.0, -20.0, -60.0, 40.0, 2.0), (8.0, -15.0, 30.0, 70.0, 5.0),
+           (5.5, -25.0, 80.0, -30.0, 8.0), (7.0, -12.0, -20.0, -80.0, 1.0),
+           (9.0, -28.0, 10.0, 5.0, 9.0)]
+
+
+def test_an_observer_that_comes_late_is_told_what_it_missed(fimrh, tmp_path):
+    # This test is the run's world, so it knows how far the run is when the watcher comes.
+    steps, late = 8, 3
+    cfg = quick_config(tmp_path, steps=steps, horizon=1, method="greedy")
+    out, rid = tmp_path / "run", run_id("late")
+    proc = start_run(fimrh, cfg, out, rid, "--world", "external", "--workers", "0")
+    watcher = None
+    try:
+        with Role(rid, "world", timeout=60) as world:
+            measurements = world.publisher("measurements")
+            moves = world.subscribe("moves")
+            control = world.control()
+            deadline = time.monotonic() + 60
+            while measurements.subscribers() < 1 or moves.publishers() < 1:
+                assert proc.poll() is None, proc.communicate()
+                assert time.monotonic() < deadline, "the run did not connect"
+                time.sleep(0.01)
+            position = [100.0, -100.0, 50.0]
+            for k in range(steps):
+                if k == late:
+                    watcher = started_watcher(world, proc, rid)
+                m = Measurement(step=k, agent=0, sensors=len(SENSORS))
+                m.position[:] = position
+                for j, (gamma, kk, *s) in enumerate(SENSORS):
+                    m.rss[j] = kk - gamma * math.log10(math.dist(position, s))
+                    m.noise_var[j] = 3.0
+                m.sent_ns = time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+                measurements.send(m)
+                if k + 1 == steps:
+                    break
+                move = moves.recv(60)
+                assert (move.step, move.agent) == (k, 0)
+                position = [p + d for p, d in zip(position, move.u)]
+            control.wait_shutdown(60)
+        code, _, err = finish(proc)
+        assert code == 0, err
+        wcode, wout, werr = finish(watcher)
+    finally:
+        for p in (proc, watcher):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.communicate()
+    assert wcode == 0, werr
+    assert [int(line.split()[0]) for line in wout.splitlines()] == list(range(late, steps))
+    assert "NoHistory" in werr and f"step {late};" in werr, werr
+    assert "start an observer before the run" in werr, werr
+
+
+def started_watcher(world, proc, rid):
+    """The watch example, started now, once it subscribed to the estimates and listens for
+    the run's end."""
+    estimates, ctl = world._service("estimates"), world._event("control")
+    subscribers = estimates.dynamic_config.number_of_subscribers
+    listeners = ctl.dynamic_config.number_of_listeners
+    watcher = example("watch.py", rid)
+    deadline = time.monotonic() + 60
+    while (estimates.dynamic_config.number_of_subscribers <= subscribers
+           or ctl.dynamic_config.number_of_listeners <= listeners):
+        assert watcher.poll() is None, watcher.communicate()
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the watcher did not subscribe"
+        time.sleep(0.01)
+    return watcher
