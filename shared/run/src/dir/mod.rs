@@ -19,10 +19,15 @@
 //! (a full disk, a kill) leaves no final file that looks complete. The logs that grow during a
 //! run are appended line by line and flushed ([`LiveTable`]), so a long run can be watched.
 //!
+//! The tables are standard CSV, written and read by the `csv` crate ([`Row`]): a field with a
+//! comma, a quote or a line end is quoted, and a row with another number of fields than its
+//! header is refused, naming the file and the line.
+//!
 //! A folder is [`claim`]ed before a run writes into it: the claim holds a lock for the whole
-//! run (a second run into a busy folder is refused), checks up front that the folder can be
-//! written, and removes the files an earlier run left there, so no folder ever holds files of
-//! two runs.
+//! run (a second run into a busy folder is refused), checks up front that the folder takes new
+//! data (a probe of [`PROBE_BYTES`] real bytes, so a full disk is refused before the run
+//! computes anything), and removes the files an earlier run left there, so no folder ever
+//! holds files of two runs.
 
 mod load;
 pub mod measurements;
@@ -33,10 +38,10 @@ mod table;
 pub use load::load;
 pub use rows::{EstimateRow, EstimatorRow, EventRow, PlannerRow, ResourceRow, TruthRow, WorldRow};
 pub use summary::{write_sim, Summary};
-pub use table::{header, line, parse, read, table, Fields, Record, Row};
+pub use table::{header, parse, read, table, Fields, Record, Row};
 
 use std::fs::File;
-use std::io::{BufWriter, Write as _};
+use std::io::Write as _;
 use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
 
@@ -61,9 +66,13 @@ pub const EVENTS: &str = "events.csv";
 /// `resources.csv`: every process's memory and CPU time, each second.
 pub const RESOURCES: &str = "resources.csv";
 
+/// `pool-secret`: the secret remote workers join with, made by the run when `pool.secret_file`
+/// is not given (mode 0600).
+pub const POOL_SECRET: &str = "pool-secret";
+
 /// Every file a run may write into its folder (`sim` writes some of them), and so every file a
-/// new run removes first.
-pub const RUN_FILES: [&str; 11] = [
+/// new run removes first (a new run's pool secret is a fresh one).
+pub const RUN_FILES: [&str; 12] = [
     CONFIG,
     TRAJECTORY,
     ESTIMATES,
@@ -75,6 +84,7 @@ pub const RUN_FILES: [&str; 11] = [
     measurements::LOG_FILE,
     EVENTS,
     RESOURCES,
+    POOL_SECRET,
 ];
 
 /// The lock file a claimed folder holds.
@@ -100,6 +110,20 @@ pub enum OutError {
     NotAFolder {
         /// The path.
         path: PathBuf,
+    },
+    /// The filesystem that holds it is full (or the user's quota is spent).
+    #[error(
+        "--out {}: no space left on the filesystem that holds it (a probe of {} KiB could not \
+         be written: {source}); free some space or choose another folder",
+        path.display(),
+        PROBE_BYTES / 1024
+    )]
+    NoSpace {
+        /// The folder.
+        path: PathBuf,
+        /// The write's error.
+        #[source]
+        source: std::io::Error,
     },
     /// It cannot be made or written into.
     #[error("--out {}: cannot write into it: {source}", path.display())]
@@ -170,15 +194,7 @@ pub fn claim(out: &Path, finals: &[&str]) -> Result<Claim, OutError> {
             },
         },
     )?;
-    // A probe: a folder can take a lock file and still refuse new files (a full disk).
-    write_atomic(out, ".fimrh.probe", "").map_err(|e| match e {
-        DirError::Io { path, source } => OutError::Unwritable { path, source },
-        other => OutError::Unwritable {
-            path: out.to_path_buf(),
-            source: std::io::Error::other(other.to_string()),
-        },
-    })?;
-    let _ = std::fs::remove_file(out.join(".fimrh.probe"));
+    probe(out)?;
     let stale_tmp = |name: &str| {
         name.starts_with('.')
             && name.contains(".tmp")
@@ -196,6 +212,40 @@ pub fn claim(out: &Path, finals: &[&str]) -> Result<Claim, OutError> {
         _lock: lock,
         path: out.to_path_buf(),
     })
+}
+
+/// The size of the probe [`claim`] writes: 64 KiB, at least one whole block of data on any
+/// filesystem (blocks are at most 64 KiB), so a full filesystem refuses it. An empty probe is
+/// not enough: creating a file takes no data block, and a few bytes can fit inline in the
+/// inode or in a block that is partly used, so a full disk (a full tmpfs, for one) takes them.
+pub const PROBE_BYTES: usize = 64 * 1024;
+
+/// The probe's file name in the folder.
+const PROBE: &str = ".fimrh.probe";
+
+/// Check that `out` takes new data: write [`PROBE_BYTES`] bytes into a probe file and remove
+/// it. Not synced: filesystems report a full disk when a write asks for blocks (ext4, XFS and
+/// btrfs reserve them then; tmpfs allocates them), so the write itself fails.
+fn probe(out: &Path) -> Result<(), OutError> {
+    let path = out.join(PROBE);
+    let written = File::create(&path).and_then(|mut f| f.write_all(&vec![0u8; PROBE_BYTES]));
+    let removed = std::fs::remove_file(&path);
+    match written.and(removed) {
+        Ok(()) => Ok(()),
+        Err(source) if is_no_space(&source) => Err(OutError::NoSpace {
+            path: out.to_path_buf(),
+            source,
+        }),
+        Err(source) => Err(OutError::Unwritable { path, source }),
+    }
+}
+
+/// True for a full filesystem or a spent quota.
+fn is_no_space(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::StorageFull | std::io::ErrorKind::QuotaExceeded
+    )
 }
 
 /// A run folder file that cannot be written or read.
@@ -277,7 +327,13 @@ pub fn write_table<'a, R: Row + 'a>(
     name: &str,
     rows: impl IntoIterator<Item = &'a R>,
 ) -> Result<(), DirError> {
-    write_atomic(dir, name, &table(rows))
+    write_atomic_with(dir, name, |tmp| {
+        let mut w = table::TableWriter::new::<R>(File::create(tmp)?)?;
+        for r in rows {
+            w.row(r)?;
+        }
+        w.into_inner()?.sync_all()
+    })
 }
 
 /// A table that grows while the run goes on: the header at creation, then one flushed line per
@@ -286,8 +342,7 @@ pub fn write_table<'a, R: Row + 'a>(
 #[derive(Debug)]
 pub struct LiveTable<R: Row> {
     name: &'static str,
-    file: Option<BufWriter<File>>,
-    line: String,
+    file: Option<table::TableWriter<File>>,
     rows: PhantomData<R>,
 }
 
@@ -295,14 +350,12 @@ impl<R: Row> LiveTable<R> {
     /// Create (or replace) `dir/name` with its header.
     pub fn create(dir: &Path, name: &'static str) -> Result<Self, DirError> {
         let path = dir.join(name);
-        let mut file = BufWriter::new(File::create(&path).map_err(io(&path))?);
-        writeln!(file, "{}", header::<R>())
-            .and_then(|()| file.flush())
+        let mut file = table::TableWriter::new::<R>(File::create(&path).map_err(io(&path))?)
             .map_err(io(&path))?;
+        file.flush().map_err(io(&path))?;
         Ok(Self {
             name,
             file: Some(file),
-            line: String::new(),
             rows: PhantomData,
         })
     }
@@ -313,12 +366,119 @@ impl<R: Row> LiveTable<R> {
         let Some(f) = &mut self.file else {
             return Ok(());
         };
-        self.line.clear();
-        line(row, &mut self.line);
-        if let Err(e) = f.write_all(self.line.as_bytes()).and_then(|()| f.flush()) {
+        if let Err(e) = f.row(row).and_then(|()| f.flush()) {
             self.file = None;
             return Err(format!("cannot write {}: {e}; giving it up", self.name));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::process::Command;
+
+    /// The folder of the small tmpfs [`claim_on_a_small_tmpfs`] runs on.
+    const SMALL_TMPFS: &str = "FIMRH_TEST_SMALL_TMPFS";
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("fimrh-run-dir-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("scratch dir");
+        d
+    }
+
+    /// A claim leaves the lock file and nothing else (its probe is removed), and removes the
+    /// final files of an earlier run.
+    #[test]
+    fn a_claim_leaves_only_its_lock() {
+        let d = scratch("claim");
+        std::fs::write(d.join(TRAJECTORY), "old").expect("an earlier run's file");
+        let c = claim(&d, &RUN_FILES).expect("claim");
+        let names: Vec<String> = std::fs::read_dir(c.path())
+            .expect("folder")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, [LOCK_FILE]);
+        let e = claim(&d, &RUN_FILES).expect_err("busy");
+        assert!(matches!(e, OutError::Busy { .. }), "{e}");
+        drop(c);
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    /// On a full filesystem, and on one with less room than the probe, the claim is refused
+    /// with a message naming the folder and "no space left"; with room, it succeeds. Runs the
+    /// test below in a private mount namespace (util-linux `unshare`, user namespaces) on a
+    /// tmpfs of 256 KiB that only that namespace sees.
+    #[test]
+    fn a_full_filesystem_is_refused_by_the_claim() {
+        let d = scratch("small-tmpfs");
+        let exe = std::env::current_exe().expect("the test binary");
+        let script = "mount -t tmpfs -o size=256k fimrh-test \"$1\" && exec \"$2\" --exact \
+                      dir::tests::claim_on_a_small_tmpfs --ignored --test-threads=1";
+        let o = Command::new("unshare")
+            .args(["-rm", "sh", "-c", script, "_"])
+            .arg(&d)
+            .arg(&exe)
+            .env(SMALL_TMPFS, &d)
+            .output()
+            .expect("unshare runs (the test needs util-linux's unshare)");
+        let out = String::from_utf8_lossy(&o.stdout);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{out}\n{err}");
+        assert!(
+            out.contains("1 passed"),
+            "the test in the namespace ran: {out}\n{err}"
+        );
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    /// Fill `dir` (a tmpfs) up to `room` bytes free; returns the filler's path.
+    fn fill(dir: &Path, room: usize) -> PathBuf {
+        let path = dir.join("filler");
+        let mut f = File::create(&path).expect("filler");
+        let block = vec![1u8; 4096];
+        loop {
+            if let Err(e) = f.write_all(&block) {
+                assert!(is_no_space(&e), "{e}");
+                break;
+            }
+        }
+        drop(f);
+        // Give back `room` bytes (tmpfs counts whole pages of 4 KiB).
+        let len = std::fs::metadata(&path).expect("filler").len();
+        let f = std::fs::OpenOptions::new()
+            .write(true)
+            .open(&path)
+            .expect("filler");
+        f.set_len(len.saturating_sub(room as u64)).expect("shrink");
+        path
+    }
+
+    /// Run by the test above, on its tmpfs; ignored elsewhere.
+    #[test]
+    #[ignore = "run by a_full_filesystem_is_refused_by_the_claim, on a tmpfs of its own"]
+    fn claim_on_a_small_tmpfs() {
+        let dir = PathBuf::from(std::env::var_os(SMALL_TMPFS).expect("the tmpfs's folder"));
+        let out = dir.join("out");
+        for room in [0, PROBE_BYTES / 2] {
+            let filler = fill(&dir, room);
+            // An empty file, and a few bytes, still fit: what the probe must not rely on.
+            std::fs::write(dir.join("empty"), "").expect("an empty file fits");
+            let e = claim(&out, &RUN_FILES).expect_err("a full filesystem");
+            let text = e.to_string();
+            assert!(matches!(e, OutError::NoSpace { .. }), "{text}");
+            assert!(
+                text.starts_with(&format!("--out {}: no space left", out.display())),
+                "{text}"
+            );
+            assert!(!out.join(PROBE).exists(), "the probe was removed");
+            std::fs::remove_file(filler).expect("remove the filler");
+            std::fs::remove_file(dir.join("empty")).expect("remove");
+        }
+        let c = claim(&out, &RUN_FILES).expect("room for the probe");
+        assert!(!out.join(PROBE).exists(), "the probe was removed");
+        drop(c);
     }
 }

@@ -350,32 +350,47 @@ mod tests {
         };
         let est = EstimateRow::of(&[vec![p, p], vec![p]]);
         assert_eq!(
-            table(&est).lines().next(),
+            table(&est).expect("table").lines().next(),
             Some("step,sensor,gamma,k,x,y,z")
         );
-        assert_eq!(parse::<EstimateRow>("e", &table(&est)).expect("read"), est);
+        assert_eq!(
+            parse::<EstimateRow>("e", &table(&est).expect("table")).expect("read"),
+            est
+        );
         let traj = vec![TrajectoryPoint {
             step: 3,
             agent: 1,
             position: Vector3::new(100.0, -100.5, 50.0),
         }];
-        assert_eq!(table(&traj), "step,agent,x,y,z\n3,1,100,-100.5,50\n");
         assert_eq!(
-            parse::<TrajectoryPoint>("t", &table(&traj)).expect("read"),
+            table(&traj).expect("table"),
+            "step,agent,x,y,z\n3,1,100,-100.5,50\n"
+        );
+        assert_eq!(
+            parse::<TrajectoryPoint>("t", &table(&traj).expect("table")).expect("read"),
             traj
         );
         let truth = TruthRow::of(&[Sensor {
             params: p,
             noise_var: 0.1 + 0.2,
         }]);
-        assert_eq!(parse::<TruthRow>("t", &table(&truth)).expect("read"), truth);
+        assert_eq!(
+            parse::<TruthRow>("t", &table(&truth).expect("table")).expect("read"),
+            truth
+        );
         let world = [WorldRow {
             step: 0,
             seconds: 0.5,
             move_latency: None,
         }];
-        assert_eq!(table(&world), "step,seconds,move_latency\n0,0.5,\n");
-        assert_eq!(parse::<WorldRow>("w", &table(&world)).expect("read"), world);
+        assert_eq!(
+            table(&world).expect("table"),
+            "step,seconds,move_latency\n0,0.5,\n"
+        );
+        assert_eq!(
+            parse::<WorldRow>("w", &table(&world).expect("table")).expect("read"),
+            world
+        );
         let est_log = [EstimatorRow {
             step: 1,
             cost: f64::INFINITY,
@@ -384,11 +399,11 @@ mod tests {
             capped: 2,
         }];
         assert_eq!(
-            table(&est_log).lines().next(),
+            table(&est_log).expect("table").lines().next(),
             Some("step,cost,seconds,measurement_latency,capped")
         );
         assert_eq!(
-            parse::<EstimatorRow>("e", &table(&est_log)).expect("read"),
+            parse::<EstimatorRow>("e", &table(&est_log).expect("table")).expect("read"),
             est_log
         );
         let plan = [PlannerRow {
@@ -402,7 +417,10 @@ mod tests {
             estimate_latency: None,
             gap: Some(0.5),
         }];
-        assert_eq!(parse::<PlannerRow>("p", &table(&plan)).expect("read"), plan);
+        assert_eq!(
+            parse::<PlannerRow>("p", &table(&plan).expect("table")).expect("read"),
+            plan
+        );
         let ev = [EventRow {
             seconds: 1.2345,
             role: "worker-1".into(),
@@ -410,8 +428,25 @@ mod tests {
             event: "exited (signal: 9 (SIGKILL))".into(),
         }];
         assert_eq!(
-            table(&ev),
+            table(&ev).expect("table"),
             "seconds,role,pid,event\n1.234,worker-1,42,exited (signal: 9 (SIGKILL))\n"
+        );
+        // The supervisor's event with a comma in it: quoted, and read back whole.
+        let killed = [EventRow {
+            seconds: 3.5,
+            role: "planner".into(),
+            pid: 9,
+            event: "killed, as it did not leave when told (SIGTERM, 2 s)".into(),
+        }];
+        let text = table(&killed).expect("table");
+        assert_eq!(
+            text,
+            "seconds,role,pid,event\n\
+             3.500,planner,9,\"killed, as it did not leave when told (SIGTERM, 2 s)\"\n"
+        );
+        assert_eq!(
+            parse::<EventRow>("events.csv", &text).expect("read"),
+            killed
         );
         let res = [ResourceRow {
             seconds: 2.0,
@@ -421,7 +456,7 @@ mod tests {
             cpu_seconds: 0.256,
         }];
         assert_eq!(
-            table(&res),
+            table(&res).expect("table"),
             "seconds,role,pid,rss_kib,cpu_seconds\n2.000,world,7,12000,0.26\n"
         );
     }

@@ -1,11 +1,19 @@
 //! CSV tables with a header line: typed rows written in one place and read back by column name.
 //!
+//! Every table is standard CSV (RFC 4180 with `\n` line ends), written and read by the `csv`
+//! crate: a field that holds a comma, a quote or a line end is quoted, with its quotes doubled,
+//! and every other field is written as it is, so a table none of whose fields needs quoting
+//! is plain comma-separated text. A reader refuses a row whose number of fields is not the
+//! header's, naming the file and the line, so a field that lost or gained a comma is never
+//! read as another column.
+//!
 //! Numbers are written with Rust's shortest round-trip formatting, so a value read back is bit
 //! for bit the one written, and the text of a file is a pure function of its values. An optional
 //! value is an empty field.
 
 use super::DirError;
 use std::fmt::Write as _;
+use std::io;
 use std::path::Path;
 use std::str::FromStr;
 
@@ -24,42 +32,89 @@ pub trait Row: Sized {
     fn read(r: &Record<'_>) -> Result<Self, DirError>;
 }
 
-/// The header line of `R`'s table (without the line end).
+/// The header line of `R`'s table (without the line end). Column names are plain words, so
+/// none is quoted.
 pub fn header<R: Row>() -> String {
     R::COLUMNS.join(",")
 }
 
-/// A whole table: the header and one line per row.
-pub fn table<'a, R: Row + 'a>(rows: impl IntoIterator<Item = &'a R>) -> String {
-    let mut s = header::<R>();
-    s.push('\n');
-    for r in rows {
-        line(r, &mut s);
+/// A CSV writer of the tables' dialect into `w`. It checks that every record has as many
+/// fields as the first (the header), so a row type that writes too few or too many fields
+/// fails instead of writing a table that reads back wrong.
+pub(super) fn writer<W: io::Write>(w: W) -> csv::Writer<W> {
+    csv::WriterBuilder::new()
+        .has_headers(false)
+        .flexible(false)
+        .terminator(csv::Terminator::Any(b'\n'))
+        .quote_style(csv::QuoteStyle::Necessary)
+        .from_writer(w)
+}
+
+/// Writes rows of `R` into a CSV writer: the header first, then one record per row.
+#[derive(Debug)]
+pub(super) struct TableWriter<W: io::Write> {
+    csv: csv::Writer<W>,
+    record: csv::StringRecord,
+    text: String,
+}
+
+impl<W: io::Write> TableWriter<W> {
+    /// A writer of `R`'s table into `w`; the header is written (into the CSV writer's buffer).
+    pub(super) fn new<R: Row>(w: W) -> io::Result<Self> {
+        let mut csv = writer(w);
+        csv.write_record(R::COLUMNS)?;
+        Ok(Self {
+            csv,
+            record: csv::StringRecord::new(),
+            text: String::new(),
+        })
     }
-    s
+
+    /// Write one row (into the CSV writer's buffer).
+    pub(super) fn row<R: Row>(&mut self, row: &R) -> io::Result<()> {
+        self.record.clear();
+        row.write(&mut Fields {
+            record: &mut self.record,
+            text: &mut self.text,
+        });
+        self.csv.write_record(&self.record)?;
+        Ok(())
+    }
+
+    /// Flush the CSV writer's buffer and the writer under it.
+    pub(super) fn flush(&mut self) -> io::Result<()> {
+        self.csv.flush()
+    }
+
+    /// Flush, and give back the writer under it.
+    pub(super) fn into_inner(self) -> io::Result<W> {
+        self.csv.into_inner().map_err(|e| e.into_error())
+    }
 }
 
-/// Append one row's line (with its line end) to `out`.
-pub fn line<R: Row>(row: &R, out: &mut String) {
-    row.write(&mut Fields { out, n: 0 });
-    out.push('\n');
+/// A whole table: the header and one line per row. (Writing into memory fails only where a
+/// row type writes another number of fields than its columns.)
+pub fn table<'a, R: Row + 'a>(rows: impl IntoIterator<Item = &'a R>) -> io::Result<String> {
+    let mut w = TableWriter::new::<R>(Vec::new())?;
+    for r in rows {
+        w.row(r)?;
+    }
+    String::from_utf8(w.into_inner()?).map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))
 }
 
-/// The fields of one line being written.
+/// The fields of one row being written.
 #[derive(Debug)]
 pub struct Fields<'a> {
-    out: &'a mut String,
-    n: usize,
+    record: &'a mut csv::StringRecord,
+    text: &'a mut String,
 }
 
 impl Fields<'_> {
     /// Append `v` as the next field.
     pub fn push(&mut self, v: impl std::fmt::Display) -> &mut Self {
-        if self.n > 0 {
-            self.out.push(',');
-        }
-        self.n += 1;
-        let _ = write!(self.out, "{v}");
+        self.text.clear();
+        let _ = write!(self.text, "{v}");
+        self.record.push_field(self.text);
         self
     }
 
@@ -136,32 +191,75 @@ impl Record<'_> {
 }
 
 /// Parse the table `text` (named `file` in messages) into rows of `R`. Columns are found by
-/// name, so extra columns and another column order are read alike; a missing column, a short
-/// line or a bad number is an error naming the file, the line and the column.
+/// name, so extra columns and another column order are read alike; a missing column, a row
+/// with more or fewer fields than the header, or a bad number is an error naming the file and
+/// the line (and the column). Blank lines are skipped.
 pub fn parse<R: Row>(file: &str, text: &str) -> Result<Vec<R>, DirError> {
-    let mut lines = text.lines();
-    let head: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let bad = |line: usize, what: String| DirError::Parse {
+        file: file.to_string(),
+        line,
+        what,
+    };
+    // The line a record starts on, counted forward from the last one asked (the csv crate's
+    // own line count leaves out blank lines).
+    let mut at = (0usize, 1usize);
+    let mut line_of = |pos: Option<&csv::Position>| {
+        let byte = pos.map_or(0, |p| usize::try_from(p.byte()).unwrap_or(usize::MAX));
+        let mut byte = byte.min(text.len()).max(at.0);
+        // A record's position is where the reader started looking for it: before the blank
+        // lines it skipped (no record starts with a line end).
+        while matches!(text.as_bytes().get(byte), Some(b'\n' | b'\r')) {
+            byte += 1;
+        }
+        at.1 += text.as_bytes()[at.0..byte]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count();
+        at.0 = byte;
+        at.1
+    };
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(text.as_bytes());
+    let mut records = reader.records();
+    let head = match records.next() {
+        Some(Ok(h)) => h,
+        Some(Err(e)) => return Err(bad(1, format!("not CSV: {e}"))),
+        None => csv::StringRecord::new(),
+    };
     let index: Vec<usize> = R::COLUMNS
         .iter()
-        .map(|c| match head.iter().position(|h| h == c) {
+        .map(|c| match head.iter().position(|h| h == *c) {
             Some(i) => Ok(i),
             None if R::OPTIONAL.contains(c) => Ok(usize::MAX),
-            None => Err(DirError::Parse {
-                file: file.to_string(),
-                line: 1,
-                what: format!("the header has no column `{c}`"),
-            }),
+            None => Err(bad(1, format!("the header has no column `{c}`"))),
         })
         .collect::<Result<_, _>>()?;
     let mut rows = Vec::new();
-    for (n, l) in lines.enumerate() {
-        if l.is_empty() {
-            continue;
+    for record in records {
+        let record = match record {
+            Ok(r) => r,
+            Err(e) => {
+                let line = line_of(e.position());
+                return Err(bad(line, format!("not CSV: {e}")));
+            }
+        };
+        let line = line_of(record.position());
+        if record.len() != head.len() {
+            return Err(bad(
+                line,
+                format!(
+                    "{} field(s), the header has {}: a field lost or gained a separator",
+                    record.len(),
+                    head.len()
+                ),
+            ));
         }
         let r = Record {
             file,
-            line: n + 2,
-            fields: l.split(',').collect(),
+            line,
+            fields: record.iter().collect(),
             index: &index,
             columns: R::COLUMNS,
         };
@@ -200,6 +298,28 @@ mod tests {
         }
     }
 
+    /// A row with a text field.
+    #[derive(Debug, PartialEq)]
+    struct Said {
+        n: u32,
+        text: String,
+        m: u32,
+    }
+
+    impl Row for Said {
+        const COLUMNS: &'static [&'static str] = &["n", "text", "m"];
+        fn write(&self, f: &mut Fields<'_>) {
+            f.push(self.n).push(&self.text).push(self.m);
+        }
+        fn read(r: &Record<'_>) -> Result<Self, DirError> {
+            Ok(Said {
+                n: r.get(0)?,
+                text: r.text(1)?,
+                m: r.get(2)?,
+            })
+        }
+    }
+
     #[test]
     fn rows_round_trip_and_are_found_by_name() {
         let rows = [
@@ -209,7 +329,7 @@ mod tests {
             },
             Two { a: 2, b: None },
         ];
-        let text = table(&rows);
+        let text = table(&rows).expect("table");
         assert_eq!(text, "a,b\n1,0.30000000000000004\n2,\n");
         assert_eq!(parse::<Two>("t.csv", &text).expect("parse"), rows);
         // Another order and an extra column.
@@ -218,19 +338,83 @@ mod tests {
             parse::<Two>("t.csv", other).expect("parse"),
             [Two { a: 2, b: None }]
         );
+        // Blank lines are skipped.
+        assert_eq!(
+            parse::<Two>("t.csv", "a,b\n\n3,\n\n").expect("parse"),
+            [Two { a: 3, b: None }]
+        );
+    }
+
+    /// A field with a comma, a quote or a line end is quoted as RFC 4180 says (the field in
+    /// quotes, each quote doubled) and read back whole; the other fields are not quoted.
+    #[test]
+    fn a_field_with_a_comma_or_a_quote_round_trips() {
+        let rows = [
+            Said {
+                n: 1,
+                text: "killed, as it did not leave when told (\"SIGTERM\")".into(),
+                m: 2,
+            },
+            Said {
+                n: 3,
+                text: "two\nlines".into(),
+                m: 4,
+            },
+            Said {
+                n: 5,
+                text: "plain (no separator)".into(),
+                m: 6,
+            },
+        ];
+        let text = table(&rows).expect("table");
+        assert_eq!(
+            text,
+            "n,text,m\n\
+             1,\"killed, as it did not leave when told (\"\"SIGTERM\"\")\",2\n\
+             3,\"two\nlines\",4\n\
+             5,plain (no separator),6\n"
+        );
+        assert_eq!(parse::<Said>("s.csv", &text).expect("parse"), rows);
+        // A quoted field that spans lines does not shift the line numbers of the rows after it.
+        let e = parse::<Said>("s.csv", &format!("{text}x,y,7\n")).expect_err("bad number");
+        assert_eq!(
+            e.to_string(),
+            "s.csv line 6: column `n` holds `x`, not a number"
+        );
+    }
+
+    /// A row with more or fewer fields than the header is refused, naming the file and the
+    /// line, rather than read as other columns.
+    #[test]
+    fn a_row_with_the_wrong_number_of_fields_is_refused() {
+        // The unquoted comma of an old writer: five fields under a three-column header.
+        let e = parse::<Said>("events.csv", "n,text,m\n1,a,2\n3,killed, as told,4\n")
+            .expect_err("too many fields");
+        assert_eq!(
+            e.to_string(),
+            "events.csv line 3: 4 field(s), the header has 3: a field lost or gained a separator"
+        );
+        let e = parse::<Two>("t.csv", "a,b\n1,2\n\n1\n").expect_err("too few fields");
+        assert_eq!(
+            e.to_string(),
+            "t.csv line 4: 1 field(s), the header has 2: a field lost or gained a separator"
+        );
+        // An extra column is read only where the header names it.
+        let e = parse::<Two>("t.csv", "a,b\n1,2,3\n").expect_err("a field beyond the header");
+        assert!(e.to_string().starts_with("t.csv line 2: 3 field(s)"), "{e}");
     }
 
     #[test]
     fn errors_name_the_file_line_and_column() {
         let e = parse::<Two>("t.csv", "a\n1\n").expect_err("no column b");
         assert_eq!(e.to_string(), "t.csv line 1: the header has no column `b`");
+        let e = parse::<Two>("t.csv", "").expect_err("no header");
+        assert_eq!(e.to_string(), "t.csv line 1: the header has no column `a`");
         let e = parse::<Two>("t.csv", "a,b\n1,2\nx,3\n").expect_err("bad number");
         assert_eq!(
             e.to_string(),
             "t.csv line 3: column `a` holds `x`, not a number"
         );
-        let e = parse::<Two>("t.csv", "a,b\n1\n").expect_err("short line");
-        assert_eq!(e.to_string(), "t.csv line 2: column `b` is missing");
         let r = Record {
             file: "t.csv",
             line: 4,
@@ -245,5 +429,21 @@ mod tests {
             e.to_string(),
             "t.csv line 4: column `other` holds `x`, not a method"
         );
+    }
+
+    /// A row type that writes another number of fields than its columns fails to write.
+    #[test]
+    fn a_row_type_that_writes_too_few_fields_fails() {
+        struct Short;
+        impl Row for Short {
+            const COLUMNS: &'static [&'static str] = &["a", "b"];
+            fn write(&self, f: &mut Fields<'_>) {
+                f.push(1);
+            }
+            fn read(_: &Record<'_>) -> Result<Self, DirError> {
+                Ok(Short)
+            }
+        }
+        assert!(table(&[Short]).is_err());
     }
 }
