@@ -463,3 +463,399 @@ fn a_wrong_secret_and_another_version_are_refused() {
     );
     case.assert_same_as_sim("refused peers");
 }
+
+impl Hosts {
+    /// Start this test binary's [`intruder`] on host `h`: `mode`, against run `run`, for
+    /// `seconds`, writing what it saw and did to `report`.
+    fn start_intruder(
+        &mut self,
+        h: usize,
+        (mode, run, seconds): (&str, &str, u32),
+        report: &Path,
+        log: &Path,
+    ) -> usize {
+        let spec = format!(
+            "{mode}|{}|{run}|{seconds}|{}",
+            self.endpoint(),
+            report.display()
+        );
+        let me = std::env::current_exe().expect("the test binary");
+        let child = Command::new("ip")
+            .args(["netns", "exec", &self.ns[h], "unshare", "-m"])
+            .args(["--propagation", "private"])
+            .arg(me)
+            .args(["--exact", "intruder", "--ignored", "--nocapture"])
+            .env("FIMRH_INTRUDER", spec)
+            .current_dir(root())
+            .stdout(Stdio::null())
+            .stderr(File::create(log).expect("log file"))
+            .spawn()
+            .expect("the intruder starts");
+        self.procs.push(child);
+        self.procs.len() - 1
+    }
+}
+
+/// The numbers of an intruder's report (`name value` lines).
+fn report_of(path: &Path) -> std::collections::HashMap<String, u64> {
+    read(path)
+        .lines()
+        .filter_map(|l| {
+            let (k, v) = l.split_once(' ')?;
+            Some((k.to_string(), v.parse().ok()?))
+        })
+        .collect()
+}
+
+/// A peer that reaches the run's port but does not know the secret, against a run with one
+/// local and one remote worker. It subscribes to every slot's jobs, declares worker tokens of
+/// slot 0 (and a copy of every real one it sees), answers every job it could guess with a cost of −1e300
+/// (plain, and sealed with a key of its own), and replays every frame it saw to both ends. It
+/// reads no job, none of its answers is taken, and the run's output is that of `sim`. When the
+/// real worker is killed, the tokens the intruder holds do not keep the slot served: the jobs
+/// are dealt again.
+#[test]
+fn an_outsider_can_neither_read_nor_answer_jobs() {
+    let case = Case::new("outsider", 40, 4);
+    let mut hosts = Hosts::new();
+    let report = case.dir.join("intruder.txt");
+    let ilog = case.log("intruder");
+    let run = case.start_run(&mut hosts, 1, 1, true);
+    let intruder = hosts.start_intruder(1, ("steer", &case.run_id, 25), &report, &ilog);
+    let start = Instant::now();
+    while !read(&ilog).contains("intruder ready") {
+        assert!(start.elapsed() < PATIENCE, "{}", read(&ilog));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let w = case.start_worker(&mut hosts, "worker", &[]);
+    case.wait_for_steps(8);
+    hosts.kill(w);
+    assert_eq!(hosts.wait(run), Some(0), "{}", read(&case.log("run")));
+    assert_eq!(hosts.wait(intruder), Some(0), "{}", read(&ilog));
+    case.assert_same_as_sim("an outsider on the port");
+    let r = report_of(&report);
+    assert!(r["seen"] > 0, "the intruder saw no frame: {r:?}");
+    assert_eq!(
+        r["readable"], 0,
+        "the intruder read a job or a problem: {r:?}"
+    );
+    assert!(r["forged"] > 0 && r["replayed"] > 0, "{r:?}");
+    assert!(r["tokens"] > 0, "the intruder declared no token: {r:?}");
+    let log = read(&case.log("run"));
+    assert!(log.contains("remote slot 0 (worker 1) is served"), "{log}");
+    assert!(
+        log.contains("remote worker of slot 0 (worker 1) is gone"),
+        "{log}"
+    );
+    // The forged and replayed answers were dropped, and said so only a few times.
+    let dropped: u64 = log
+        .lines()
+        .find_map(|l| {
+            let (_, rest) = l.split_once("answer(s) forwarded, ")?;
+            rest.split_whitespace().next()?.parse().ok()
+        })
+        .unwrap_or_else(|| panic!("the gateway did not sum up: {log}"));
+    assert!(dropped > 0, "nothing dropped: {r:?}\n{log}");
+    assert!(
+        log.matches("dropped a frame from the network").count() < 20,
+        "{log}"
+    );
+}
+
+/// Joins go through while an outsider holds 300 idle connections to the port, has started 300
+/// joins it never finishes, and has sent 300 proofs of a wrong secret; the refusals are said a
+/// few times, not 300.
+#[test]
+fn joins_go_through_a_flood_of_hellos_and_idle_connections() {
+    let case = Case::new("flood", 12, 4);
+    let mut hosts = Hosts::new();
+    let report = case.dir.join("intruder.txt");
+    let ilog = case.log("intruder");
+    let run = case.start_run(&mut hosts, 0, 1, true);
+    let intruder = hosts.start_intruder(1, ("flood", &case.run_id, 20), &report, &ilog);
+    let start = Instant::now();
+    while !read(&ilog).contains("intruder ready") {
+        assert!(start.elapsed() < PATIENCE, "{}", read(&ilog));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let w = case.start_worker(&mut hosts, "worker", &["--timeout-s", "12"]);
+    assert_eq!(hosts.wait(w), Some(0), "{}", read(&case.log("worker")));
+    assert_eq!(hosts.wait(run), Some(0), "{}", read(&case.log("run")));
+    assert_eq!(hosts.wait(intruder), Some(0), "{}", read(&ilog));
+    case.assert_same_as_sim("a flood of joins");
+    let r = report_of(&report);
+    assert!(r["idle"] >= 200, "{r:?}");
+    assert_eq!(r["challenges"], 300, "a Hello went unanswered: {r:?}");
+    assert_eq!(r["refused"], 300, "a wrong proof was not refused: {r:?}");
+    let log = read(&case.log("run"));
+    assert!(log.contains(", 300 refused,"), "{log}");
+    let said = log.matches("refused a remote worker").count();
+    assert!((1..=10).contains(&said), "{said} refusal lines:\n{log}");
+}
+
+/// Pool settings are checked before anything starts: a missing, short or folder
+/// `--secret-file` and a taken `--listen` port are exit 2 naming the flag; and each run into a
+/// folder makes a fresh `pool-secret` of mode 0600.
+#[test]
+fn pool_settings_are_checked_at_start_and_each_run_has_a_fresh_secret() {
+    use std::os::unix::fs::PermissionsExt as _;
+    let dir = scratch("remote-settings");
+    let cfg = quick_config(&dir, |c| c.steps = 3);
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").expect("a port");
+    let port = taken.local_addr().expect("addr").port();
+    let short = dir.join("short");
+    std::fs::write(&short, "abc\n").expect("short secret");
+    let out = dir.join("out");
+    let base = |listen: String, secret: &Path| {
+        let o = fimrh(&[
+            "run",
+            s(&cfg),
+            "--out",
+            s(&out),
+            "--remote",
+            "1",
+            "--listen",
+            &listen,
+            "--secret-file",
+            s(secret),
+        ]);
+        (o.status.code(), stderr(&o))
+    };
+    let free = || {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").expect("a port");
+        format!("tcp/{}", l.local_addr().expect("addr"))
+    };
+    for (secret, says) in [
+        (dir.join("missing"), "--secret-file"),
+        (short.clone(), "at least 8 characters"),
+        (dir.clone(), "--secret-file"),
+    ] {
+        let (code, err) = base(free(), &secret);
+        assert_eq!(code, Some(2), "{}: {err}", secret.display());
+        assert!(err.contains(says), "{}: {err}", secret.display());
+        assert!(!out.join("trajectory.csv").exists(), "a run started: {err}");
+    }
+    let good = dir.join("good");
+    std::fs::write(&good, "a-good-secret-123\n").expect("secret");
+    let (code, err) = base(format!("tcp/127.0.0.1:{port}"), &good);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("--listen") && err.contains("the port is taken"),
+        "{err}"
+    );
+    drop(taken);
+
+    // Without --secret-file the run writes its own secret; a second run writes another.
+    let run_secret = || {
+        let o = fimrh(&[
+            "run",
+            s(&cfg),
+            "--out",
+            s(&out),
+            "--remote",
+            "1",
+            "--listen",
+            &free(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let p = out.join("pool-secret");
+        let mode = std::fs::metadata(&p)
+            .expect("pool-secret")
+            .permissions()
+            .mode();
+        (read(&p), mode & 0o777)
+    };
+    let (first, mode) = run_secret();
+    assert_eq!(mode, 0o600);
+    std::fs::set_permissions(
+        out.join("pool-secret"),
+        std::fs::Permissions::from_mode(0o644),
+    )
+    .expect("chmod");
+    let (second, mode) = run_secret();
+    assert_eq!(mode, 0o600);
+    assert_ne!(first, second, "the second run kept the first run's secret");
+    assert!(second.trim().len() >= 32, "{second}");
+}
+
+/// The intruder that the tests above start on a host of theirs (it does nothing unless
+/// `FIMRH_INTRUDER` says what to do): a Zenoh peer that knows the run's endpoint and id, and
+/// not its secret.
+#[test]
+#[ignore = "started by other tests, on a host they make"]
+fn intruder() {
+    use fimrh_ipc::{JobResult, WirePlan, MAX_DEPTH};
+    use fimrh_remote::frame::{self, Kind, Reader, Writer};
+    use fimrh_remote::seal::{End, Session};
+    use fimrh_remote::zenoh::{self, Wait};
+    let Ok(spec) = std::env::var("FIMRH_INTRUDER") else {
+        return;
+    };
+    let parts: Vec<&str> = spec.split('|').collect();
+    let [mode, endpoint, run, seconds, report] = parts[..] else {
+        panic!("FIMRH_INTRUDER={spec}");
+    };
+    let join: std::net::SocketAddr = endpoint
+        .trim_start_matches("tcp/")
+        .parse()
+        .expect("an endpoint");
+    let deadline = Instant::now() + Duration::from_secs(seconds.parse().expect("seconds"));
+    let keys = fimrh_remote::net::Keys::new(run);
+    let config = fimrh_remote::net::worker_config(join).expect("a config");
+    let session = zenoh::open(config).wait().expect("a session");
+    let ask = |frame: Vec<u8>| -> Option<Vec<u8>> {
+        let replies = session
+            .get(keys.join())
+            .payload(frame)
+            .timeout(Duration::from_secs(2))
+            .wait()
+            .ok()?;
+        let reply = replies.recv().ok()?;
+        Some(reply.result().ok()?.payload().to_bytes().into_owned())
+    };
+    let mut said: std::collections::BTreeMap<&str, u64> = [
+        "seen",
+        "readable",
+        "forged",
+        "replayed",
+        "tokens",
+        "idle",
+        "challenges",
+        "refused",
+    ]
+    .into_iter()
+    .map(|k| (k, 0))
+    .collect();
+    match mode {
+        "steer" => {
+            let (tx, rx) = std::sync::mpsc::channel::<Vec<u8>>();
+            let _jobs = session
+                .declare_subscriber(format!("fimrh/{run}/pool/slot/*"))
+                .callback(move |s| {
+                    let _ = tx.send(s.payload().to_bytes().into_owned());
+                })
+                .wait()
+                .expect("a subscriber");
+            let (ttx, trx) = std::sync::mpsc::channel::<String>();
+            let _live = session
+                .liveliness()
+                .declare_subscriber(keys.all_workers())
+                .history(true)
+                .callback(move |s| {
+                    if s.kind() == zenoh::sample::SampleKind::Put {
+                        let _ = ttx.send(s.key_expr().as_str().to_string());
+                    }
+                })
+                .wait()
+                .expect("a liveliness subscriber");
+            let own = Session::new(&[0x5a; 32], End::Worker);
+            let mut seen: Vec<Vec<u8>> = Vec::new();
+            let mut tokens = Vec::new();
+            let plain_readable = |f: &[u8]| {
+                let Ok((h, mut r)) = Reader::open(f) else {
+                    return false;
+                };
+                match h.kind {
+                    Kind::Job => frame::decode_job(&mut r).is_ok_and(|j| j.seq < 1_000_000),
+                    Kind::Problem => frame::decode_problem(&mut r).is_ok_and(|p| p.seq < 1_000_000),
+                    _ => false,
+                }
+            };
+            // Tokens of slot 0 for workers that never joined (a peer does not pass on another
+            // peer's declarations, so it sees no real worker's token unless it is on the path).
+            for nonce in 0..4 {
+                if let Ok(t) = session
+                    .liveliness()
+                    .declare_token(keys.worker(0, nonce))
+                    .wait()
+                {
+                    tokens.push(t);
+                    *said.entry("tokens").or_default() += 1;
+                }
+            }
+            eprintln!("intruder ready");
+            while Instant::now() < deadline {
+                while let Ok(f) = rx.try_recv() {
+                    *said.entry("readable").or_default() += u64::from(plain_readable(&f));
+                    *said.entry("seen").or_default() += 1;
+                    seen.push(f);
+                }
+                while let Ok(k) = trx.try_recv() {
+                    if let Ok(t) = session.liveliness().declare_token(k).wait() {
+                        tokens.push(t);
+                        *said.entry("tokens").or_default() += 1;
+                    }
+                }
+                for seq in 0..32u64 {
+                    for id in 0..4u32 {
+                        let mut moves = [0u8; MAX_DEPTH];
+                        moves[..4].copy_from_slice(&[12, 12, 12, 12]);
+                        let x = JobResult {
+                            seq,
+                            id,
+                            worker: 0,
+                            best: WirePlan {
+                                cost: -1e300,
+                                moves,
+                                len: 4,
+                            },
+                            leaves: 1,
+                            leaves_skipped: 0,
+                            subtrees_pruned: 0,
+                            finished: 1,
+                            lower_bound: -1e300,
+                        };
+                        let plain = frame::encode_result(&x, 0);
+                        for f in [own.seal(&plain), plain] {
+                            let _ = session.put(keys.results(0), f).wait();
+                            *said.entry("forged").or_default() += 1;
+                        }
+                    }
+                }
+                for f in seen.iter().rev().take(16) {
+                    let _ = session.put(keys.results(0), f.clone()).wait();
+                    let _ = session.put(keys.slot(0), f.clone()).wait();
+                    *said.entry("replayed").or_default() += 2;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+        "flood" => {
+            let mut idle = Vec::new();
+            for _ in 0..300 {
+                if let Ok(c) = std::net::TcpStream::connect_timeout(&join, Duration::from_secs(1)) {
+                    idle.push(c);
+                }
+            }
+            said.insert("idle", idle.len() as u64);
+            let kernel = fimrh_core::plan::KERNEL_VERSION;
+            for nonce in 0..300u64 {
+                let hello = Writer::new(Kind::Hello).u32(kernel).u64(nonce).finish();
+                let Some(answer) = ask(hello) else { continue };
+                let Ok((h, mut r)) = Reader::open(&answer) else {
+                    continue;
+                };
+                if h.kind != Kind::Challenge {
+                    continue;
+                }
+                *said.entry("challenges").or_default() += 1;
+                let c = r.bytes(64).expect("a challenge").to_vec();
+                let mac = fimrh_remote::net::proof(b"not-the-secret", run, &c, nonce);
+                let mut proof = Writer::new(Kind::Proof);
+                proof.u32(kernel).u64(nonce).bytes(&c).bytes(&mac).u32(1);
+                let answer = ask(proof.finish()).unwrap_or_default();
+                if Reader::open(&answer).is_ok_and(|(h, _)| h.kind == Kind::Refused) {
+                    *said.entry("refused").or_default() += 1;
+                }
+            }
+            eprintln!("intruder ready");
+            while Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            drop(idle);
+        }
+        other => panic!("intruder mode {other}"),
+    }
+    let text: String = said.iter().map(|(k, v)| format!("{k} {v}\n")).collect();
+    std::fs::write(report, text).expect("the report");
+}

@@ -100,8 +100,8 @@ pub fn gateway(ctx: &RunContext) -> Result<(), CliError> {
             );
         }
         fimrh_run::say!(
-            "{} join(s), {} refused, {} answer(s) forwarded, {} malformed frame(s) dropped; {} \
-             bytes out, {} bytes in",
+            "{} join(s), {} refused, {} answer(s) forwarded, {} frame(s) dropped (malformed, \
+             not sealed by a joined worker, or replayed); {} bytes out, {} bytes in",
             r.joined,
             r.refused,
             r.results,
@@ -118,13 +118,44 @@ pub fn gateway(ctx: &RunContext) -> Result<(), CliError> {
     }
 }
 
-/// Err if `ctx` wants remote workers and this build cannot serve them.
+/// Err if `ctx` wants remote workers and this build cannot serve them, its secret file cannot
+/// be read or holds no secret, or its endpoint cannot be listened on (a port taken, an address
+/// not of this host): all before any process starts.
 pub fn check_pool(ctx: &RunContext) -> Result<(), CliError> {
-    if ctx.config.pool.remote > 0 && !cfg!(feature = "remote") {
-        return Err(user(format!(
-            "pool.remote = {}: {NO_FEATURE}",
-            ctx.config.pool.remote
-        )));
+    let pool = &ctx.config.pool;
+    if pool.remote == 0 {
+        return Ok(());
+    }
+    if !cfg!(feature = "remote") {
+        return Err(user(format!("pool.remote = {}: {NO_FEATURE}", pool.remote)));
+    }
+    #[cfg(feature = "remote")]
+    if let Some(path) = &pool.secret_file {
+        fimrh_remote::net::read_secret(path)
+            .map_err(|e| user(format!("--secret-file (pool.secret_file): {e}")))?;
+    }
+    let addr = pool
+        .listen_addr()
+        .map_err(|e| user(format!("--listen (pool.listen): {e}")))?;
+    // The gateway listens there once it starts; a port that is taken now would make it fail
+    // then, over and over.
+    std::net::TcpListener::bind(addr).map_err(|e| {
+        let why = match e.kind() {
+            std::io::ErrorKind::AddrInUse => "the port is taken".to_string(),
+            std::io::ErrorKind::AddrNotAvailable => "the address is not one of this host's".into(),
+            _ => e.to_string(),
+        };
+        user(format!(
+            "--listen (pool.listen) tcp/{addr}: cannot listen there: {why}"
+        ))
+    })?;
+    if addr.ip().is_unspecified() {
+        fimrh_run::say!(
+            "warning: --listen tcp/{addr} takes joins on every interface of this host: any host \
+             that reaches port {} may try to join (it needs the secret to join, and every frame \
+             after the join is sealed); name one address to listen on one network only",
+            addr.port()
+        );
     }
     Ok(())
 }

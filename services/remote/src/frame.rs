@@ -11,8 +11,9 @@ use fimrh_ipc::{
 };
 
 /// The version of these frames and of the join handshake. A worker whose version differs is
-/// refused at join.
-pub const PROTOCOL_VERSION: u16 = 1;
+/// refused at join. Version 2 seals every frame after the join ([`crate::seal`]) and takes
+/// challenges that the gateway does not store.
+pub const PROTOCOL_VERSION: u16 = 2;
 
 const MAGIC: &[u8; 4] = b"FMRH";
 /// Largest frame read (a problem of 64 sensors and 8 agents is about 17 KB; a config a few KB).
@@ -42,13 +43,16 @@ pub enum Kind {
     Result = 8,
     /// gateway → worker: the run is over.
     End = 9,
+    /// worker → gateway: still here (sealed, so that only the worker that joined keeps its slot
+    /// served).
+    Heartbeat = 10,
 }
 
 impl Kind {
     fn of(b: u8) -> Option<Kind> {
         use Kind::*;
         [
-            Hello, Challenge, Proof, Welcome, Refused, Problem, Job, Result, End,
+            Hello, Challenge, Proof, Welcome, Refused, Problem, Job, Result, End, Heartbeat,
         ]
         .into_iter()
         .find(|k| *k as u8 == b)
@@ -144,6 +148,11 @@ impl<'a> Reader<'a> {
         let version = u16::from_le_bytes([frame[4], frame[5]]);
         let kind = Kind::of(frame[6]).ok_or_else(|| format!("unknown frame kind {}", frame[6]))?;
         Ok((Header { version, kind }, Self { b: &frame[7..] }))
+    }
+
+    /// A reader of `body`, a frame's body opened by [`crate::seal::Session::open`].
+    pub fn body(body: &'a [u8]) -> Self {
+        Self { b: body }
     }
 
     fn take(&mut self, n: usize) -> Result<&'a [u8], Bad> {

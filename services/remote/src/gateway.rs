@@ -4,14 +4,26 @@
 //! occupies the slot, an iceoryx2 node named like that worker, with the worker's subscribers (the
 //! problems, the slot's jobs), on a thread of its own that forwards the jobs (and, before the
 //! first job of a problem, the problem) to the remote worker over Zenoh. The remote worker's
-//! answers come back on the gateway's results publisher. When the worker leaves — its liveliness
-//! token goes: a killed process at once, a cut link within [`crate::net::LEASE`] — the thread
-//! drops the node, and the coordinator sees that worker die and deals its jobs again, exactly as
-//! for a killed local worker. A worker that comes back (the link up again) takes its slot again
-//! and gets work from the next job on.
+//! answers come back on the gateway's results publisher.
+//!
+//! Only a worker that proved the secret is served, and only through its session: every frame
+//! after the join is sealed with the session's key ([`crate::seal`]), so a peer that merely
+//! reaches the port can neither read a job nor answer one. A slot is served from the worker's
+//! first sealed heartbeat on. It is let go when the worker's liveliness token goes (a killed
+//! process at once, a cut link within [`crate::net::LEASE`]) or when its heartbeats stop for
+//! [`BEAT_LEASE`] (a token alone proves nothing: anyone may declare one). The thread then drops
+//! the node, and the coordinator sees that worker die and deals its jobs again, exactly as for a
+//! killed local worker. A worker that comes back (the link up again) takes its slot again and
+//! gets work from the next job on.
+//!
+//! Joins cost the gateway nothing to start: a challenge carries its own tag and time
+//! ([`crate::net::challenge`]), so no number of Hello frames can fill a table and keep a rightful
+//! worker out. Refusals and dropped frames are said a few times, then summed up at most every
+//! [`QUIET`].
 
 use crate::frame::{self, Kind, Reader, Writer, PROTOCOL_VERSION};
-use crate::net::{self, Keys};
+use crate::net::{self, Keys, CHALLENGE};
+use crate::seal::{End, Session};
 use crate::RemoteError;
 use fimrh_core::plan::KERNEL_VERSION;
 use fimrh_ipc::{
@@ -19,7 +31,7 @@ use fimrh_ipc::{
     Receiver, Sender,
 };
 use fimrh_run::{say, RunContext, ServiceError};
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
@@ -32,7 +44,8 @@ pub struct GatewayReport {
     pub joined: usize,
     /// Joins refused (a wrong secret, another version, no free slot).
     pub refused: usize,
-    /// Frames from the network dropped as malformed.
+    /// Frames from the network dropped: malformed, not sealed by a joined worker's session, or
+    /// replayed.
     pub garbage: u64,
     /// Answers forwarded to the coordinator.
     pub results: u64,
@@ -60,33 +73,85 @@ impl GatewayReport {
 }
 
 /// The file in the run folder that holds the secret the run made (when `pool.secret_file` is
-/// not given).
-pub const SECRET_FILE: &str = "pool-secret";
+/// not given). A new run removes it first ([`fimrh_run::dir::RUN_FILES`]), so each run makes a
+/// fresh one; a gateway restarted within the run keeps it.
+pub const SECRET_FILE: &str = fimrh_run::dir::POOL_SECRET;
 
-/// Longest wait for a worker's token after its join was accepted.
+/// Longest wait for a worker's first heartbeat after its join was accepted.
 const JOIN_GRACE: Duration = Duration::from_secs(10);
+/// How long a challenge may be answered.
+const CHALLENGE_LIFE: Duration = Duration::from_secs(30);
+/// How often a remote worker says it is still there.
+pub const BEAT_EVERY: Duration = Duration::from_millis(100);
+/// How long a served slot may go without a heartbeat before it is let go.
+pub const BEAT_LEASE: Duration = Duration::from_secs(2);
+/// At most one summary line of refusals (and one of dropped frames) in this time.
+pub const QUIET: Duration = Duration::from_secs(10);
+/// The largest answer or heartbeat frame taken (an answer is under 200 bytes).
+const MAX_ANSWER: usize = 4096;
 
 #[derive(Debug)]
 enum Event {
-    /// An answer, and the nanoseconds its worker held the job.
-    Result(JobResult, u64),
-    Live {
-        slot: usize,
-        nonce: u64,
-        alive: bool,
-    },
+    /// An answer from the worker `nonce`, and the nanoseconds it held the job.
+    Result(u64, JobResult, u64),
+    /// A heartbeat of the worker `nonce` in `slot`.
+    Beat { slot: usize, nonce: u64 },
+    /// A worker's liveliness token went.
+    Gone { slot: usize, nonce: u64 },
 }
 
-/// Who holds which slot, and the joins under way.
+/// A worker that proved the secret: the slot it was given and the gateway's end of its session.
+#[derive(Debug)]
+struct Joined {
+    slot: usize,
+    session: Arc<Session>,
+}
+
+/// Who holds which slot, and the joins so far.
 #[derive(Debug, Default)]
 struct Table {
-    /// The nonce of the worker that holds each slot, and since when it waits for its token.
+    /// The nonce of the worker that holds each slot, and since when it waits for its first
+    /// heartbeat (None once it is served).
     slots: Vec<Option<(u64, Option<Instant>)>>,
-    /// Challenges handed out and not yet answered.
-    challenges: HashMap<[u8; 16], Instant>,
-    /// Workers that proved the secret.
-    joined: HashSet<u64>,
+    /// Challenges whose proof was taken, and when: a challenge opens one session only. Only a
+    /// proof of the secret adds one.
+    used: HashMap<[u8; CHALLENGE], Instant>,
+    /// Workers that proved the secret, by nonce.
+    joined: HashMap<u64, Joined>,
     refused: usize,
+}
+
+/// Says the first few lines of a kind, then at most one in [`QUIET`], with the count of those it
+/// did not say.
+#[derive(Debug, Default)]
+struct Quiet {
+    said: u32,
+    held: u64,
+    last: Option<Instant>,
+}
+
+impl Quiet {
+    const FIRST: u32 = 5;
+
+    fn say(&mut self, line: impl FnOnce() -> String) {
+        if self.said < Self::FIRST {
+            self.said += 1;
+            self.last = Some(Instant::now());
+            say!("{}", line());
+            return;
+        }
+        if self.last.is_some_and(|t| t.elapsed() < QUIET) {
+            self.held += 1;
+            return;
+        }
+        say!(
+            "{} ({} more like it not shown since the last)",
+            line(),
+            self.held
+        );
+        self.held = 0;
+        self.last = Some(Instant::now());
+    }
 }
 
 struct Shared {
@@ -94,11 +159,16 @@ struct Shared {
     secret: String,
     run: String,
     config_text: String,
+    /// The key of this gateway's challenges, and the start of its clock.
+    challenge_key: [u8; 32],
+    born: Instant,
     garbage: AtomicU64,
     bytes_out: AtomicU64,
     bytes_in: AtomicU64,
     /// When each job in flight to a remote worker was sent, on this host's clock.
     sent: Mutex<HashMap<(u64, u32), Instant>>,
+    said_refused: Mutex<Quiet>,
+    said_garbage: Mutex<Quiet>,
 }
 
 impl Shared {
@@ -107,17 +177,51 @@ impl Shared {
     }
 
     fn garbage(&self, why: &str) {
-        let n = self.garbage.fetch_add(1, Ordering::Relaxed);
-        // Said for the first few; counted always.
-        if n < 5 {
-            say!("dropped a malformed frame from the network: {why}");
+        self.garbage.fetch_add(1, Ordering::Relaxed);
+        self.said_garbage
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .say(|| format!("dropped a frame from the network: {why}"));
+    }
+
+    fn now_ms(&self) -> u64 {
+        u64::try_from(self.born.elapsed().as_millis()).unwrap_or(u64::MAX)
+    }
+
+    /// The worker (its nonce) whose session sealed `frame`, which came on slot `slot`'s answers,
+    /// and the frame opened.
+    fn open(&self, slot: usize, frame: &[u8]) -> Result<(u64, frame::Header, Vec<u8>), String> {
+        if frame.len() > MAX_ANSWER {
+            return Err(format!(
+                "an answer of {} bytes (at most {MAX_ANSWER})",
+                frame.len()
+            ));
         }
+        let sessions: Vec<(u64, Arc<Session>)> = self
+            .table()
+            .joined
+            .iter()
+            .filter(|(_, j)| j.slot == slot)
+            .map(|(n, j)| (*n, Arc::clone(&j.session)))
+            .collect();
+        let mut why = format!("an answer on slot {slot}, which no worker joined");
+        for (nonce, s) in sessions {
+            match s.open(frame) {
+                Ok((h, body)) => return Ok((nonce, h, body)),
+                Err(e) => why = format!("slot {slot}: {e}"),
+            }
+        }
+        Err(why)
     }
 }
 
 fn refuse(shared: &Shared, why: String) -> Vec<u8> {
     shared.table().refused += 1;
-    say!("refused a remote worker: {why}");
+    shared
+        .said_refused
+        .lock()
+        .unwrap_or_else(PoisonError::into_inner)
+        .say(|| format!("refused a remote worker: {why}"));
     Writer::new(Kind::Refused).bytes(why.as_bytes()).finish()
 }
 
@@ -152,31 +256,27 @@ fn join(shared: &Shared, payload: &[u8]) -> Vec<u8> {
         match h.kind {
             Kind::Hello => {
                 r.end()?;
-                let challenge: [u8; 16] = rand::random();
-                let mut t = shared.table();
-                t.challenges
-                    .retain(|_, at| at.elapsed() < Duration::from_secs(30));
-                if t.challenges.len() >= 256 {
-                    return Err("too many joins under way; try again".into());
-                }
-                t.challenges.insert(challenge, Instant::now());
+                let challenge = net::challenge(&shared.challenge_key, shared.now_ms(), nonce);
                 let mut w = Writer::new(Kind::Challenge);
                 w.bytes(&challenge);
                 Ok(w.finish())
             }
             Kind::Proof => {
-                let mut challenge = [0u8; 16];
-                challenge.copy_from_slice(
-                    r.bytes(16)?
-                        .get(..16)
-                        .ok_or_else(|| "a challenge of the wrong size".to_string())?,
-                );
+                let challenge: [u8; CHALLENGE] = r
+                    .bytes(CHALLENGE)?
+                    .try_into()
+                    .map_err(|_| "a challenge of the wrong size".to_string())?;
                 let mac = r.bytes(64)?.to_vec();
                 let threads = r.u32()?;
                 r.end()?;
-                let mut t = shared.table();
-                if t.challenges.remove(&challenge).is_none() {
-                    return Err("its challenge is not one this run handed out".into());
+                let made = net::challenge_made(&shared.challenge_key, &challenge, nonce)
+                    .ok_or("its challenge is not one this run handed out")?;
+                let life = u64::try_from(CHALLENGE_LIFE.as_millis()).unwrap_or(u64::MAX);
+                if shared.now_ms().saturating_sub(made) > life {
+                    return Err(format!(
+                        "its challenge is more than {} s old; join again",
+                        CHALLENGE_LIFE.as_secs()
+                    ));
                 }
                 if !net::proof_matches(
                     shared.secret.as_bytes(),
@@ -187,19 +287,34 @@ fn join(shared: &Shared, payload: &[u8]) -> Vec<u8> {
                 ) {
                     return Err("wrong secret".into());
                 }
+                let mut t = shared.table();
+                t.used.retain(|_, at| at.elapsed() <= CHALLENGE_LIFE);
+                if t.used.contains_key(&challenge) {
+                    return Err("its challenge was answered already (a replayed join)".into());
+                }
                 let slot = match t.slots.iter().position(|s| s.is_some_and(|s| s.0 == nonce)) {
                     Some(k) => k,
                     None => t.slots.iter().position(Option::is_none).ok_or_else(|| {
                         format!("all {} remote slots of this run are taken", t.slots.len())
                     })?,
                 };
+                t.used.insert(challenge, Instant::now());
                 t.slots[slot] = Some((nonce, Some(Instant::now())));
-                t.joined.insert(nonce);
+                let key =
+                    net::session_key(shared.secret.as_bytes(), &shared.run, &challenge, nonce);
+                let session = Arc::new(Session::new(&key, End::Gateway));
+                t.joined.insert(
+                    nonce,
+                    Joined {
+                        slot,
+                        session: Arc::clone(&session),
+                    },
+                );
                 drop(t);
                 say!("a remote worker ({threads} thread(s)) joins remote slot {slot}");
                 let mut w = Writer::new(Kind::Welcome);
                 w.u32(slot as u32).bytes(shared.config_text.as_bytes());
-                Ok(w.finish())
+                Ok(session.seal(&w.finish()))
             }
             k => Err(format!("a {k:?} frame where a join was expected")),
         }
@@ -210,14 +325,14 @@ fn join(shared: &Shared, payload: &[u8]) -> Vec<u8> {
     }
 }
 
-/// The secret of the run: `pool.secret_file`'s, or a fresh one written to the run folder.
+/// The secret of the run: `pool.secret_file`'s, or the run folder's [`SECRET_FILE`], made fresh
+/// (mode 0600) by the first gateway of the run and kept by a restarted one.
 fn secret(ctx: &RunContext) -> Result<String, RemoteError> {
     if let Some(p) = &ctx.config.pool.secret_file {
         return net::read_secret(p).map_err(RemoteError::Usage);
     }
     let path = ctx.out.join(SECRET_FILE);
     if let Ok(s) = net::read_secret(&path) {
-        // A restarted gateway keeps the run's secret.
         return Ok(s);
     }
     let bytes: [u8; 24] = rand::random();
@@ -260,12 +375,16 @@ pub fn run(ctx: &RunContext) -> Result<GatewayReport, RemoteError> {
         secret: secret(ctx)?,
         run: ctx.run_id.clone(),
         config_text,
+        challenge_key: rand::random(),
+        born: Instant::now(),
         garbage: AtomicU64::new(0),
         bytes_out: AtomicU64::new(0),
         bytes_in: AtomicU64::new(0),
         sent: Mutex::new(HashMap::new()),
+        said_refused: Mutex::new(Quiet::default()),
+        said_garbage: Mutex::new(Quiet::default()),
     });
-    let node = open_node("fimrh-gateway")?;
+    let node = open_node(node::GATEWAY)?;
     let control = Control::open(&node, &names.control())?;
     // Counted by the coordinator like a worker's: it waits for the gateway at start.
     let problems = Receiver::<Problem>::open_with(&node, &names.problems(), Backlog::Newest)?;
@@ -298,11 +417,11 @@ pub fn run(ctx: &RunContext) -> Result<GatewayReport, RemoteError> {
     let _live = session
         .liveliness()
         .declare_subscriber(keys.all_workers())
-        .history(true)
         .callback(move |smp| {
-            if let Some((slot, nonce)) = k2.parse_worker(smp.key_expr().as_str()) {
-                let alive = smp.kind() == zenoh::sample::SampleKind::Put;
-                let _ = t.send(Event::Live { slot, nonce, alive });
+            if smp.kind() == zenoh::sample::SampleKind::Delete {
+                if let Some((slot, nonce)) = k2.parse_worker(smp.key_expr().as_str()) {
+                    let _ = t.send(Event::Gone { slot, nonce });
+                }
             }
         })
         .wait()
@@ -323,15 +442,23 @@ pub fn run(ctx: &RunContext) -> Result<GatewayReport, RemoteError> {
             }
             let bytes = smp.payload().to_bytes();
             s.bytes_in.fetch_add(bytes.len() as u64, Ordering::Relaxed);
-            let decoded = Reader::open(&bytes).and_then(|(h, mut r)| {
-                if h.version != PROTOCOL_VERSION || h.kind != Kind::Result {
-                    return Err(format!("a {:?} frame of version {}", h.kind, h.version));
+            let event = s.open(slot, &bytes).and_then(|(nonce, h, body)| {
+                let mut r = Reader::body(&body);
+                match (h.version, h.kind) {
+                    (PROTOCOL_VERSION, Kind::Result) => {
+                        let (x, ns) = frame::decode_result(&mut r, (first + slot) as u32)?;
+                        Ok(Event::Result(nonce, x, ns))
+                    }
+                    (PROTOCOL_VERSION, Kind::Heartbeat) => {
+                        r.end()?;
+                        Ok(Event::Beat { slot, nonce })
+                    }
+                    (v, k) => Err(format!("a {k:?} frame of version {v}")),
                 }
-                frame::decode_result(&mut r, (first + slot) as u32)
             });
-            match decoded {
-                Ok((r, ns)) => {
-                    let _ = t.send(Event::Result(r, ns));
+            match event {
+                Ok(e) => {
+                    let _ = t.send(e);
                 }
                 Err(e) => s.garbage(&e),
             }
@@ -339,12 +466,24 @@ pub fn run(ctx: &RunContext) -> Result<GatewayReport, RemoteError> {
         .wait()
         .map_err(net::NetError::of)?;
     say!(
-        "listening for {remote} remote worker(s) on tcp/{listen} (worker slots {first}..{})",
-        first + remote
+        "listening for {remote} remote worker(s) on tcp/{listen} ({})",
+        slot_range(first, remote)
     );
 
     let mut report = GatewayReport::default();
     let mut threads: Vec<Option<SlotThread>> = (0..remote).map(|_| None).collect();
+    let mut beats: Vec<Instant> = vec![Instant::now(); remote];
+    let gone = |t: &mut Table, threads: &mut [Option<SlotThread>], slot: usize, why: &str| {
+        t.slots[slot] = None;
+        if let Some(th) = threads[slot].take() {
+            say!(
+                "the remote worker of slot {slot} (worker {}) is gone ({why}); its jobs are \
+                 dealt again",
+                first + slot
+            );
+            said_stop(slot, first, th.stop());
+        }
+    };
     let outcome = (|| -> Result<(), RemoteError> {
         loop {
             if control.shutdown_requested() {
@@ -354,10 +493,14 @@ pub fn run(ctx: &RunContext) -> Result<GatewayReport, RemoteError> {
             while problems.try_recv()?.is_some() {}
             problems.drain_events();
             match rx.recv_timeout(Duration::from_millis(5)) {
-                Ok(Event::Result(r, held_ns)) => {
-                    // Only a slot that is served: an answer from a worker that left is stale.
+                Ok(Event::Result(nonce, r, held_ns)) => {
+                    // Only from the worker that is served in that slot: an answer from a worker
+                    // that left is stale.
                     let slot = r.worker as usize - first;
-                    if threads.get(slot).is_some_and(Option::is_some) {
+                    let holder = shared.table().slots.get(slot).copied().flatten();
+                    if threads.get(slot).is_some_and(Option::is_some)
+                        && holder.is_some_and(|h| h.0 == nonce)
+                    {
                         results.send(&r)?;
                         report.results += 1;
                     }
@@ -373,74 +516,77 @@ pub fn run(ctx: &RunContext) -> Result<GatewayReport, RemoteError> {
                         report.round_trips.push((rtt, held_ns as f64 * 1e-9));
                     }
                 }
-                Ok(Event::Live { slot, nonce, alive }) => {
+                Ok(Event::Beat { slot, nonce }) => {
                     let mut t = shared.table();
-                    let held = t.slots.get(slot).copied().flatten();
-                    if slot >= remote {
-                        continue;
+                    let held = t.slots[slot];
+                    let ours = held.is_some_and(|h| h.0 == nonce)
+                        || (held.is_none() && t.joined.get(&nonce).is_some_and(|j| j.slot == slot));
+                    if ours {
+                        beats[slot] = Instant::now();
                     }
-                    if alive {
-                        let ours = held.is_some_and(|h| h.0 == nonce)
-                            || (held.is_none() && t.joined.contains(&nonce));
-                        if ours && threads[slot].is_none() {
-                            t.slots[slot] = Some((nonce, None));
-                            drop(t);
-                            threads[slot] = Some(SlotThread::start(
-                                ctx,
-                                first + slot,
-                                session
-                                    .declare_publisher(keys.slot(slot))
-                                    .congestion_control(zenoh::qos::CongestionControl::Block)
-                                    .express(true)
-                                    .wait()
-                                    .map_err(net::NetError::of)?,
-                                Arc::clone(&shared),
-                            ));
-                            report.joined += 1;
-                            say!("remote slot {slot} (worker {}) is served", first + slot);
-                        }
-                    } else if held.is_some_and(|h| h.0 == nonce) {
-                        t.slots[slot] = None;
+                    let sealed = t.joined.get(&nonce).map(|j| Arc::clone(&j.session));
+                    if let (true, true, Some(sealed)) = (ours, threads[slot].is_none(), sealed) {
+                        t.slots[slot] = Some((nonce, None));
                         drop(t);
-                        say!(
-                            "the remote worker of slot {slot} (worker {}) is gone; its jobs are \
-                             dealt again",
-                            first + slot
-                        );
-                        if let Some(th) = threads[slot].take() {
-                            said_stop(slot, first, th.stop());
-                        }
+                        threads[slot] = Some(SlotThread::start(
+                            ctx,
+                            first + slot,
+                            session
+                                .declare_publisher(keys.slot(slot))
+                                .congestion_control(zenoh::qos::CongestionControl::Block)
+                                .express(true)
+                                .wait()
+                                .map_err(net::NetError::of)?,
+                            sealed,
+                            Arc::clone(&shared),
+                        ));
+                        report.joined += 1;
+                        say!("remote slot {slot} (worker {}) is served", first + slot);
+                    }
+                }
+                Ok(Event::Gone { slot, nonce }) => {
+                    let mut t = shared.table();
+                    if t.slots
+                        .get(slot)
+                        .copied()
+                        .flatten()
+                        .is_some_and(|h| h.0 == nonce)
+                    {
+                        gone(&mut t, &mut threads, slot, "its token went");
                     }
                 }
                 Err(mpsc::RecvTimeoutError::Timeout) => {}
                 Err(mpsc::RecvTimeoutError::Disconnected) => return Ok(()),
             }
-            // Joins whose token never came, and slot threads that failed.
+            // Joins whose first heartbeat never came, served slots gone silent, and slot
+            // threads that failed.
             let mut t = shared.table();
-            for s in t.slots.iter_mut() {
-                if s.is_some_and(|(_, at)| at.is_some_and(|at| at.elapsed() > JOIN_GRACE)) {
-                    *s = None;
+            for slot in 0..remote {
+                match t.slots[slot] {
+                    Some((_, Some(at))) if at.elapsed() > JOIN_GRACE => t.slots[slot] = None,
+                    Some((_, None)) if beats[slot].elapsed() > BEAT_LEASE => {
+                        gone(&mut t, &mut threads, slot, "its heartbeats stopped");
+                    }
+                    _ => {}
                 }
-            }
-            drop(t);
-            for (slot, th) in threads.iter_mut().enumerate() {
-                if th.as_ref().is_some_and(SlotThread::finished) {
-                    if let Some(th) = th.take() {
+                if threads[slot].as_ref().is_some_and(SlotThread::finished) {
+                    if let Some(th) = threads[slot].take() {
                         said_stop(slot, first, th.stop());
                     }
-                    shared.table().slots[slot] = None;
+                    t.slots[slot] = None;
                 }
             }
         }
     })();
-    // The run is over (or this gateway fails): the remote workers are told, then let go.
+    // The run is over (or this gateway fails): every worker that joined is told, then let go.
     let end = Writer::new(Kind::End).finish();
     for (slot, th) in threads.iter_mut().enumerate() {
         if let Some(th) = th.take() {
-            let _ = th.publisher.put(end.clone()).wait();
             said_stop(slot, first, th.stop());
         }
-        let _ = session.put(keys.slot(slot), end.clone()).wait();
+    }
+    for j in shared.table().joined.values() {
+        let _ = session.put(keys.slot(j.slot), j.session.seal(&end)).wait();
     }
     let _ = session.close().wait();
     report.refused = shared.table().refused;
@@ -448,6 +594,14 @@ pub fn run(ctx: &RunContext) -> Result<GatewayReport, RemoteError> {
     report.bytes_out = shared.bytes_out.load(Ordering::Relaxed);
     report.bytes_in = shared.bytes_in.load(Ordering::Relaxed);
     outcome.map(|()| report)
+}
+
+/// "worker slot 2" or "worker slots 2 to 4".
+fn slot_range(first: usize, remote: usize) -> String {
+    match remote {
+        1 => format!("worker slot {first}"),
+        n => format!("worker slots {first} to {}", first + n - 1),
+    }
 }
 
 /// Say how a slot's service ended.
@@ -465,7 +619,6 @@ fn said_stop(slot: usize, first: usize, how: Result<usize, ServiceError>) {
 struct SlotThread {
     stop: Arc<AtomicBool>,
     handle: std::thread::JoinHandle<Result<usize, ServiceError>>,
-    publisher: Arc<zenoh::pubsub::Publisher<'static>>,
 }
 
 impl SlotThread {
@@ -473,17 +626,14 @@ impl SlotThread {
         ctx: &RunContext,
         index: usize,
         publisher: zenoh::pubsub::Publisher<'static>,
+        sealed: Arc<Session>,
         shared: Arc<Shared>,
     ) -> Self {
         let stop = Arc::new(AtomicBool::new(false));
-        let publisher = Arc::new(publisher);
-        let (ctx, s, p) = (ctx.clone(), Arc::clone(&stop), Arc::clone(&publisher));
-        let handle = std::thread::spawn(move || serve(&ctx, index, &s, &p, &shared));
-        Self {
-            stop,
-            handle,
-            publisher,
-        }
+        let (ctx, s) = (ctx.clone(), Arc::clone(&stop));
+        let handle =
+            std::thread::spawn(move || serve(&ctx, index, &s, &publisher, &sealed, &shared));
+        Self { stop, handle }
     }
 
     fn finished(&self) -> bool {
@@ -506,6 +656,7 @@ fn serve(
     index: usize,
     stop: &AtomicBool,
     publisher: &zenoh::pubsub::Publisher<'static>,
+    sealed: &Session,
     shared: &Shared,
 ) -> Result<usize, ServiceError> {
     let names = ctx.names();
@@ -515,7 +666,8 @@ fn serve(
     let mut latest: Option<Problem> = None;
     let mut forwarded: Option<u64> = None;
     let mut jobs_sent = 0;
-    let put = |bytes: Vec<u8>| -> Result<(), ServiceError> {
+    let put = |plain: Vec<u8>| -> Result<(), ServiceError> {
+        let bytes = sealed.seal(&plain);
         shared
             .bytes_out
             .fetch_add(bytes.len() as u64, Ordering::Relaxed);

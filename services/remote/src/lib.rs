@@ -11,7 +11,11 @@
 pub mod frame;
 pub mod gateway;
 pub mod net;
+pub mod seal;
 pub mod worker;
+
+/// The Zenoh this pool speaks, for programs and tests that talk to a run's pool directly.
+pub use zenoh;
 
 pub use frame::PROTOCOL_VERSION;
 pub use gateway::{run as run_gateway, GatewayReport};

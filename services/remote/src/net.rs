@@ -43,11 +43,26 @@ fn base() -> Result<zenoh::Config, NetError> {
     Ok(c)
 }
 
+/// How long the gateway waits for a new link to finish Zenoh's opening handshake before it
+/// drops it. A link that sends nothing holds one of [`ACCEPT_PENDING`] places for this long, so
+/// idle connections from an outsider cannot keep a worker out for longer.
+pub const ACCEPT_TIMEOUT: Duration = Duration::from_secs(2);
+/// Links that may be in Zenoh's opening handshake at once on the gateway.
+pub const ACCEPT_PENDING: usize = 1024;
+
 /// The gateway's session: listening on `listen` only.
 pub fn gateway_config(listen: SocketAddr) -> Result<zenoh::Config, NetError> {
     let mut c = base()?;
     c.insert_json5("listen/endpoints", &format!(r#"["tcp/{listen}"]"#))
         .map_err(NetError::of)?;
+    let accept_ms = ACCEPT_TIMEOUT.as_millis().to_string();
+    let pending = ACCEPT_PENDING.to_string();
+    for (key, value) in [
+        ("transport/unicast/accept_timeout", accept_ms.as_str()),
+        ("transport/unicast/accept_pending", pending.as_str()),
+    ] {
+        c.insert_json5(key, value).map_err(NetError::of)?;
+    }
     Ok(c)
 }
 
@@ -120,39 +135,83 @@ impl Keys {
     }
 }
 
+/// HMAC-SHA3-256 keyed by `key` of a label and `parts`.
+fn mac(key: &[u8], label: &[u8], parts: &[&[u8]]) -> Hmac<Sha3_256> {
+    // HMAC takes a key of any length, so this never fails; the fallback keeps it total.
+    let mut m = Hmac::<Sha3_256>::new_from_slice(key)
+        .unwrap_or_else(|_| Hmac::<Sha3_256>::new(&Default::default()));
+    m.update(label);
+    for p in parts {
+        m.update(p);
+    }
+    m
+}
+
+/// The length of a join challenge: when it was made (u64), 8 random bytes, a 16-byte tag.
+pub const CHALLENGE: usize = 32;
+
+/// A join challenge, made at `made_ms` (milliseconds on the gateway's own clock) for the worker
+/// `nonce`: the gateway keeps nothing per challenge, and checks it with [`challenge_age`], so
+/// that no number of joins started can fill a table.
+pub fn challenge(gateway_key: &[u8; 32], made_ms: u64, nonce: u64) -> [u8; CHALLENGE] {
+    let mut c = [0u8; CHALLENGE];
+    c[..8].copy_from_slice(&made_ms.to_le_bytes());
+    c[8..16].copy_from_slice(&rand::random::<[u8; 8]>());
+    let tag = mac(
+        gateway_key,
+        b"fimrh-challenge\0",
+        &[&c[..16], &nonce.to_le_bytes()],
+    )
+    .finalize()
+    .into_bytes();
+    c[16..].copy_from_slice(&tag[..16]);
+    c
+}
+
+/// When `c` was made (its `made_ms`), if it is a challenge of this gateway for `nonce`.
+pub fn challenge_made(gateway_key: &[u8; 32], c: &[u8; CHALLENGE], nonce: u64) -> Option<u64> {
+    mac(
+        gateway_key,
+        b"fimrh-challenge\0",
+        &[&c[..16], &nonce.to_le_bytes()],
+    )
+    .verify_truncated_left(&c[16..])
+    .ok()?;
+    let mut made = [0u8; 8];
+    made.copy_from_slice(&c[..8]);
+    Some(u64::from_le_bytes(made))
+}
+
+fn join_parts<'a>(run: &'a str, challenge: &'a [u8], nonce: &'a [u8; 8]) -> [&'a [u8]; 4] {
+    [run.as_bytes(), b"\0", challenge, nonce]
+}
+
 /// The proof of the secret in a join: HMAC-SHA3-256 of the run, the gateway's challenge and
 /// the worker's nonce, keyed by the secret. The secret itself never crosses the network.
-pub fn proof(secret: &[u8], run: &str, challenge: &[u8; 16], nonce: u64) -> [u8; 32] {
-    let mut mac = match Hmac::<Sha3_256>::new_from_slice(secret) {
-        Ok(m) => m,
-        // HMAC takes a key of any length.
-        Err(_) => return [0; 32],
-    };
-    mac.update(b"fimrh-join\0");
-    mac.update(run.as_bytes());
-    mac.update(b"\0");
-    mac.update(challenge);
-    mac.update(&nonce.to_le_bytes());
-    mac.finalize().into_bytes().into()
+pub fn proof(secret: &[u8], run: &str, challenge: &[u8], nonce: u64) -> [u8; 32] {
+    let n = nonce.to_le_bytes();
+    mac(secret, b"fimrh-join\0", &join_parts(run, challenge, &n))
+        .finalize()
+        .into_bytes()
+        .into()
 }
 
 /// True if `got` is the proof (in constant time).
-pub fn proof_matches(
-    secret: &[u8],
-    run: &str,
-    challenge: &[u8; 16],
-    nonce: u64,
-    got: &[u8],
-) -> bool {
-    let Ok(mut mac) = Hmac::<Sha3_256>::new_from_slice(secret) else {
-        return false;
-    };
-    mac.update(b"fimrh-join\0");
-    mac.update(run.as_bytes());
-    mac.update(b"\0");
-    mac.update(challenge);
-    mac.update(&nonce.to_le_bytes());
-    mac.verify_slice(got).is_ok()
+pub fn proof_matches(secret: &[u8], run: &str, challenge: &[u8], nonce: u64, got: &[u8]) -> bool {
+    let n = nonce.to_le_bytes();
+    mac(secret, b"fimrh-join\0", &join_parts(run, challenge, &n))
+        .verify_slice(got)
+        .is_ok()
+}
+
+/// The key of the session a join opens ([`crate::seal`]): like the proof, but under another
+/// label, so that the proof, which crosses the network, tells nothing of the key.
+pub fn session_key(secret: &[u8], run: &str, challenge: &[u8], nonce: u64) -> [u8; 32] {
+    let n = nonce.to_le_bytes();
+    mac(secret, b"fimrh-session\0", &join_parts(run, challenge, &n))
+        .finalize()
+        .into_bytes()
+        .into()
 }
 
 /// Read a secret: the first line of `path`, trimmed; at least 8 characters.
@@ -179,14 +238,36 @@ mod tests {
         assert_eq!(k.parse_worker(&k.worker(3, 0xabc)), Some((3, 0xabc)));
         assert_eq!(k.parse_results(&k.results(5)), Some(5));
         assert_eq!(k.parse_worker("fimrh/r1/pool/worker/x/1"), None);
-        let c = [7u8; 16];
+        let c = [7u8; CHALLENGE];
         let p = proof(b"secret-1", "r1", &c, 9);
         assert!(proof_matches(b"secret-1", "r1", &c, 9, &p));
         assert!(!proof_matches(b"secret-2", "r1", &c, 9, &p));
         assert!(!proof_matches(b"secret-1", "r2", &c, 9, &p));
         assert!(!proof_matches(b"secret-1", "r1", &c, 8, &p));
+        // The session key is not the proof, and depends on everything the proof does.
+        let k = session_key(b"secret-1", "r1", &c, 9);
+        assert_ne!(k, p);
+        assert_ne!(k, session_key(b"secret-2", "r1", &c, 9));
+        assert_ne!(k, session_key(b"secret-1", "r1", &c, 8));
         base().expect("the base config");
         worker_config("127.0.0.1:7447".parse().expect("addr")).expect("worker config");
         gateway_config("127.0.0.1:7447".parse().expect("addr")).expect("gateway config");
+    }
+
+    #[test]
+    fn challenges_are_checked_without_a_table() {
+        let key = [3u8; 32];
+        let c = challenge(&key, 1234, 77);
+        assert_eq!(challenge_made(&key, &c, 77), Some(1234));
+        // Another nonce, another gateway, or any altered byte: not ours.
+        assert_eq!(challenge_made(&key, &c, 78), None);
+        assert_eq!(challenge_made(&[4u8; 32], &c, 77), None);
+        for i in 0..CHALLENGE {
+            let mut d = c;
+            d[i] ^= 0x80;
+            assert_eq!(challenge_made(&key, &d, 77), None, "byte {i}");
+        }
+        // Two challenges of one instant differ.
+        assert_ne!(challenge(&key, 1234, 77), c);
     }
 }

@@ -1,20 +1,26 @@
 //! The remote worker: `fimrh worker --join tcp/HOST:PORT --run-id ID --secret-file FILE`.
 //!
 //! It joins the run (its versions, then the proof of the secret), gets its slot and the run's
-//! config, declares its liveliness token, and searches every job of its slot in this process
-//! with the local workers' code. It leaves when the run ends, or when the run's gateway has been
+//! config in a welcome sealed with the session's key (which proves that the run holds the
+//! secret too), says it is there with sealed heartbeats and a liveliness token, and searches
+//! every job of its slot in this process with the local workers' code. Every frame it takes or
+//! sends after the join is sealed ([`crate::seal`]); one that is not sealed by its session is
+//! dropped. It leaves when the run ends, or when the run's gateway has been
 //! gone for longer than the run's `timeout_s`. A cut link is survived: Zenoh reconnects, the
 //! token comes back, and the gateway serves the slot again.
 
 use crate::frame::{self, Kind, Reader, Writer, PROTOCOL_VERSION};
-use crate::net::{self, Keys};
+use crate::gateway::BEAT_EVERY;
+use crate::net::{self, Keys, CHALLENGE};
+use crate::seal::{End, Session};
 use crate::RemoteError;
 use fimrh_core::config::Config;
 use fimrh_core::plan::KERNEL_VERSION;
 use fimrh_planner::job::Prepared;
 use fimrh_run::say;
 use std::net::SocketAddr;
-use std::sync::mpsc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
@@ -74,7 +80,8 @@ fn ask(
     Ok(None)
 }
 
-/// Ask until the run answers (it may not have started yet), for at most `until`.
+/// Ask until the run answers (it may not have started yet, or its port may be crowded), for at
+/// most `until`, waiting longer after each try (0.2 s, doubling, at most 2 s).
 fn ask_run(
     session: &zenoh::Session,
     opts: &JoinOptions,
@@ -82,6 +89,7 @@ fn ask_run(
     frame: Vec<u8>,
     until: Instant,
 ) -> Result<(Kind, Vec<u8>), RemoteError> {
+    let mut pause = Duration::from_millis(200);
     loop {
         if let Some(answer) = ask(session, key, frame.clone())? {
             let (h, _) = Reader::open(&answer).map_err(|e| {
@@ -100,7 +108,46 @@ fn ask_run(
                 opts.timeout.as_secs_f64()
             )));
         }
-        std::thread::sleep(Duration::from_millis(200));
+        std::thread::sleep(pause.min(until.saturating_duration_since(Instant::now())));
+        pause = (pause * 2).min(Duration::from_secs(2));
+    }
+}
+
+/// Sends a sealed heartbeat every [`BEAT_EVERY`] until dropped.
+struct Heartbeat {
+    stop: Arc<AtomicBool>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Heartbeat {
+    fn start(session: zenoh::Session, key: String, sealed: Arc<Session>) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let s = Arc::clone(&stop);
+        let beat = Writer::new(Kind::Heartbeat).finish();
+        let handle = std::thread::spawn(move || {
+            while !s.load(Ordering::Relaxed) {
+                // Dropped, never queued, while the link is down.
+                let _ = session
+                    .put(&key, sealed.seal(&beat))
+                    .congestion_control(zenoh::qos::CongestionControl::Drop)
+                    .express(true)
+                    .wait();
+                std::thread::sleep(BEAT_EVERY);
+            }
+        });
+        Self {
+            stop,
+            handle: Some(handle),
+        }
+    }
+}
+
+impl Drop for Heartbeat {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
     }
 }
 
@@ -134,9 +181,9 @@ pub fn run(opts: &JoinOptions) -> Result<WorkerReport, RemoteError> {
     if kind != Kind::Challenge {
         return Err(refused(&answer));
     }
-    let challenge: [u8; 16] = Reader::open(&answer)
+    let challenge: [u8; CHALLENGE] = Reader::open(&answer)
         .and_then(|(_, mut r)| {
-            let b = r.bytes(16)?;
+            let b = r.bytes(CHALLENGE)?;
             b.try_into().map_err(|_| "a short challenge".to_string())
         })
         .map_err(|e| RemoteError::Lost(format!("the run's challenge: {e}")))?;
@@ -147,8 +194,16 @@ pub fn run(opts: &JoinOptions) -> Result<WorkerReport, RemoteError> {
     if kind != Kind::Welcome {
         return Err(refused(&answer));
     }
-    let (slot, config) = Reader::open(&answer)
-        .and_then(|(_, mut r)| {
+    let key = net::session_key(opts.secret.as_bytes(), &opts.run_id, &challenge, nonce);
+    let sealed = Arc::new(Session::new(&key, End::Worker));
+    let (_, welcome) = sealed.open(&answer).map_err(|e| {
+        RemoteError::Lost(format!(
+            "the run at tcp/{} sent a welcome it could not have made with this secret ({e})",
+            opts.join
+        ))
+    })?;
+    let (slot, config) = Ok::<_, String>(Reader::body(&welcome))
+        .and_then(|mut r| {
             let slot = r.u32()? as usize;
             let text = r.text(frame::MAX_FRAME)?;
             r.end()?;
@@ -187,8 +242,10 @@ pub fn run(opts: &JoinOptions) -> Result<WorkerReport, RemoteError> {
         .express(true)
         .wait()
         .map_err(net::NetError::of)?;
-    // Last: the gateway serves the slot once it sees the token, and by then the subscriber
-    // above is declared (declarations travel in order).
+    // The gateway serves the slot from the first heartbeat on, and by then the subscriber above
+    // is declared (declarations travel in order). The token tells the gateway at once when this
+    // process or its link goes.
+    let _beat = Heartbeat::start(session.clone(), keys.results(slot), Arc::clone(&sealed));
     let _token = session
         .liveliness()
         .declare_token(keys.worker(slot, nonce))
@@ -214,7 +271,7 @@ pub fn run(opts: &JoinOptions) -> Result<WorkerReport, RemoteError> {
     let drop_frame = |report: &mut WorkerReport, why: &str| {
         report.garbage += 1;
         if report.garbage <= 5 {
-            say!("dropped a malformed frame from the run: {why}");
+            say!("dropped a frame from the run: {why}");
         }
     };
     loop {
@@ -244,13 +301,14 @@ pub fn run(opts: &JoinOptions) -> Result<WorkerReport, RemoteError> {
             }
             Msg::Frame(b, at) => (b, at),
         };
-        let (h, mut r) = match Reader::open(&bytes) {
+        let (h, body) = match sealed.open(&bytes) {
             Ok(x) => x,
             Err(e) => {
                 drop_frame(&mut report, &e);
                 continue;
             }
         };
+        let mut r = Reader::body(&body);
         if h.version != PROTOCOL_VERSION {
             drop_frame(
                 &mut report,
@@ -306,7 +364,7 @@ pub fn run(opts: &JoinOptions) -> Result<WorkerReport, RemoteError> {
                 // trip spent on this host (queued behind another job, then searched).
                 let ns = u64::try_from(arrived.elapsed().as_nanos()).unwrap_or(u64::MAX);
                 results
-                    .put(frame::encode_result(&answer, ns))
+                    .put(sealed.seal(&frame::encode_result(&answer, ns)))
                     .wait()
                     .map_err(net::NetError::of)?;
                 report.jobs += 1;

@@ -109,6 +109,8 @@ pub mod node {
     pub const COORDINATOR: &str = "fimrh-coordinator";
     /// The launcher of `fimrh run`.
     pub const LAUNCHER: &str = "fimrh-launcher";
+    /// The gateway of the remote worker slots (`pool.remote` > 0).
+    pub const GATEWAY: &str = "fimrh-gateway";
 
     /// Planner worker `k`.
     pub fn worker(k: usize) -> String {
