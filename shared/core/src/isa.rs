@@ -7,8 +7,9 @@
 //! its own, and `mul_add` is correctly rounded with or without FMA hardware, so only the speed
 //! depends on the CPU.
 //!
-//! This is the one place where fimrh-core needs `unsafe`: calling a function compiled for
-//! instructions the CPU may lack. Each such call is guarded by an [`Isa`] that only
+//! fimrh-core needs `unsafe` for one reason only: calling a function compiled for instructions
+//! the CPU may lack (the `#[target_feature]` copies here and in `estimate/kernel.rs`, which
+//! are `unsafe fn` for that reason alone). Each such call is guarded by an [`Isa`] that only
 //! [`Isa::detect`] can make choose them.
 
 use std::sync::OnceLock;
