@@ -2,11 +2,16 @@
 //! cell is one setup on one realization, in the order the sweep enumerates them) into a partial
 //! folder: the result rows of its cells, the config it ran (`config.toml`) and a manifest
 //! (`manifest.json`). [`read_set`] checks that a set of partial folders is one whole sweep, so
-//! that a merge of their rows writes what a single host writes.
+//! that a merge of their rows writes what a single host writes, and that each folder holds
+//! what its shard wrote: the manifest records each result table's rows, bytes and SHA3-256,
+//! and its own digest, and a table or manifest that differs (cut short, a row lost, edited) is
+//! refused, naming the folder and the file. The digests guard against damage (a copy cut
+//! short, a file edited by hand), not against a forger, who can recompute them.
 
 use fimrh_core::config::Config;
 use fimrh_run::dir::{write_atomic, DirError};
 use serde::{Deserialize, Serialize};
+use sha3::{Digest as _, Sha3_256};
 use std::collections::HashMap;
 use std::hash::Hash;
 use std::path::{Path, PathBuf};
@@ -18,7 +23,13 @@ pub const CONFIG: &str = fimrh_run::dir::CONFIG;
 /// The files a partial folder holds beside the result tables.
 pub const FILES: [&str; 2] = [MANIFEST, CONFIG];
 
-/// Shard `k` of `n` (1 ≤ k ≤ n): the cells i of a sweep with i mod n = k − 1.
+/// The most shards a sweep may be split into. `fimrh merge` is given every shard's folder on
+/// its command line, and Linux's limit on a command line (`ARG_MAX`, commonly 2 MiB) holds
+/// 10,000 paths of up to 200 bytes; it is also far more shards than the sweeps have cells (the
+/// paper's experiment has 250), so a shard beyond them would run nothing.
+pub const MAX_SHARDS: usize = 10_000;
+
+/// Shard `k` of `n` (1 ≤ k ≤ n ≤ [`MAX_SHARDS`]): the cells i of a sweep with i mod n = k − 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Shard {
     k: usize,
@@ -26,9 +37,9 @@ pub struct Shard {
 }
 
 impl Shard {
-    /// Shard `k` of `n`; `None` unless 1 ≤ k ≤ n.
+    /// Shard `k` of `n`; `None` unless 1 ≤ k ≤ n ≤ [`MAX_SHARDS`].
     pub fn new(k: usize, n: usize) -> Option<Self> {
-        (1..=n).contains(&k).then_some(Self { k, n })
+        (n <= MAX_SHARDS && (1..=n).contains(&k)).then_some(Self { k, n })
     }
 
     /// Which shard (1-based).
@@ -50,15 +61,44 @@ impl Shard {
 impl std::str::FromStr for Shard {
     type Err = String;
 
-    /// `K/N`, e.g. `2/8`.
+    /// `K/N`, e.g. `2/8`. The message of a bad one quotes at most 40 characters of it.
     fn from_str(s: &str) -> Result<Self, String> {
-        let bad =
-            || format!("must be K/N, shard K of N with 1 ≤ K ≤ N (1/4, 2/4, 3/4, 4/4), got `{s}`");
+        let shown: String = s.chars().take(40).collect();
+        let shown = if shown.len() < s.len() {
+            format!("{shown}…")
+        } else {
+            shown
+        };
+        let bad = || {
+            format!(
+                "must be K/N, shard K of N with 1 ≤ K ≤ N ≤ {MAX_SHARDS} (1/4, 2/4, 3/4, 4/4), \
+                 got `{shown}`"
+            )
+        };
         let (k, n) = s.split_once('/').ok_or_else(bad)?;
-        let (k, n) = (
-            k.trim().parse().map_err(|_| bad())?,
-            n.trim().parse().map_err(|_| bad())?,
-        );
+        let number = |t: &str| -> Result<u128, String> {
+            let t = t.trim();
+            if t.is_empty() || !t.bytes().all(|b| b.is_ascii_digit()) {
+                return Err(bad());
+            }
+            // Digits beyond u128 are a number too, just too many shards.
+            Ok(t.parse().unwrap_or(u128::MAX))
+        };
+        let (k, n) = (number(k)?, number(n)?);
+        if n > MAX_SHARDS as u128 {
+            return Err(format!(
+                "must be K/N with N at most {MAX_SHARDS} shards (`fimrh merge` takes every \
+                 shard's folder on one command line), got N = {}",
+                if n == u128::MAX {
+                    "a number beyond 2^128".to_string()
+                } else {
+                    n.to_string()
+                }
+            ));
+        }
+        let (Ok(k), Ok(n)) = (usize::try_from(k), usize::try_from(n)) else {
+            return Err(bad());
+        };
         Shard::new(k, n).ok_or_else(bad)
     }
 }
@@ -91,6 +131,80 @@ pub struct Manifest {
     pub wall_seconds: f64,
     /// Threads its runs shared.
     pub threads: usize,
+    /// The result tables the folder holds, each with its size and digest.
+    pub files: Vec<FileDigest>,
+    /// `sha3-256:` and the SHA3-256 of the manifest's own text with this field empty (`""`):
+    /// a manifest changed after it was written is refused.
+    pub digest: String,
+}
+
+/// A result table of a partial folder as its shard wrote it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FileDigest {
+    /// The file's name in the folder.
+    pub name: String,
+    /// Its rows: the lines after the header (no field of these tables holds a line end).
+    pub rows: u64,
+    /// Its length in bytes.
+    pub bytes: u64,
+    /// The SHA3-256 of its bytes, in hex.
+    pub sha3_256: String,
+}
+
+impl FileDigest {
+    /// The digest of `bytes`, a file named `name`.
+    pub fn of(name: &str, bytes: &[u8]) -> Self {
+        let lines = bytes.iter().filter(|&&b| b == b'\n').count() as u64;
+        Self {
+            name: name.to_string(),
+            rows: lines.saturating_sub(1),
+            bytes: bytes.len() as u64,
+            sha3_256: sha3_hex(bytes),
+        }
+    }
+}
+
+/// SHA3-256 of `bytes`, in lower-case hex.
+fn sha3_hex(bytes: &[u8]) -> String {
+    Sha3_256::digest(bytes)
+        .iter()
+        .fold(String::with_capacity(64), |mut s, b| {
+            use std::fmt::Write as _;
+            let _ = write!(s, "{b:02x}");
+            s
+        })
+}
+
+/// The text of `manifest` with its [`Manifest::digest`] filled in.
+fn manifest_text(manifest: &Manifest) -> Result<String, DirError> {
+    let encode = |m: &Manifest| {
+        serde_json::to_string_pretty(m)
+            .map(|mut s| {
+                s.push('\n');
+                s
+            })
+            .map_err(|e| DirError::Encode {
+                file: MANIFEST.to_string(),
+                what: e.to_string(),
+            })
+    };
+    let mut m = manifest.clone();
+    m.digest = String::new();
+    m.digest = format!("sha3-256:{}", sha3_hex(encode(&m)?.as_bytes()));
+    encode(&m)
+}
+
+/// Check that `text`, a manifest that says `digest`, is the text that digest was made of: with
+/// the digest's value emptied, its SHA3-256 is the digest.
+fn manifest_intact(text: &str, digest: &str) -> bool {
+    let quoted = format!("\"{digest}\"");
+    digest.starts_with("sha3-256:")
+        && text.matches(&quoted).count() == 1
+        && format!(
+            "sha3-256:{}",
+            sha3_hex(text.replacen(&quoted, "\"\"", 1).as_bytes())
+        ) == digest
 }
 
 /// A hash of a config's text: FNV-1a (64 bits) in hex, `fnv1a64:` first.
@@ -111,7 +225,8 @@ pub(crate) fn config_text(config: &Config) -> Result<String, DirError> {
     })
 }
 
-/// Write a partial folder's `config.toml` and `manifest.json` (after its rows).
+/// Write a partial folder's `config.toml` and `manifest.json` (after its rows: `tables`, the
+/// result tables it holds, are read back for their digests).
 pub(crate) fn write_partial(
     out: &Path,
     config: &Config,
@@ -119,8 +234,15 @@ pub(crate) fn write_partial(
     total_cells: usize,
     wall_seconds: f64,
     threads: usize,
+    tables: &[&str],
 ) -> Result<(), DirError> {
     let text = config_text(config)?;
+    let mut files = Vec::with_capacity(tables.len());
+    for name in tables {
+        let path = out.join(name);
+        let bytes = std::fs::read(&path).map_err(|source| DirError::Io { path, source })?;
+        files.push(FileDigest::of(name, &bytes));
+    }
     let manifest = Manifest {
         fimrh_version: env!("CARGO_PKG_VERSION").to_string(),
         config_hash: config_hash(&text),
@@ -131,12 +253,10 @@ pub(crate) fn write_partial(
         cells: shard.cells(total_cells),
         wall_seconds,
         threads,
+        files,
+        digest: String::new(),
     };
-    let mut json = serde_json::to_string_pretty(&manifest).map_err(|e| DirError::Encode {
-        file: MANIFEST.to_string(),
-        what: e.to_string(),
-    })?;
-    json.push('\n');
+    let json = manifest_text(&manifest)?;
     write_atomic(out, CONFIG, &text)?;
     write_atomic(out, MANIFEST, &json)
 }
@@ -262,9 +382,46 @@ fn read_text(path: &Path) -> Result<String, MergeError> {
     })
 }
 
+/// Check that the result tables of the partial folder `dir` are those its manifest lists, as
+/// its shard wrote them: their rows, bytes and SHA3-256.
+fn check_files(dir: &Path, manifest: &Manifest) -> Result<(), MergeError> {
+    for want in &manifest.files {
+        let path = dir.join(&want.name);
+        if Path::new(&want.name).file_name() != Some(std::ffi::OsStr::new(&want.name)) {
+            return Err(MergeError::invalid(
+                dir.join(MANIFEST),
+                "it lists a file outside its folder",
+            ));
+        }
+        let bytes = std::fs::read(&path).map_err(|source| MergeError::Read {
+            path: path.clone(),
+            source,
+        })?;
+        let got = FileDigest::of(&want.name, &bytes);
+        if (got.rows, got.bytes) != (want.rows, want.bytes) {
+            return Err(MergeError::invalid(
+                path,
+                format!(
+                    "holds {} row(s) in {} bytes, the manifest says {} row(s) in {} bytes: the \
+                     file was cut short or changed after the shard was written",
+                    got.rows, got.bytes, want.rows, want.bytes
+                ),
+            ));
+        }
+        if got.sha3_256 != want.sha3_256 {
+            return Err(MergeError::invalid(
+                path,
+                "its SHA3-256 is not the manifest's: the file was changed after the shard was \
+                 written",
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Read the manifests and configs of `dirs` and check that they are the shards of one sweep:
 /// written by this version of fimrh, with one seed and one config, split alike, each shard
-/// once, none missing.
+/// once, none missing, and each folder's manifest and result tables as its shard wrote them.
 pub(crate) fn read_set(dirs: &[PathBuf]) -> Result<ShardSet, MergeError> {
     let mut parts = Vec::with_capacity(dirs.len());
     let mut texts = Vec::with_capacity(dirs.len());
@@ -273,8 +430,25 @@ pub(crate) fn read_set(dirs: &[PathBuf]) -> Result<ShardSet, MergeError> {
         if !path.exists() {
             return Err(MergeError::NotAShard { dir: dir.clone() });
         }
-        let manifest: Manifest = serde_json::from_str(&read_text(&path)?)
+        let manifest_text = read_text(&path)?;
+        let manifest: Manifest = serde_json::from_str(&manifest_text)
             .map_err(|e| MergeError::invalid(path.clone(), e.to_string()))?;
+        if !manifest_intact(&manifest_text, &manifest.digest) {
+            return Err(MergeError::invalid(
+                path,
+                "its digest is not that of its text: the manifest was changed after the shard \
+                 was written",
+            ));
+        }
+        if !(1..=MAX_SHARDS).contains(&manifest.shards) {
+            return Err(MergeError::invalid(
+                path,
+                format!(
+                    "it says {} shards: N must be in 1..={MAX_SHARDS}",
+                    manifest.shards
+                ),
+            ));
+        }
         let config_path = dir.join(CONFIG);
         let text = read_text(&config_path)?;
         if config_hash(&text) != manifest.config_hash {
@@ -287,6 +461,7 @@ pub(crate) fn read_set(dirs: &[PathBuf]) -> Result<ShardSet, MergeError> {
                 ),
             ));
         }
+        check_files(dir, &manifest)?;
         parts.push(Part {
             dir: dir.clone(),
             manifest,
@@ -319,6 +494,14 @@ pub(crate) fn read_set(dirs: &[PathBuf]) -> Result<ShardSet, MergeError> {
                 f.config_hash, m.config_hash
             )));
         }
+        let names = |m: &Manifest| m.files.iter().map(|f| f.name.clone()).collect::<Vec<_>>();
+        if names(m) != names(f) {
+            return Err(MergeError::Set(format!(
+                "the shards hold different result tables: {a} holds {}, {b} holds {}",
+                names(f).join(", "),
+                names(m).join(", ")
+            )));
+        }
         if m.shards != f.shards {
             return Err(MergeError::Set(format!(
                 "the shards split the sweep differently: {a} is shard {}/{}, {b} is {}/{}",
@@ -345,14 +528,16 @@ pub(crate) fn read_set(dirs: &[PathBuf]) -> Result<ShardSet, MergeError> {
         }
         *slot = Some(p);
     }
-    let missing: Vec<String> = (1..=n)
-        .filter(|&k| by_shard[k - 1].is_none())
-        .map(|k| format!("{k}/{n}"))
-        .collect();
+    let missing: Vec<usize> = (1..=n).filter(|&k| by_shard[k - 1].is_none()).collect();
     if !missing.is_empty() {
+        let shown: Vec<String> = missing.iter().take(8).map(|k| format!("{k}/{n}")).collect();
+        let more = match missing.len() {
+            m if m > 8 => format!(" and {} more", m - 8),
+            _ => String::new(),
+        };
         return Err(MergeError::Set(format!(
-            "shard(s) {} missing: a merge needs all {n} shards of the sweep, got {}",
-            missing.join(", "),
+            "shard(s) {}{more} missing: a merge needs all {n} shards of the sweep, got {}",
+            shown.join(", "),
             parts.len()
         )));
     }
@@ -417,6 +602,134 @@ mod tests {
             let e = bad.parse::<Shard>().expect_err(bad);
             assert!(e.contains("K/N"), "{bad}: {e}");
         }
+    }
+
+    /// N is bounded, however it is written, and the message stays short.
+    #[test]
+    fn too_many_shards_are_refused_with_a_short_message() {
+        assert_eq!("10000/10000".parse::<Shard>().map(Shard::n), Ok(MAX_SHARDS));
+        let huge = format!("1/{}", "9".repeat(300));
+        for bad in [
+            "1/10001",
+            "1/10000000",
+            "1/1000000000",
+            "1/18446744073709551615",
+            "1/18446744073709551616",
+            huge.as_str(),
+        ] {
+            let e = bad.parse::<Shard>().expect_err(bad);
+            assert!(
+                e.contains("K/N") && e.contains("at most 10000"),
+                "{bad}: {e}"
+            );
+            assert!(e.len() < 200, "{bad}: {} bytes: {e}", e.len());
+        }
+        let e = format!("{}/3", "7".repeat(300))
+            .parse::<Shard>()
+            .expect_err("K > N");
+        assert!(e.len() < 200, "{e}");
+    }
+
+    /// A partial folder of shard `k` of `n` (one table, `t.csv`) in a fresh folder `name`.
+    fn part(name: &str, k: usize, n: usize) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("fimrh-lab-shard-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("folder");
+        std::fs::write(dir.join("t.csv"), "a,b\n1,2\n3,4\n").expect("table");
+        let shard = Shard::new(k, n).expect("shard");
+        write_partial(&dir, &Config::paper(), shard, n, 1.5, 1, &["t.csv"]).expect("write");
+        dir
+    }
+
+    /// The manifest records the table's rows, bytes and SHA3-256 (the digest of its bytes
+    /// computed apart, by Python's `hashlib.sha3_256`), and its own digest; a part whose table or
+    /// manifest changed is refused, naming the file.
+    #[test]
+    fn a_part_that_is_not_as_written_is_refused() {
+        let dir = part("digests", 1, 1);
+        let text = std::fs::read_to_string(dir.join(MANIFEST)).expect("manifest");
+        let m: Manifest = serde_json::from_str(&text).expect("json");
+        assert_eq!(
+            m.files,
+            [FileDigest {
+                name: "t.csv".into(),
+                rows: 2,
+                bytes: 12,
+                sha3_256: "5d4f12ba1183a391f9053c497425c97dbc8b78b7ada9d3b1eac6da2b3448b27c".into(),
+            }]
+        );
+        assert!(manifest_intact(&text, &m.digest));
+        read_set(std::slice::from_ref(&dir)).expect("an intact part");
+        let refused = |what: &str, edit: &dyn Fn(&Path)| {
+            let d = part(what, 1, 1);
+            edit(&d);
+            let e = read_set(std::slice::from_ref(&d))
+                .expect_err(what)
+                .to_string();
+            let _ = std::fs::remove_dir_all(&d);
+            e
+        };
+        let e = refused("cut", &|d| {
+            std::fs::write(d.join("t.csv"), "a,b\n1,2\n3,").expect("cut");
+        });
+        assert!(
+            e.contains("t.csv: holds 1 row(s) in 10 bytes, the manifest says 2 row(s) in 12"),
+            "{e}"
+        );
+        let e = refused("a-row-lost", &|d| {
+            std::fs::write(d.join("t.csv"), "a,b\n1,2\n").expect("row lost");
+        });
+        assert!(e.contains("t.csv: holds 1 row(s) in 8 bytes"), "{e}");
+        let e = refused("edited", &|d| {
+            std::fs::write(d.join("t.csv"), "a,b\n1,2\n3,5\n").expect("edit");
+        });
+        assert!(
+            e.contains("t.csv: its SHA3-256 is not the manifest's"),
+            "{e}"
+        );
+        let e = refused("manifest-edited", &|d| {
+            let t = std::fs::read_to_string(d.join(MANIFEST)).expect("manifest");
+            std::fs::write(
+                d.join(MANIFEST),
+                t.replacen("\"rows\": 2", "\"rows\": 3", 1),
+            )
+            .expect("edit");
+        });
+        assert!(
+            e.contains("manifest.json: its digest is not that of its text"),
+            "{e}"
+        );
+        let e = refused("table-gone", &|d| {
+            std::fs::remove_file(d.join("t.csv")).expect("remove");
+        });
+        assert!(e.contains("cannot read") && e.contains("t.csv"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A manifest (with a digest of its own) that says too many shards is refused, and the
+    /// list of missing shards is cut short.
+    #[test]
+    fn a_manifest_of_too_many_shards_is_refused_shortly() {
+        let dir = part("many", 1, MAX_SHARDS);
+        let e = read_set(std::slice::from_ref(&dir))
+            .expect_err("missing")
+            .to_string();
+        assert!(e.contains("shard(s) 2/10000, 3/10000,"), "{e}");
+        assert!(e.contains("and 9991 more missing"), "{e}");
+        assert!(e.len() < 300, "{} bytes: {e}", e.len());
+        // N beyond the bound, as a manifest could say it (its digest made for that text).
+        let path = dir.join(MANIFEST);
+        let mut m: Manifest =
+            serde_json::from_str(&std::fs::read_to_string(&path).expect("manifest")).expect("json");
+        m.shards = usize::MAX;
+        std::fs::write(&path, manifest_text(&m).expect("text")).expect("write");
+        let e = read_set(std::slice::from_ref(&dir))
+            .expect_err("too many")
+            .to_string();
+        assert!(e.contains("N must be in 1..=10000"), "{e}");
+        assert!(e.len() < 300, "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// FNV-1a's published test vectors.

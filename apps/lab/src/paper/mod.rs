@@ -65,7 +65,15 @@ pub(crate) fn run_shard(
     let mine: Vec<(usize, Method)> = shard.cells(all.len()).iter().map(|&i| all[i]).collect();
     let f = run_cells(config, &mine, jobs)?;
     rows::write(out, &f.runs)?;
-    shard::write_partial(out, config, shard, all.len(), f.wall, f.threads)?;
+    shard::write_partial(
+        out,
+        config,
+        shard,
+        all.len(),
+        f.wall,
+        f.threads,
+        &rows::TABLES,
+    )?;
     Ok(format!(
         "shard {shard}: {} of {} runs in {:.1} s; wrote {}",
         f.runs.len(),

@@ -286,6 +286,9 @@ impl Row for PointRow {
     }
 }
 
+/// The result tables [`write`] writes (a partial folder's manifest holds their digests).
+pub(crate) const TABLES: [&str; 5] = [RUNS, COSTS, TIMING, CRLB, TRAJECTORIES];
+
 /// Write the result files of `runs` into `out`.
 pub(crate) fn write(out: &Path, runs: &[Run]) -> Result<(), DirError> {
     let mut errors = Vec::new();

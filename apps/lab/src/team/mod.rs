@@ -262,7 +262,15 @@ pub(crate) fn run_shard(
     let mine: Vec<(usize, usize)> = shard.cells(all.len()).iter().map(|&i| all[i]).collect();
     let f = run_cells(config, &s, &mine, jobs)?;
     rows::write(out, &s.variants, &f.runs)?;
-    shard::write_partial(out, config, shard, all.len(), f.wall, f.threads)?;
+    shard::write_partial(
+        out,
+        config,
+        shard,
+        all.len(),
+        f.wall,
+        f.threads,
+        &rows::TABLES,
+    )?;
     Ok(format!(
         "shard {shard}: {} of {} runs in {:.1} s; wrote {}",
         f.runs.len(),

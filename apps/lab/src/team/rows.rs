@@ -239,6 +239,9 @@ impl Row for CrlbRow {
     }
 }
 
+/// The result tables [`write`] writes (a partial folder's manifest holds their digests).
+pub(super) const TABLES: [&str; 3] = [RUNS, COSTS, CRLB];
+
 /// Write the result files of `runs` (of the sweep's `variants`) into `out`.
 pub(super) fn write(out: &Path, variants: &[Variant], runs: &[Run]) -> Result<(), DirError> {
     let mut errors = Vec::new();
