@@ -316,6 +316,154 @@ fn merge_refuses_folders_that_are_not_one_sweep() {
     }
 }
 
+/// `fimrh merge` refuses, with exit code 2 and a message naming the part and the file, a part
+/// whose result tables or manifest are not as its shard wrote them: runs.csv cut 7 bytes short,
+/// trajectories.csv without its last row, timing.csv without one row, a manifest edited by
+/// hand. The same parts, intact, merge.
+#[test]
+fn merge_refuses_parts_that_are_not_as_written() {
+    let dir = scratch("merge-integrity");
+    let parts: Vec<std::path::PathBuf> = (1..=2).map(|k| dir.join(format!("shard-{k}"))).collect();
+    for (k, part) in (1..=2).zip(&parts) {
+        let o = fimrh(&[
+            "experiment",
+            "config/quick.toml",
+            "--out",
+            part.to_str().expect("utf-8"),
+            "--realizations",
+            "1",
+            "--shard",
+            &format!("{k}/2"),
+            "--jobs",
+            "1",
+        ]);
+        assert_eq!(o.status.code(), Some(0), "shard {k}: {}", stderr(&o));
+    }
+    let merge = |first: &Path, out: &Path| {
+        fimrh(&[
+            "merge",
+            "--out",
+            out.to_str().expect("utf-8"),
+            first.to_str().expect("utf-8"),
+            parts[1].to_str().expect("utf-8"),
+        ])
+    };
+    let o = merge(&parts[0], &dir.join("merged"));
+    assert_eq!(o.status.code(), Some(0), "intact parts: {}", stderr(&o));
+    // Lines of a file but the `skip`-th data line (counted from 1; 0: the last).
+    let without_row = |text: &str, skip: usize| -> String {
+        let mut lines: Vec<&str> = text.lines().collect();
+        let i = if skip == 0 { lines.len() - 1 } else { skip };
+        lines.remove(i);
+        lines.iter().map(|l| format!("{l}\n")).collect()
+    };
+    type Edit = Box<dyn Fn(&str) -> String>;
+    let cases: Vec<(&str, &str, Edit, &str)> = vec![
+        (
+            "runs-cut",
+            "runs.csv",
+            Box::new(|t: &str| t[..t.len() - 7].to_string()),
+            "the file was cut short or changed after the shard was written",
+        ),
+        (
+            "trajectory-row-lost",
+            "trajectories.csv",
+            Box::new(move |t: &str| without_row(t, 0)),
+            "the file was cut short or changed after the shard was written",
+        ),
+        (
+            "timing-row-lost",
+            "timing.csv",
+            Box::new(move |t: &str| without_row(t, 2)),
+            "the file was cut short or changed after the shard was written",
+        ),
+        (
+            "manifest-tampered",
+            "manifest.json",
+            Box::new(|t: &str| {
+                assert!(t.contains("\"threads\": 1"), "{t}");
+                t.replacen("\"threads\": 1", "\"threads\": 2", 1)
+            }),
+            "the manifest was changed after the shard was written",
+        ),
+    ];
+    for (name, file, edit, why) in cases {
+        let bad = dir.join(name);
+        std::fs::create_dir_all(&bad).expect("folder");
+        for f in std::fs::read_dir(&parts[0]).expect("shard 1") {
+            let f = f.expect("entry").path();
+            std::fs::copy(&f, bad.join(f.file_name().expect("name"))).expect("copy");
+        }
+        let text = read(&bad.join(file));
+        let edited = edit(&text);
+        assert_ne!(edited, text, "{name}");
+        std::fs::write(bad.join(file), edited).expect("edit");
+        let out = dir.join(format!("merged-{name}"));
+        let o = merge(&bad, &out);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        let named = format!("{}: ", bad.join(file).display());
+        assert!(err.contains(&named) && err.contains(why), "{name}: {err}");
+        assert!(err.len() < 600, "{name}: a short message: {err}");
+        assert!(!out.join("report.md").exists(), "{name} wrote a report");
+    }
+}
+
+/// `--shard K/N` with N beyond the bound (10,000), however large, is refused at once with exit
+/// code 2 and a short message naming `--shard`, and writes no partial folder.
+#[test]
+fn shard_counts_beyond_the_bound_are_refused() {
+    let dir = scratch("shard-bound");
+    for n in ["18446744073709551615", "10000000", "1000000000"] {
+        let out = dir.join(format!("n-{n}"));
+        let o = fimrh(&[
+            "experiment",
+            "config/quick.toml",
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--shard",
+            &format!("1/{n}"),
+        ]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "1/{n}: {err}");
+        assert!(
+            err.contains("--shard") && err.contains("at most 10000"),
+            "1/{n}: {err}"
+        );
+        assert!(err.len() < 600, "1/{n}: a short message: {err}");
+        assert!(!out.join("manifest.json").exists(), "1/{n}");
+    }
+}
+
+/// `sim` and `experiment` into a full filesystem stop at the start, before computing, with exit
+/// code 2 and a message naming the folder and "no space left". Each runs in a private mount
+/// namespace (util-linux `unshare`) on a tmpfs of 256 KiB filled up, that only it sees.
+#[test]
+fn a_full_disk_is_refused_at_the_start() {
+    let dir = scratch("full-disk");
+    let script = "mount -t tmpfs -o size=256k fimrh-full \"$1\" && \
+                  { cat /dev/zero > \"$1/filler\" 2>/dev/null; shift; exec \"$@\"; }";
+    let out = dir.join("out");
+    for command in ["sim", "experiment"] {
+        let o = std::process::Command::new("unshare")
+            .args(["-rm", "sh", "-c", script, "_"])
+            .arg(&dir)
+            .arg(env!("CARGO_BIN_EXE_fimrh"))
+            .args([command, "config/quick.toml", "--out"])
+            .arg(&out)
+            .current_dir(crate::common::root())
+            .output()
+            .expect("unshare runs (the test needs util-linux's unshare)");
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{command}: {err}");
+        assert!(
+            err.contains(&format!("--out {}: no space left", out.display())),
+            "{command}: {err}"
+        );
+    }
+    assert!(!out.exists(), "the tmpfs was the namespace's only");
+}
+
 /// The method sweep's paired tests on config/quick.toml (5 methods, 6 realizations): every pair
 /// of methods on four measures, with median differences that runs.csv reproduces, p-values
 /// the exact distribution of 6 pairs can take, Holm's adjustment over all 40, and, since 6

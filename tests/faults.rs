@@ -63,16 +63,33 @@ fn wait_for_steps(out: &Path, n: usize) {
     }
 }
 
+/// The rows of the launcher's events.csv so far, read as the run folder's typed table (so an
+/// event with a comma in it is one field): its complete lines, as the launcher may be writing
+/// the next one.
+fn events(out: &Path) -> Vec<fimrh_run::dir::EventRow> {
+    let text = read(&out.join("events.csv"));
+    let whole = &text[..text.rfind('\n').map_or(0, |i| i + 1)];
+    fimrh_run::dir::parse("events.csv", whole).unwrap_or_else(|e| panic!("{e}:\n{text}"))
+}
+
+/// Whether an event is a start or a restart.
+fn is_start(e: &fimrh_run::dir::EventRow) -> bool {
+    e.event.contains("started") || e.event.contains("restarted")
+}
+
 /// The pid of the running `role` process, from the launcher's events.csv.
 fn pid_of(out: &Path, role: &str) -> Pid {
-    let events = read(&out.join("events.csv"));
-    let pid = events
-        .lines()
+    let pid = events(out)
+        .iter()
         .rev()
-        .filter(|l| l.split(',').nth(1) == Some(role))
-        .filter(|l| l.contains("started") || l.contains("restarted"))
-        .find_map(|l| l.split(',').nth(2)?.parse::<i32>().ok())
-        .unwrap_or_else(|| panic!("no {role} in events.csv:\n{events}"));
+        .filter(|e| e.role == role && is_start(e))
+        .find_map(|e| i32::try_from(e.pid).ok())
+        .unwrap_or_else(|| {
+            panic!(
+                "no {role} in events.csv:\n{}",
+                read(&out.join("events.csv"))
+            )
+        });
     Pid::from_raw(pid)
 }
 
@@ -452,17 +469,10 @@ fn alive(pid: Pid) -> bool {
 
 /// Every process the launcher started (and restarted), from events.csv.
 fn processes(out: &Path) -> Vec<(String, Pid)> {
-    read(&out.join("events.csv"))
-        .lines()
-        .skip(1)
-        .filter(|l| l.contains("started") || l.contains("restarted"))
-        .filter_map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            Some((
-                f.get(1)?.to_string(),
-                Pid::from_raw(f.get(2)?.parse().ok()?),
-            ))
-        })
+    events(out)
+        .into_iter()
+        .filter(is_start)
+        .filter_map(|e| Some((e.role, Pid::from_raw(i32::try_from(e.pid).ok()?))))
         .collect()
 }
 
@@ -939,4 +949,274 @@ fn leftovers_of_killed_iceoryx2_processes_are_removed_at_start() {
         assert!(!p.exists(), "{} is still there: {err}", p.display());
     }
     assert_same_as_sim(&sim, &out, "after the repair");
+}
+
+/// A process started by hand that takes a role of a run (`fimrh service ROLE … --run-id ID`,
+/// with no launcher), SIGKILLed on drop: the external program of `--world external` and
+/// `--planner external`.
+struct Taker(Child);
+
+impl Taker {
+    fn start(role: &str, cfg: &Path, out: &Path, run_id: &str, extra: &[&str]) -> Self {
+        let child = Command::new(env!("CARGO_BIN_EXE_fimrh"))
+            .args(["service", role])
+            .arg(cfg)
+            .arg("--out")
+            .arg(out)
+            .args(["--run-id", run_id])
+            .args(extra)
+            .current_dir(root())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("the external role's process starts");
+        Taker(child)
+    }
+
+    fn kill(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Drop for Taker {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// The steps of an estimates.csv (lines after the header, one per sensor and step).
+fn estimate_steps(text: &str, sensors: usize) -> usize {
+    text.lines().skip(1).count() / sensors
+}
+
+/// A program that took an external role (the world, then the planner) gets SIGKILL mid-run:
+/// the launcher sees its node die, stops the run at once (exit 1) naming the external role, not
+/// the processes that waited for it, and the estimator keeps estimates.csv for the steps done,
+/// which are those of `fimrh sim` so far. The timeout (60 s) is not what ends the run: its
+/// message never appears.
+#[test]
+fn a_dead_external_role_stops_the_run_and_keeps_the_steps_done() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-external");
+    let (cfg, sim) = reference(&dir, 400, 3);
+    let sensors = quick().world.sensors;
+    let reference = read(&sim.join("estimates.csv"));
+    for (flag, role, node, extra) in [
+        ("--world", "world", "fimrh-world", vec![]),
+        (
+            "--planner",
+            "coordinator",
+            "fimrh-coordinator",
+            vec!["--workers", "0"],
+        ),
+    ] {
+        let out = dir.join(format!("run-{role}"));
+        let own = dir.join(format!("taker-{role}"));
+        let run_id = format!("test-external-{role}-{}", std::process::id());
+        let child = start_run(
+            &cfg,
+            &out,
+            &[flag, "external", "--run-id", &run_id, "--workers", "1"],
+            false,
+        );
+        let mut taker = Taker::start(role, &cfg, &own, &run_id, &extra);
+        // The world's measurement log: in its own folder for an external world, in the run's
+        // for a run's world.
+        let log = if role == "world" { &own } else { &out };
+        wait_for_steps(log, 4);
+        taker.kill();
+        let (o, err) = finish(child);
+        assert_eq!(o.status.code(), Some(1), "{role}: {err}");
+        assert!(
+            err.contains(&format!("the external {role} is gone")),
+            "{role}: names the role: {err}"
+        );
+        assert!(err.contains(node), "{role}: names the node: {err}");
+        assert!(
+            !err.contains("nothing arrived"),
+            "{role}: not a timeout: {err}"
+        );
+        let kept = read(&out.join("estimates.csv"));
+        let steps = estimate_steps(&kept, sensors);
+        assert!(steps >= 3, "{role}: {steps} step(s) kept:\n{kept}");
+        assert!(
+            reference.starts_with(&kept),
+            "{role}: the steps kept are not those of `fimrh sim`:\n{kept}"
+        );
+        assert!(
+            err.contains("step(s) done"),
+            "{role}: says what is kept: {err}"
+        );
+        assert_eq!(
+            fimrh_ipc::services_held_of_run(&run_id),
+            Vec::<String>::new(),
+            "{role}: services left behind"
+        );
+    }
+}
+
+/// With a limit on open files too low for the run (`ulimit -n 64`), `fimrh run` refuses to
+/// start (exit 2), naming the limit and what the run needs, instead of failing with iceoryx2's
+/// `InternalFailure`.
+#[test]
+fn too_low_a_limit_on_open_files_is_refused_at_start() {
+    let dir = scratch("fault-nofile");
+    let out = dir.join("run");
+    let o = Command::new("sh")
+        .args(["-c", "ulimit -n 64 && exec \"$@\"", "_"])
+        .arg(env!("CARGO_BIN_EXE_fimrh"))
+        .args(["run", "config/quick.toml", "--out"])
+        .arg(&out)
+        .current_dir(root())
+        .output()
+        .expect("sh runs");
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("ulimit -n"), "{err}");
+    assert!(err.contains("is 64"), "names the limit: {err}");
+    assert!(!err.contains("InternalFailure"), "{err}");
+    assert!(!out.join("events.csv").exists(), "nothing was started");
+}
+
+/// True if this process may make a mount namespace and mount a tmpfs in it (root).
+fn can_unshare() -> bool {
+    Command::new("unshare")
+        .args(["-m", "--propagation", "private", "sh", "-c"])
+        .arg("mount -t tmpfs -o size=64k fimrh-probe /dev/shm")
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// `sh -c script _ args…` in a private mount namespace (the mounts it makes vanish with it).
+fn in_namespace(script: &str, args: &[&str]) -> Output {
+    Command::new("unshare")
+        .args(["-m", "--propagation", "private", "sh", "-c", script, "_"])
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("unshare runs")
+}
+
+/// /dev/shm too small for the run's services (a private 512 KiB tmpfs on it, in a mount
+/// namespace of its own): the run is refused at start with exit 2, naming /dev/shm, its free
+/// space and the need, instead of its processes dying of SIGBUS. A /dev/shm of just the
+/// launcher's estimate is enough: the run finishes with the output of `fimrh sim`. Needs root
+/// (skipped otherwise).
+#[test]
+fn a_small_dev_shm_is_refused_at_start_and_the_estimate_is_enough() {
+    if !can_unshare() {
+        eprintln!("skipped: needs root and `unshare -m`");
+        return;
+    }
+    let dir = scratch("fault-shm");
+    let (cfg, sim) = reference(&dir, 30, 3);
+    const SCRIPT: &str = "mount -t tmpfs -o size=$1 fimrh-shm /dev/shm && mkdir -p /tmp/iceoryx2 \
+                          && mount -t tmpfs fimrh-iox /tmp/iceoryx2 && shift && exec \"$@\"";
+    let bin = env!("CARGO_BIN_EXE_fimrh");
+    let c = cfg.to_str().expect("utf-8");
+    let out = dir.join("small");
+    let o = in_namespace(
+        SCRIPT,
+        &["512k", bin, "run", c, "--out", out.to_str().expect("utf-8")],
+    );
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("/dev/shm has 512 KiB free"), "{err}");
+    assert!(err.contains("need about"), "{err}");
+    assert!(!err.contains("SIGBUS"), "{err}");
+    for workers in [2, 8] {
+        let mut config = quick();
+        config.steps = 30;
+        config.planner.horizon = 3;
+        config.runtime.workers = workers;
+        let need = fimrh_launch::preflight::shm_need(&config)
+            .bytes
+            .div_ceil(1024);
+        let out = dir.join(format!("fits-{workers}"));
+        let w = workers.to_string();
+        let size = format!("{need}k");
+        let o = in_namespace(
+            SCRIPT,
+            &[
+                &size,
+                bin,
+                "run",
+                c,
+                "--out",
+                out.to_str().expect("utf-8"),
+                "--workers",
+                &w,
+                "--wait",
+                "spin",
+            ],
+        );
+        assert!(
+            o.status.success(),
+            "{workers} workers in {size}: {}",
+            stderr(&o)
+        );
+        assert_same_as_sim(
+            &sim,
+            &out,
+            &format!("{workers} workers in {size} of /dev/shm"),
+        );
+    }
+}
+
+/// The estimator's final write fails for want of room (the run folder a small tmpfs, in a mount
+/// namespace of its own, with room for everything written before but not for estimates.csv):
+/// the estimator exits with 3, is not restarted (no restart would find more room, and each would
+/// replay the whole run), and the run ends at once with exit 1, naming the file and the cause.
+/// Needs root (skipped otherwise).
+#[test]
+fn a_failed_final_write_is_not_restarted() {
+    if !can_unshare() {
+        eprintln!("skipped: needs root and `unshare -m`");
+        return;
+    }
+    let _lock = runtime_lock();
+    let dir = scratch("fault-enospc");
+    // estimates.csv (5 numbers per sensor and step) is about twice the measurement log: 24
+    // sensors and 120 steps make it about 216 KiB, and all the run writes before it about
+    // 150 KiB; 256 KiB hold the one, not both.
+    let cfg = quick_config(&dir, |c| {
+        c.steps = 120;
+        c.world.sensors = 24;
+        c.planner.horizon = 1;
+    });
+    let out = dir.join("run");
+    let saved = dir.join("saved");
+    std::fs::create_dir_all(&out).expect("out");
+    std::fs::create_dir_all(&saved).expect("saved");
+    const SCRIPT: &str = "mount -t tmpfs -o size=256k fimrh-out \"$1\" && \"$2\" run \"$3\" \
+                          --out \"$1\" --workers 1; rc=$?; cp \"$1\"/events.csv \"$4\"/; exit $rc";
+    let o = in_namespace(
+        SCRIPT,
+        &[
+            out.to_str().expect("utf-8"),
+            env!("CARGO_BIN_EXE_fimrh"),
+            cfg.to_str().expect("utf-8"),
+            saved.to_str().expect("utf-8"),
+        ],
+    );
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("estimates.csv"), "names the file: {err}");
+    assert!(err.contains("No space left on device"), "says why: {err}");
+    assert!(err.contains("could not write its final files"), "{err}");
+    assert!(!err.contains("restarting it"), "{err}");
+    let events = read(&saved.join("events.csv"));
+    let estimator: Vec<&str> = events
+        .lines()
+        .filter(|l| l.split(',').nth(1) == Some("estimator"))
+        .collect();
+    assert!(
+        estimator.iter().any(|l| l.contains("exit status: 3")),
+        "{events}"
+    );
+    assert!(
+        !estimator.iter().any(|l| l.contains("restarted (")),
+        "restarted: {events}"
+    );
 }

@@ -33,8 +33,9 @@ pub struct ProcessOptions {
     /// Which realization of the seed to run (0-based).
     #[arg(long, default_value_t = 0)]
     pub realization: usize,
-    /// How receivers wait: `spin` (poll briefly, then yield, then block) or `event` (block)
-    /// [default: runtime.wait, spin].
+    /// How receivers wait: `spin` (poll briefly, then yield, then block), `event` (block), or
+    /// `auto` (`run` picks `spin` when each process that would spin has a free CPU, `event`
+    /// otherwise) [default: runtime.wait, auto].
     #[arg(long)]
     pub wait: Option<Wait>,
     /// Seconds of silence from a peer after which a process gives up [default:

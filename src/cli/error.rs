@@ -17,7 +17,10 @@ impl CliError {
     pub fn code(&self) -> u8 {
         match self {
             CliError::User(_) => 2,
-            CliError::Failed(_) => 1,
+            // A service that could not write its final files says so to its launcher (exit 3).
+            CliError::Failed(e) => e
+                .downcast_ref::<fimrh_run::ServiceError>()
+                .map_or(1, fimrh_run::ServiceError::exit_code),
         }
     }
 }

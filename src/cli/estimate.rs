@@ -3,8 +3,10 @@
 use super::args::load_config;
 use super::error::{user, CliError};
 use clap::Args;
+use fimrh_core::config::limits;
 use fimrh_lab::flight::{self, FlightError};
-use std::path::PathBuf;
+use fimrh_run::dir;
+use std::path::{Path, PathBuf};
 
 /// `fimrh estimate` arguments.
 #[derive(Debug, Args)]
@@ -16,7 +18,8 @@ pub struct EstimateArgs {
     /// noise_var (docs/usage.md#estimate).
     #[arg(long)]
     pub measurements: PathBuf,
-    /// Output folder: estimates.csv, final.csv, trajectory.csv and the figures.
+    /// Output folder: estimates.csv, final.csv, trajectory.csv and the figures. It is locked
+    /// while the fit runs, and the files of an earlier run or fit in it are removed first.
     #[arg(long)]
     pub out: PathBuf,
     /// The noise variance of every sensor (dB²), for a file without a noise_var column.
@@ -29,15 +32,15 @@ impl EstimateArgs {
     pub fn execute(self) -> Result<(), CliError> {
         let config = load_config(self.config.as_deref(), None, None)?;
         let sensors = config.world.sensors;
+        let given = self
+            .noise_var
+            .map(|v| limits::NOISE_VAR.check(v))
+            .transpose()
+            .map_err(|e| user(format!("--noise-var: {e}")))?;
         // Every flight error is the file's (unreadable, malformed): the user's input.
         let f = flight::read_flight(&self.measurements, sensors)
             .map_err(|e: FlightError| CliError::User(e.into()))?;
-        let noise_var = match (self.noise_var, &f.noise_var) {
-            (Some(v), _) if !(v.is_finite() && v > 0.0) => {
-                return Err(user(format!(
-                    "--noise-var must be a positive number (dB²), got {v}"
-                )))
-            }
+        let noise_var = match (given, &f.noise_var) {
             (Some(_), Some(_)) => {
                 return Err(user(format!(
                     "{} has a noise_var column; --noise-var would contradict it: give one",
@@ -54,6 +57,9 @@ impl EstimateArgs {
                 )))
             }
         };
+        // As sim, run and experiment do: checked, locked and emptied of an earlier run's files
+        // before the fit, never removing this fit's own inputs.
+        let _claim = self.claim()?;
         let fit = flight::fit(&config, &f, noise_var);
         flight::write(&config, &f, &fit, &self.out)?;
         let mut table = String::from("sensor,gamma,k,x,y,z,sd_gamma,sd_k,sd_x,sd_y,sd_z\n");
@@ -81,5 +87,50 @@ impl EstimateArgs {
             self.out.display()
         );
         Ok(())
+    }
+
+    /// Claim `--out` for the files of the fit and of any run ([`dir::RUN_FILES`], so the folder
+    /// holds no run's files beside the fit's). An input file in the folder is not removed, and
+    /// an input that the fit would overwrite is refused.
+    fn claim(&self) -> Result<dir::Claim, CliError> {
+        let inputs: Vec<(&str, &Path)> = [
+            ("--measurements", Some(self.measurements.as_path())),
+            ("the config", self.config.as_deref()),
+        ]
+        .into_iter()
+        .filter_map(|(what, p)| p.map(|p| (what, p)))
+        .collect();
+        let input = |name: &str| {
+            let here = self.out.join(name);
+            inputs
+                .iter()
+                .find(|(_, p)| same_file(p, &here))
+                .map(|(what, p)| (*what, *p))
+        };
+        for name in flight::FILES {
+            if let Some((what, p)) = input(name) {
+                return Err(user(format!(
+                    "{what} {} is {}, a file the fit writes: choose another --out",
+                    p.display(),
+                    self.out.join(name).display()
+                )));
+            }
+        }
+        let finals: Vec<&str> = flight::FILES
+            .into_iter()
+            .chain(dir::RUN_FILES)
+            .filter(|name| input(name).is_none())
+            .collect();
+        Ok(dir::claim(&self.out, &finals)?)
+    }
+}
+
+/// True if `a` and `b` are the same existing file (the same device and inode, whatever the
+/// path's spelling or links).
+fn same_file(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt as _;
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
     }
 }

@@ -99,6 +99,10 @@ impl RunArgs {
         let done = fimrh_launch::launch(&ctx)?;
         let s = &done.summary;
         let workers = match ctx.config.runtime.planner {
+            RoleHost::Process if ctx.config.pool.remote > 0 => format!(
+                "{} local worker(s) and up to {} remote one(s)",
+                ctx.config.runtime.workers, ctx.config.pool.remote
+            ),
             RoleHost::Process => format!("{} worker(s)", ctx.config.runtime.workers),
             RoleHost::External => "an external planner".to_string(),
         };

@@ -15,12 +15,15 @@
 //! | `noise_var` | optional: the sensor's noise variance (dB²), the same on all its rows |
 //!
 //! Columns may come in any order; others are ignored; lines that start with `#` and empty lines
-//! are skipped. Every agent of a step has one row for every sensor.
+//! are skipped; a UTF-8 byte order mark before the header is skipped. Every agent of a step has
+//! one row for every sensor. Positions, RSS and noise variances must lie inside the limits of
+//! every measurement ([`fimrh_core::config::limits`]), the same as a config's and an external
+//! world's. A message quotes at most [`QUOTE_CHARS`] characters of a field.
 
 use crate::figures::{self, CostSeries, TrajectoryPanel};
 use crate::LabError;
 use fimrh_core::closed_loop::{EstimatorRole, TrajectoryPoint};
-use fimrh_core::config::Config;
+use fimrh_core::config::{limits, Config};
 use fimrh_core::fisher::Block;
 use fimrh_core::model::NodeParams;
 use fimrh_core::nalgebra::Vector3;
@@ -33,6 +36,17 @@ type Pending = BTreeMap<usize, (usize, [f64; 3], Vec<Option<f64>>)>;
 
 /// The columns a flight file must have.
 pub const REQUIRED: [&str; 7] = ["time", "agent", "x", "y", "z", "sensor", "rss"];
+
+/// Most characters of a field that a message quotes; a longer one is cut there and ends in `…`.
+pub const QUOTE_CHARS: usize = 80;
+
+/// `text` for a message: its first [`QUOTE_CHARS`] characters, and `…` if it is longer.
+fn quote(text: &str) -> String {
+    match text.char_indices().nth(QUOTE_CHARS) {
+        Some((cut, _)) => format!("{}…", &text[..cut]),
+        None => text.to_string(),
+    }
+}
 
 /// A flight file that cannot be used; each names the line.
 #[derive(Debug, thiserror::Error)]
@@ -116,6 +130,7 @@ pub fn parse_flight(name: &str, text: &str, sensors: usize) -> Result<Flight, Fl
         line,
         what,
     };
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text
         .lines()
         .enumerate()
@@ -162,18 +177,25 @@ pub fn parse_flight(name: &str, text: &str, sensors: usize) -> Result<Flight, Fl
             let c = columns[i];
             let v: f64 = fields[i]
                 .parse()
-                .map_err(|_| bad(no, format!("{c} `{}` is not a number", fields[i])))?;
+                .map_err(|_| bad(no, format!("{c} `{}` is not a number", quote(fields[i]))))?;
             if !v.is_finite() {
                 return Err(bad(no, format!("{c} is {v}, not a finite number")));
             }
             Ok(v)
+        };
+        // A number inside its limit; the message names the column.
+        let within = |i: usize, limit: limits::Limit| -> Result<f64, FlightError> {
+            let v = num(i)?;
+            limit
+                .check(v)
+                .map_err(|e| bad(no, format!("{}: {e}", columns[i])))
         };
         let int = |i: usize| -> Result<usize, FlightError> {
             let c = columns[i];
             fields[i].parse().map_err(|_| {
                 bad(
                     no,
-                    format!("{c} `{}` is not a non-negative integer", fields[i]),
+                    format!("{c} `{}` is not a non-negative integer", quote(fields[i])),
                 )
             })
         };
@@ -189,22 +211,20 @@ pub fn parse_flight(name: &str, text: &str, sensors: usize) -> Result<Flight, Fl
             ));
         }
         let noise_var = match noise_col {
-            Some(i) => {
-                let v = num(i)?;
-                if v <= 0.0 {
-                    return Err(bad(no, format!("noise_var must be positive, got {v}")));
-                }
-                Some(v)
-            }
+            Some(i) => Some(within(i, limits::NOISE_VAR)?),
             None => None,
         };
         rows.push(RowIn {
             line: no,
             time: num(index[0])?,
             agent: int(index[1])?,
-            position: [num(index[2])?, num(index[3])?, num(index[4])?],
+            position: [
+                within(index[2], limits::POSITION)?,
+                within(index[3], limits::POSITION)?,
+                within(index[4], limits::POSITION)?,
+            ],
             sensor,
-            rss: num(index[6])?,
+            rss: within(index[6], limits::RSS)?,
             noise_var,
         });
     }
@@ -359,6 +379,16 @@ pub const FINAL: &str = "final.csv";
 pub const FIGURE: &str = "estimate";
 /// The stem of the cost figure.
 pub const COST_FIGURE: &str = "cost";
+/// Every file [`write`] writes (each figure as .svg and .png).
+pub const FILES: [&str; 7] = [
+    dir::ESTIMATES,
+    FINAL,
+    dir::TRAJECTORY,
+    "estimate.svg",
+    "estimate.png",
+    "cost.svg",
+    "cost.png",
+];
 
 /// What [`fit`] found.
 #[derive(Debug, Clone)]
@@ -547,7 +577,22 @@ mod tests {
             (
                 &*format!("{head}0,0,0,0,1,0,-1,2\n0,0,0,0,1,1,-1,0\n"),
                 3,
-                "must be positive",
+                "noise_var: σ² (dB²) must be in [1e-6, 1e6], got 0.0",
+            ),
+            (
+                &*format!("{head}0,0,0,0,1,0,-1,1e-310\n"),
+                2,
+                "noise_var: σ² (dB²) must be in [1e-6, 1e6], got 1e-310",
+            ),
+            (
+                &*format!("{head}0,0,0,0,1,0,1e305,2\n"),
+                2,
+                "rss: an RSS (dB) must be in [-1e6, 1e6], got 1e305",
+            ),
+            (
+                &*format!("{head}0,0,0,1e300,1,0,-1,2\n"),
+                2,
+                "y: a measurement position's coordinate (m) must be in",
             ),
             (&*format!("{head}0,0,0,0,1,0,-1\n"), 2, "7 fields"),
             (&*format!("{head}0,x,0,0,1,0,-1,2\n"), 2, "agent `x`"),
@@ -560,5 +605,69 @@ mod tests {
         }
         let e = parse("").expect_err("empty");
         assert!(e.to_string().contains("no header"), "{e}");
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_skipped_and_a_long_field_is_quoted_short() {
+        let body = "time,agent,x,y,z,sensor,rss\n0,0,1,2,30,0,-40\n0,0,1,2,30,1,-41\n";
+        let with_bom = parse(&format!("\u{feff}{body}")).expect("a BOM before the header");
+        assert_eq!(with_bom, parse(body).expect("valid"));
+        let long = "9".repeat(1000) + "x";
+        let e = parse(&format!(
+            "time,agent,x,y,z,sensor,rss\n0,0,{long},2,30,0,-40\n"
+        ))
+        .expect_err("not a number");
+        let msg = e.to_string();
+        assert!(msg.starts_with("f.csv line 2: x `"), "{msg}");
+        assert!(msg.contains(&format!("`{}…`", "9".repeat(80))), "{msg}");
+        assert!(
+            msg.chars().count() < 160,
+            "{} characters",
+            msg.chars().count()
+        );
+        // Cut at a character, not a byte: 100 two-byte characters.
+        let e = parse(&format!(
+            "time,agent,x,y,z,sensor,rss\n0,{},1,2,30,0,-40\n",
+            "é".repeat(100)
+        ))
+        .expect_err("not an integer");
+        assert!(
+            e.to_string().contains(&format!("`{}…`", "é".repeat(80))),
+            "{e}"
+        );
+    }
+
+    /// The estimator itself stays finite and inside its box on measurements beyond the limits
+    /// the reader enforces (an RSS whose square overflows): it used to panic in a clamp whose
+    /// bounds had become NaN.
+    #[test]
+    fn the_fit_survives_measurements_whose_sums_overflow() {
+        let config = Config::from_toml(include_str!("../../../config/quick.toml")).expect("quick");
+        let sensors = config.world.sensors;
+        let steps = (0..8)
+            .map(|t| {
+                let rss = vec![if t == 4 { 1e306 } else { -40.0 - t as f64 }; sensors];
+                vec![Sample {
+                    agent: 0,
+                    position: Vector3::new(7.0 * t as f64, 3.0 * t as f64, 30.0),
+                    rss,
+                }]
+            })
+            .collect();
+        let flight = Flight {
+            times: (0..8).map(f64::from).collect(),
+            steps,
+            noise_var: None,
+        };
+        let f = fit(&config, &flight, vec![2.0; sensors]);
+        let ranges = config.ranges();
+        for est in &f.estimates {
+            for p in est {
+                let v = [p.gamma, p.k, p.position.x, p.position.y, p.position.z];
+                for (v, (lo, hi)) in v.iter().zip(ranges) {
+                    assert!((lo..=hi).contains(v), "{v} outside [{lo}, {hi}]");
+                }
+            }
+        }
     }
 }

@@ -4,13 +4,27 @@
 
 use crate::external::{self, Taken};
 use crate::options::{child_args, Role};
-use crate::supervisor::{Restart, Stop, Supervisor};
+use crate::preflight::{self, Cpus, ShmNeed};
+use crate::supervisor::{AfterDeath, Restart, Stop, Supervisor};
 use fimrh_core::config::Wait;
-use fimrh_ipc::{node, open_node, repair_leftovers, services_held_of_run, IpcError};
+use fimrh_ipc::{node, open_node, repair_leftovers, services_held_of_run, Control, IpcError};
 use fimrh_run::dir::{self, DirError, OutError, Summary};
 use fimrh_run::{allowed_cpus, say, RunContext};
 use std::os::unix::net::UnixListener;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+/// Where iceoryx2 keeps its shared memory.
+const SHM: &str = "/dev/shm";
+
+/// `bytes` for a person: KiB below 10 MiB, MiB with a decimal above.
+fn size(bytes: u64) -> String {
+    const MIB: u64 = 1 << 20;
+    if bytes < 10 * MIB {
+        format!("{} KiB", bytes.div_ceil(1024))
+    } else {
+        format!("{:.1} MiB", bytes as f64 / MIB as f64)
+    }
+}
 
 /// Why a run failed.
 #[derive(Debug, thiserror::Error)]
@@ -47,6 +61,40 @@ pub enum LaunchError {
         #[source]
         source: std::io::Error,
     },
+    /// /dev/shm has no room for the run's services (the host's to fix: exit code 2). Without
+    /// this check the processes die of SIGBUS when they touch a page tmpfs cannot give.
+    #[error(
+        "{SHM} has {} free, and this run's services need about {} there ({} services, {} \
+         publishers, {} connections for {workers} worker(s); docs/reliability.md says how it is \
+         estimated): make {SHM} larger (a container: `--shm-size`), remove what fills it, or \
+         run fewer workers",
+        size(*free), size(need.bytes), need.services, need.publishers, need.connections
+    )]
+    ShmFull {
+        /// Free bytes.
+        free: u64,
+        /// What the run needs.
+        need: ShmNeed,
+        /// Workers (local and remote).
+        workers: usize,
+    },
+    /// The limit on open files is below what the run's busiest process may need (the user's to
+    /// fix: exit code 2). Without this check iceoryx2 fails with `InternalFailure`.
+    #[error(
+        "the limit on open files (`ulimit -n`, RLIMIT_NOFILE) is {limit} (hard limit {hard}), \
+         and the coordinator of a run with {workers} worker(s) may need about {need}: raise it \
+         (`ulimit -n {need}`) or run fewer workers"
+    )]
+    OpenFiles {
+        /// The soft limit.
+        limit: u64,
+        /// The hard limit (the most the soft limit can be raised to without privileges).
+        hard: u64,
+        /// Open files the run may need.
+        need: u64,
+        /// Workers (local and remote).
+        workers: usize,
+    },
     /// No program took an external role in time.
     #[error(
         "no program took the {role} role within {timeout_s} s (an iceoryx2 node named `{node}` \
@@ -63,20 +111,118 @@ pub enum LaunchError {
         timeout_s: f64,
     },
     /// The run ended before its work was done.
-    #[error("{stop}; processes: {states}")]
+    #[error("{stop}; processes: {states}{notes}")]
     Failed {
         /// What ended it.
         stop: Stop,
         /// Every process and how it ended.
         states: String,
+        /// What the run folder says of it (empty, or `; …`): the final files a process could
+        /// not write and the room left, what it keeps of the steps done.
+        notes: String,
     },
 }
 
 impl LaunchError {
-    /// True if the user's input is at fault (a busy run id or folder, an unusable folder).
+    /// True if the user's input (or the host's setup) is at fault: a busy run id or folder, an
+    /// unusable folder, too little /dev/shm, too low a limit on open files.
     pub fn is_usage(&self) -> bool {
-        matches!(self, LaunchError::RunIdInUse { .. } | LaunchError::Out(_))
+        matches!(
+            self,
+            LaunchError::RunIdInUse { .. }
+                | LaunchError::Out(_)
+                | LaunchError::ShmFull { .. }
+                | LaunchError::OpenFiles { .. }
+        )
     }
+}
+
+/// The workers of a run of `ctx` (local and remote).
+fn workers(ctx: &RunContext) -> usize {
+    ctx.config.runtime.workers + ctx.config.pool.remote
+}
+
+/// Refuse a run /dev/shm has no room for (a free space that cannot be read is not checked).
+fn check_shm(ctx: &RunContext) -> Result<(), LaunchError> {
+    let need = preflight::shm_need(&ctx.config);
+    match preflight::free_bytes(Path::new(SHM)) {
+        Some(free) if free < need.bytes => Err(LaunchError::ShmFull {
+            free,
+            need,
+            workers: workers(ctx),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// Refuse a run whose busiest process the limit on open files would stop; a soft limit below
+/// the need is raised (up to the hard limit) for the launcher and the processes it starts.
+fn check_open_files(ctx: &RunContext) -> Result<(), LaunchError> {
+    use nix::sys::resource::{getrlimit, setrlimit, Resource};
+    let need = preflight::files_need(&ctx.config).files;
+    let Ok((soft, hard)) = getrlimit(Resource::RLIMIT_NOFILE) else {
+        return Ok(());
+    };
+    if soft >= need {
+        return Ok(());
+    }
+    if hard >= need && setrlimit(Resource::RLIMIT_NOFILE, need, hard).is_ok() {
+        return Ok(());
+    }
+    Err(LaunchError::OpenFiles {
+        limit: soft,
+        hard,
+        need,
+        workers: workers(ctx),
+    })
+}
+
+/// `ctx` with `runtime.wait = "auto"` resolved to `spin` or `event` ([`preflight::choose_wait`]),
+/// and the choice; any other setting as it is.
+fn resolve_wait(ctx: &RunContext) -> (RunContext, Option<preflight::WaitChoice>) {
+    let mut ctx = ctx.clone();
+    let mut choice = None;
+    if ctx.config.runtime.wait == Wait::Auto {
+        let c = preflight::choose_wait(preflight::spinners(&ctx.config), Cpus::now());
+        ctx.config.runtime.wait = c.wait;
+        choice = Some(c);
+    }
+    (ctx, choice)
+}
+
+/// What the run folder says of a run that ended with `stop`: the final files of a process that
+/// could not write them, and the room left where they go; the estimator's files of the steps
+/// done (it writes them when a run with an external role stops early).
+fn notes(stop: &Stop, sup: &Supervisor, out: &Path) -> String {
+    let mut notes = String::new();
+    if let Stop::Failed {
+        role,
+        why: AfterDeath::FinalWrite,
+        ..
+    } = stop
+    {
+        let missing = sup.final_files_missing(*role);
+        if !missing.is_empty() {
+            notes.push_str(&format!("; not written: {}", missing.join(", ")));
+        }
+        if let Some(free) = preflight::free_bytes(out) {
+            notes.push_str(&format!(
+                "; the file system of {} has {} free",
+                out.display(),
+                size(free)
+            ));
+        }
+    } else if out.join(dir::ESTIMATES).is_file() {
+        if let Ok(rows) = dir::read::<dir::EstimateRow>(out, dir::ESTIMATES) {
+            let steps = rows.iter().map(|r| r.step + 1).max().unwrap_or(0);
+            notes.push_str(&format!(
+                "; {} and {} hold the {steps} step(s) done",
+                dir::ESTIMATES,
+                dir::ESTIMATOR_LOG
+            ));
+        }
+    }
+    notes
 }
 
 /// What a finished run reports.
@@ -162,6 +308,9 @@ fn repair() {
 /// Run `ctx` as processes: the world, the estimator, the coordinator and
 /// `ctx.config.runtime.workers` workers, each a copy of this binary.
 pub fn launch(ctx: &RunContext) -> Result<Launched, LaunchError> {
+    // Every process reads the choice from config.toml, so they all wait the same way.
+    let (ctx, choice) = resolve_wait(ctx);
+    let ctx = &ctx;
     let out = &ctx.out;
     let runtime = &ctx.config.runtime;
     let text = toml::to_string(&ctx.config).map_err(|e| LaunchError::Encode(e.to_string()))?;
@@ -177,6 +326,12 @@ pub fn launch(ctx: &RunContext) -> Result<Launched, LaunchError> {
             run_id: ctx.run_id.clone(),
             why: format!("running processes hold its services ({})", live.join(", ")),
         });
+    }
+    // The host's room for the run, after the leftovers went and before the folder is claimed.
+    check_shm(ctx)?;
+    check_open_files(ctx)?;
+    if let Some(choice) = choice {
+        say!("{choice}");
     }
     // The folder is this run's alone from here on: locked, and emptied of an earlier run's
     // files (its measurement log must not be replayed, its summary must not stay).
@@ -224,9 +379,22 @@ pub fn launch(ctx: &RunContext) -> Result<Launched, LaunchError> {
         .filter(|r| !matches!(r, Role::Worker(_)))
         .collect();
     if !external.is_empty() {
+        // Opened before any program takes a role, so that the shutdown it may announce before
+        // it leaves is heard.
+        match Control::open(&node, &ctx.names().control()) {
+            Ok(control) => sup.listen(control),
+            Err(e) => {
+                sup.stop_all();
+                return Err(e.into());
+            }
+        }
         external::announce(&ctx.run_id, &external, ctx.timeout());
         match external::wait_for(&node, &external, ctx.timeout()) {
-            Taken::All => {}
+            Taken::All => {
+                for &role in &external {
+                    sup.watch_external(role);
+                }
+            }
             Taken::Missing(role) => {
                 sup.stop_all();
                 sup.finish();
@@ -243,6 +411,7 @@ pub fn launch(ctx: &RunContext) -> Result<Launched, LaunchError> {
                 return Err(LaunchError::Failed {
                     stop: Stop::Terminated { signal },
                     states: "stopped while waiting for an external role".into(),
+                    notes: String::new(),
                 });
             }
         }
@@ -262,9 +431,11 @@ pub fn launch(ctx: &RunContext) -> Result<Launched, LaunchError> {
             })
             .collect();
         sup.finish();
+        let notes = notes(&stop, &sup, out);
         return Err(LaunchError::Failed {
             stop,
             states: states.join(", "),
+            notes,
         });
     }
     sup.finish();

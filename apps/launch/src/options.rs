@@ -75,7 +75,7 @@ impl Role {
             Role::Estimator => fimrh_ipc::node::ESTIMATOR.to_string(),
             Role::Coordinator => fimrh_ipc::node::COORDINATOR.to_string(),
             Role::Worker(k) => fimrh_ipc::node::worker(k),
-            Role::Gateway => "fimrh-gateway".to_string(),
+            Role::Gateway => fimrh_ipc::node::GATEWAY.to_string(),
         }
     }
 

@@ -6,15 +6,21 @@
 //!
 //! A process's work is done once the files it writes at the end are in the run folder (the
 //! launcher removed those of any earlier run before it started): a death after that is not a
-//! failure, and nothing is restarted once the run's work is done.
+//! failure, and nothing is restarted once the run's work is done. A process that could not
+//! write those files exits with [`EXIT_FINAL_WRITE`] and is never restarted ([`after_death`]).
+//!
+//! A role that another program took (`--world external`, `--planner external`) is watched too:
+//! once the node that took it is no longer alive before the run's shutdown was announced, the
+//! run stops ([`Stop::ExternalGone`]).
 
 use crate::options::Role;
-use fimrh_ipc::{signals, Control, Node, ServiceNames};
+use fimrh_ipc::{live_nodes_named, signals, Control, Node, ServiceNames, UniqueNodeId};
 use fimrh_run::dir::{self, DirError, EventRow, LiveTable, ResourceRow};
-use fimrh_run::say;
+use fimrh_run::{say, EXIT_FINAL_WRITE};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use std::collections::VecDeque;
+use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
 use std::time::{Duration, Instant};
@@ -53,6 +59,57 @@ impl Restart {
     }
 }
 
+/// What the supervisor does with a process that died before its work was done.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AfterDeath {
+    /// Start it again.
+    Restart,
+    /// Not restarted: its restarts are off ([`Restart::Never`]).
+    Off,
+    /// Not restarted: it exited with [`EXIT_FINAL_WRITE`], it could not write its final files
+    /// (a full disk), and a restart would redo its work to fail the same way.
+    FinalWrite,
+    /// Not restarted: it was restarted [`RESTART_LIMIT`] times within [`RESTART_WINDOW`]
+    /// already.
+    TooOften,
+    /// Not restarted: no other process whose work the run needs is running any more.
+    RunOver,
+}
+
+/// What to do with a process that may be restarted as `restart` says, that ended with `status`
+/// before its work was done, after `recent` restarts within the last [`RESTART_WINDOW`], while
+/// another essential process still runs (`run_goes_on`).
+pub fn after_death(
+    restart: Restart,
+    status: ExitStatus,
+    recent: usize,
+    run_goes_on: bool,
+) -> AfterDeath {
+    if restart == Restart::Never {
+        AfterDeath::Off
+    } else if status.code() == Some(i32::from(EXIT_FINAL_WRITE)) {
+        AfterDeath::FinalWrite
+    } else if recent >= RESTART_LIMIT {
+        AfterDeath::TooOften
+    } else if !run_goes_on {
+        AfterDeath::RunOver
+    } else {
+        AfterDeath::Restart
+    }
+}
+
+/// `status` as a message says it, with what a SIGBUS most likely means.
+pub fn death(status: ExitStatus) -> String {
+    if status.signal() == Some(Signal::SIGBUS as i32) {
+        format!(
+            "{status}: a SIGBUS in a process of a run is most likely /dev/shm being full \
+             (iceoryx2's shared memory; see `df -h /dev/shm`)"
+        )
+    } else {
+        status.to_string()
+    }
+}
+
 /// Why supervision ended.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Stop {
@@ -64,8 +121,16 @@ pub enum Stop {
         role: Role,
         /// How it ended.
         status: ExitStatus,
-        /// True if it died more than [`RESTART_LIMIT`] times within [`RESTART_WINDOW`].
-        too_often: bool,
+        /// Why it was not restarted.
+        why: AfterDeath,
+    },
+    /// The program that took an external role is gone (its process died, or it closed its
+    /// node) before the run's shutdown was announced.
+    ExternalGone {
+        /// The role.
+        role: Role,
+        /// The node name that took it.
+        node: String,
     },
     /// A process stayed stopped (SIGSTOP, Ctrl-Z) and another gave up waiting for it.
     Stalled {
@@ -96,21 +161,26 @@ impl std::fmt::Display for Stop {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Stop::Done => f.write_str("the run is over"),
-            Stop::Failed {
-                role,
-                status,
-                too_often,
-            } => {
-                write!(f, "the {role} process failed ({status})")?;
-                if *too_often {
-                    write!(
-                        f,
-                        " after {RESTART_LIMIT} restarts within {} s",
-                        RESTART_WINDOW.as_secs()
-                    )?;
-                }
-                Ok(())
-            }
+            Stop::Failed { role, status, why } => match why {
+                AfterDeath::FinalWrite => write!(
+                    f,
+                    "the {role} process could not write its final files ({status}; its message \
+                     above names the file and why), and was not restarted: a restart would redo \
+                     the run's work and fail the same way"
+                ),
+                AfterDeath::TooOften => write!(
+                    f,
+                    "the {role} process failed ({}) after {RESTART_LIMIT} restarts within {} s",
+                    death(*status),
+                    RESTART_WINDOW.as_secs()
+                ),
+                _ => write!(f, "the {role} process failed ({})", death(*status)),
+            },
+            Stop::ExternalGone { role, node } => write!(
+                f,
+                "the external {role} is gone: the program whose iceoryx2 node `{node}` took the \
+                 role died, or closed its node, before the run was over"
+            ),
             Stop::Stalled {
                 stopped,
                 seconds,
@@ -172,11 +242,25 @@ impl Proc {
     }
 }
 
+/// A role another program took, and the nodes that were alive with its name when it was taken.
+#[derive(Debug)]
+struct Taker {
+    role: Role,
+    nodes: Vec<UniqueNodeId>,
+}
+
 /// The launcher's children.
 #[derive(Debug)]
 pub struct Supervisor {
     /// Every process, in start order.
     pub procs: Vec<Proc>,
+    /// The roles other programs took.
+    takers: Vec<Taker>,
+    /// The run's control event, while roles are taken by other programs: a taker may leave once
+    /// the shutdown is announced on it.
+    control: Option<Control>,
+    /// True once the shutdown was announced.
+    shutdown_heard: bool,
     /// When the first process started.
     pub started: Instant,
     exe: PathBuf,
@@ -198,6 +282,9 @@ impl Supervisor {
             .unwrap_or(100);
         Ok(Self {
             procs: Vec::new(),
+            takers: Vec::new(),
+            control: None,
+            shutdown_heard: false,
             started: Instant::now(),
             exe,
             out: out.to_path_buf(),
@@ -248,6 +335,48 @@ impl Supervisor {
         Ok(())
     }
 
+    /// Listen on the run's control event (opened by the caller before any program took an
+    /// external role, so that no shutdown goes unheard), for [`Supervisor::watch_external`].
+    pub fn listen(&mut self, control: Control) {
+        self.control = Some(control);
+    }
+
+    /// Watch `role`, taken by another program: the run stops when none of the nodes that bear
+    /// its name now is alive before the run's shutdown was announced.
+    pub fn watch_external(&mut self, role: Role) {
+        let nodes = live_nodes_named(&role.node_name());
+        self.event(role, 0, "taken by an external program");
+        self.takers.push(Taker { role, nodes });
+    }
+
+    /// The external role whose program is gone before the run's shutdown was announced.
+    fn external_gone(&mut self) -> Option<Stop> {
+        if self.takers.is_empty() || self.shutdown_heard {
+            return None;
+        }
+        let heard = |c: &Option<Control>| c.as_ref().is_some_and(Control::shutdown_requested);
+        if heard(&self.control) {
+            self.shutdown_heard = true;
+            return None;
+        }
+        let gone = self.takers.iter().find(|t| {
+            let live = live_nodes_named(&t.role.node_name());
+            !t.nodes.iter().any(|id| live.contains(id))
+        })?;
+        let (role, node) = (gone.role, gone.role.node_name());
+        // The program announces the shutdown (a planner) before it leaves: it may have done so
+        // since the look above.
+        if heard(&self.control) {
+            self.shutdown_heard = true;
+            return None;
+        }
+        if self.run_work_done() {
+            return None;
+        }
+        self.event(role, 0, "its external program is gone");
+        Some(Stop::ExternalGone { role, node })
+    }
+
     /// True if the files `role` writes at the end of its work are all in the run folder. The
     /// estimator's work is done once the coordinator has its last estimate too (the coordinator
     /// writes planner.csv after it).
@@ -259,6 +388,21 @@ impl Supervisor {
             Role::Coordinator => there(&[dir::PLANNER_LOG]),
             Role::Worker(_) | Role::Gateway => false,
         }
+    }
+
+    /// The files `role` writes at the end of its work that are not in the run folder.
+    pub fn final_files_missing(&self, role: Role) -> Vec<&'static str> {
+        let files: &[&'static str] = match role {
+            Role::World => &[dir::TRAJECTORY, dir::TRUTH, dir::WORLD_LOG],
+            Role::Estimator => &[dir::ESTIMATES, dir::ESTIMATOR_LOG],
+            Role::Coordinator => &[dir::PLANNER_LOG],
+            Role::Worker(_) | Role::Gateway => &[],
+        };
+        files
+            .iter()
+            .copied()
+            .filter(|f| !self.out.join(f).is_file())
+            .collect()
     }
 
     /// True once every essential process has done its work.
@@ -281,6 +425,9 @@ impl Supervisor {
             if look {
                 last_look = Some(Instant::now());
                 self.look_for_stopped();
+                if let Some(stop) = self.external_gone() {
+                    return stop;
+                }
             }
             if over_since.is_none() && look && self.run_work_done() {
                 over_since = Some(Instant::now());
@@ -321,7 +468,7 @@ impl Supervisor {
                 return Stop::Failed {
                     role: p.role,
                     status: e.status,
-                    too_often: false,
+                    why: AfterDeath::RunOver,
                 };
             }
         }
@@ -416,9 +563,9 @@ impl Supervisor {
             while p.recent.front().is_some_and(|t| now - *t > RESTART_WINDOW) {
                 p.recent.pop_front();
             }
-            let too_often = p.recent.len() >= RESTART_LIMIT;
-            if p.restart == Restart::Allowed && !too_often && run_goes_on {
-                say!("the {role} process died ({status}); restarting it");
+            let decision = after_death(p.restart, status, p.recent.len(), run_goes_on);
+            if decision == AfterDeath::Restart {
+                say!("the {role} process died ({}); restarting it", death(status));
                 match self.start(&self.procs[i].args) {
                     Ok(child) => {
                         let p = &mut self.procs[i];
@@ -445,20 +592,27 @@ impl Supervisor {
                 }
             }
             self.procs[i].ended = Some(ended);
+            if decision == AfterDeath::FinalWrite {
+                self.event(role, pid, "not restarted: it could not write its final files");
+            }
             if !role.essential() {
                 // A lost worker: the coordinator deals its jobs to the others (or searches
                 // them itself).
                 if run_goes_on {
-                    if too_often && self.procs[i].restart == Restart::Allowed {
+                    if decision == AfterDeath::TooOften {
                         say!(
-                            "the {role} process died ({status}) {} times within {} s; dropped \
-                             from the pool, the run goes on without it",
+                            "the {role} process died ({}) {} times within {} s; dropped from \
+                             the pool, the run goes on without it",
+                            death(status),
                             RESTART_LIMIT + 1,
                             RESTART_WINDOW.as_secs()
                         );
                         self.event(role, pid, "dropped from the pool");
                     } else {
-                        say!("the {role} process died ({status}); going on without it");
+                        say!(
+                            "the {role} process died ({}); going on without it",
+                            death(status)
+                        );
                     }
                 }
                 continue;
@@ -474,7 +628,7 @@ impl Supervisor {
             return Some(Stop::Failed {
                 role,
                 status,
-                too_often: too_often && self.procs[i].restart == Restart::Allowed,
+                why: decision,
             });
         }
         None

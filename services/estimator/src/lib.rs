@@ -7,7 +7,7 @@
 //! in case the planner is waiting for it.
 
 use fimrh_core::closed_loop::{EstimatorRole, TrajectoryPoint};
-use fimrh_core::config::{Config, RoleHost};
+use fimrh_core::config::{limits, Config, RoleHost};
 use fimrh_core::fisher;
 use fimrh_core::model::NodeParams;
 use fimrh_core::nalgebra::Vector3;
@@ -25,8 +25,10 @@ use std::time::{Duration, Instant};
 pub struct EstimatorReport {
     /// Measurements used.
     pub accepted: usize,
-    /// Measurements rejected: non-finite values, wrong sensor count, a step other than the
-    /// current one, an unknown agent, or a duplicate.
+    /// Measurements rejected (each with a warning that says why): a value outside the limits
+    /// of every measurement (non-finite among them), wrong sensor count, a step other than the
+    /// current one, an unknown agent, or a duplicate. A rejected measurement is dropped and the
+    /// run goes on: its step waits for a valid one of that agent, up to `runtime.timeout_s`.
     pub rejected: usize,
     /// True if the measurement log had steps before this process subscribed (a restart).
     pub restarted: bool,
@@ -114,7 +116,10 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
                 catch_up(ctx, &mut state, &mut step, &mut report, &estimates)?;
                 continue;
             }
-            Err(e) => return Err(e.into()),
+            Err(e) => {
+                state.keep_steps_done(ctx);
+                return Err(e.into());
+            }
         };
         let first = !heard;
         heard = true;
@@ -133,26 +138,60 @@ pub fn run(ctx: &RunContext) -> Result<EstimatorReport, ServiceError> {
             // Sent before the restart and replayed from the log already.
             continue;
         }
-        let a = m.agent as usize;
-        let ok = m.is_valid()
-            && m.sensors as usize == sensors
-            && m.step == step as u64
-            && a < agents
-            && got[a].is_none();
-        if !ok {
+        if let Err(why) = check(&m, step, sensors, &got) {
+            // Dropped: the step waits for a valid measurement of that agent (the world may send
+            // one), up to runtime.timeout_s.
             report.rejected += 1;
             tracing::warn!(
                 step,
                 got_step = m.step,
                 agent = m.agent,
-                "rejected a measurement"
+                "rejected a measurement: {why}"
             );
             continue;
         }
-        got[a] = Some(m);
+        got[m.agent as usize] = Some(m);
     }
     control.wait_shutdown(&node, ctx.timeout().max(Duration::from_secs(1)))?;
     Ok(report)
+}
+
+/// Why the estimator at step `step`, with the measurements `got` of that step so far (one slot
+/// per agent), does not take `m` from the world: a step other than the current one, an agent
+/// beyond the run's, a second measurement of an agent, a sensor count other than the config's,
+/// or a value outside the limits of every measurement ([`limits::check_measurement`]: non-finite
+/// values among them). The reason names the field, the value and the limit.
+fn check(
+    m: &Measurement,
+    step: usize,
+    sensors: usize,
+    got: &[Option<Measurement>],
+) -> Result<(), String> {
+    let a = m.agent as usize;
+    if m.step != step as u64 {
+        return Err(format!(
+            "it is of step {}, but the estimator is at step {step}",
+            m.step
+        ));
+    }
+    match got.get(a) {
+        None => {
+            return Err(format!(
+                "agent {a} is not one of the run's {} agents",
+                got.len()
+            ))
+        }
+        Some(Some(_)) => return Err(format!("a second measurement of agent {a} at step {step}")),
+        Some(None) => {}
+    }
+    if m.sensors as usize != sensors {
+        return Err(format!(
+            "it has {} sensors, but the run has {sensors}",
+            m.sensors
+        ));
+    }
+    limits::check_measurement(&m.position, &m.rss[..sensors], &m.noise_var[..sensors])
+        .map_err(|e| e.to_string())
 }
 
 /// How often a starting estimator looks at the measurement log again while the world is silent.
@@ -220,14 +259,33 @@ struct State {
 }
 
 impl State {
-    /// Write estimates.csv and estimator.csv (and trajectory.csv, if the world is external).
+    /// Write estimates.csv and estimator.csv (and trajectory.csv, if the world is external). A
+    /// failure is [`ServiceError::FinalWrite`]: the launcher does not restart the estimator for
+    /// it (a restart would replay the run and fail the same way).
     fn write(&self, ctx: &RunContext) -> Result<(), ServiceError> {
-        dir::write_table(&ctx.out, dir::ESTIMATES, &EstimateRow::of(&self.history))?;
-        dir::write_table(&ctx.out, dir::ESTIMATOR_LOG, &self.log)?;
-        if ctx.config.runtime.world == RoleHost::External {
-            dir::write_table(&ctx.out, dir::TRAJECTORY, &self.trajectory)?;
+        let write = || -> Result<(), dir::DirError> {
+            dir::write_table(&ctx.out, dir::ESTIMATES, &EstimateRow::of(&self.history))?;
+            dir::write_table(&ctx.out, dir::ESTIMATOR_LOG, &self.log)?;
+            if ctx.config.runtime.world == RoleHost::External {
+                dir::write_table(&ctx.out, dir::TRAJECTORY, &self.trajectory)?;
+            }
+            Ok(())
+        };
+        write().map_err(ServiceError::FinalWrite)
+    }
+
+    /// In a run with an external role, write the files of the steps done when the run ends
+    /// early (the launcher stopped it because that role died, or its peer went silent): they
+    /// are the only record of those steps (an external world writes no measurement log). A
+    /// failure to write them is said, not returned: the error that ended the run is the news.
+    fn keep_steps_done(&self, ctx: &RunContext) {
+        let r = &ctx.config.runtime;
+        let external = r.world == RoleHost::External || r.planner == RoleHost::External;
+        if external && !self.history.is_empty() {
+            if let Err(e) = self.write(ctx) {
+                fimrh_run::say!("{e}");
+            }
         }
-        Ok(())
     }
 
     /// Add one step's measurements (in agent order, as the in-process loop does) and
@@ -301,5 +359,98 @@ impl State {
             measurement_latency: latency,
             capped: self.capped,
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fimrh_ipc::MAX_SENSORS;
+
+    /// A measurement of 5 sensors at step 3 by agent 1, inside every limit.
+    fn good() -> Measurement {
+        Measurement {
+            step: 3,
+            agent: 1,
+            sensors: 5,
+            position: [10.0, -50.0, 40.0],
+            rss: [-45.0; MAX_SENSORS],
+            noise_var: [3.0; MAX_SENSORS],
+            sent_ns: 0,
+        }
+    }
+
+    fn why(m: &Measurement, got: &[Option<Measurement>]) -> String {
+        check(m, 3, 5, got).expect_err("rejected")
+    }
+
+    #[test]
+    fn a_measurement_is_taken_only_at_its_step_once_per_agent_and_inside_the_limits() {
+        let none = [None, None];
+        assert_eq!(check(&good(), 3, 5, &none), Ok(()));
+        // At the edges of the limits it is taken.
+        let mut edge = good();
+        edge.position = [-1e10, 1e10, 1e6];
+        edge.rss[..5].copy_from_slice(&[-1e6, 1e6, 0.0, -45.0, -45.0]);
+        edge.noise_var[..5].copy_from_slice(&[1e-6, 1e6, 3.0, 3.0, 3.0]);
+        assert_eq!(check(&edge, 3, 5, &none), Ok(()));
+        // Unused slots beyond the run's sensors are not looked at.
+        let mut tail = good();
+        tail.rss[5] = f64::NAN;
+        tail.noise_var[5] = 0.0;
+        assert_eq!(check(&tail, 3, 5, &none), Ok(()));
+
+        let mut m = good();
+        m.step = 2;
+        assert_eq!(
+            why(&m, &none),
+            "it is of step 2, but the estimator is at step 3"
+        );
+        let mut m = good();
+        m.agent = 2;
+        assert_eq!(why(&m, &none), "agent 2 is not one of the run's 2 agents");
+        assert_eq!(
+            why(&good(), &[None, Some(good())]),
+            "a second measurement of agent 1 at step 3"
+        );
+        let mut m = good();
+        m.sensors = 4;
+        assert_eq!(why(&m, &none), "it has 4 sensors, but the run has 5");
+        m.sensors = 0;
+        assert_eq!(why(&m, &none), "it has 0 sensors, but the run has 5");
+    }
+
+    #[test]
+    fn a_value_beyond_its_limit_is_named_with_the_limit() {
+        let none = [None, None];
+        let mut m = good();
+        m.rss[3] = 1e306;
+        assert_eq!(
+            why(&m, &none),
+            "rss[3]: an RSS (dB) must be in [-1e6, 1e6], got 1e306"
+        );
+        let mut m = good();
+        m.rss[0] = f64::NAN;
+        assert_eq!(
+            why(&m, &none),
+            "rss[0]: an RSS (dB) must be in [-1e6, 1e6], got NaN"
+        );
+        let mut m = good();
+        m.noise_var[4] = 1e-310;
+        assert_eq!(
+            why(&m, &none),
+            "noise_var[4]: σ² (dB²) must be in [1e-6, 1e6], got 1e-310"
+        );
+        let mut m = good();
+        m.position[0] = 1e300;
+        let w = why(&m, &none);
+        assert!(
+            w.starts_with("position.x: a measurement position's coordinate (m) must be in [")
+                && w.ends_with("got 1e300"),
+            "{w}"
+        );
+        let mut m = good();
+        m.position[2] = f64::INFINITY;
+        assert!(why(&m, &none).starts_with("position.z: "));
     }
 }

@@ -37,7 +37,8 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
     let moves = Receiver::<Move>::open(&node, &names.moves())?;
     let nudge_planner = match ctx.wait() {
         WaitMode::Spin => Some(Nudger::open(&node, &names.estimates())?),
-        WaitMode::Event => None,
+        // `ctx.wait()` is never `Auto` (it resolves it).
+        WaitMode::Auto | WaitMode::Event => None,
     };
     let control = Control::open(&node, &names.control())?;
     wait_until(
@@ -137,9 +138,13 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
             .apply(&moves)
             .map_err(|r| ServiceError::Protocol(format!("step {step}: {r}")))?;
     }
-    dir::write_table(&ctx.out, dir::TRAJECTORY, &trajectory)?;
-    dir::write_table(&ctx.out, dir::TRUTH, &TruthRow::of(world.sensors()))?;
-    dir::write_table(&ctx.out, dir::WORLD_LOG, &log)?;
+    // A failure here is final (exit 3): nothing a restart could mend.
+    let files = || -> Result<(), dir::DirError> {
+        dir::write_table(&ctx.out, dir::TRAJECTORY, &trajectory)?;
+        dir::write_table(&ctx.out, dir::TRUTH, &TruthRow::of(world.sensors()))?;
+        dir::write_table(&ctx.out, dir::WORLD_LOG, &log)
+    };
+    files().map_err(ServiceError::FinalWrite)?;
     // Stay until the run is over, so that the last measurement outlives its publisher.
     control.wait_shutdown(&node, ctx.timeout().max(Duration::from_secs(1)))?;
     Ok(report)

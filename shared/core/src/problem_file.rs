@@ -113,9 +113,9 @@ fn yes() -> bool {
     true
 }
 
-/// Largest size of a coordinate (m) of the agent's position: a sensor's bound, plus the most
-/// steps of the longest moves.
-pub const MAX_POSITION: f64 = MAX_COORDINATE + MAX_STEPS as f64 * MAX_MOVE;
+/// Largest size of a coordinate (m) of the agent's position: the bound of a measurement's
+/// position, one definition for every input ([`crate::config::limits`]).
+pub use crate::config::MAX_POSITION;
 /// Largest size of an entry of an information block: far above what a run accumulates, far
 /// below what overflows when moves add to it.
 pub const MAX_INFORMATION: f64 = 1e100;

@@ -27,9 +27,11 @@ impl RunContext {
         ServiceNames::new(&self.run_id)
     }
 
-    /// How receivers wait.
+    /// How receivers wait: `spin` or `event`. `fimrh run` resolves `auto` before it starts the
+    /// processes (the run folder's config.toml holds its choice); a process started by hand
+    /// with `auto` waits as with `event`.
     pub fn wait(&self) -> WaitMode {
-        self.config.runtime.wait
+        self.config.runtime.wait.concrete()
     }
 
     /// Longest silence from a peer before a service gives up.
@@ -107,6 +109,28 @@ pub enum ServiceError {
         /// The launcher's pid.
         pid: u32,
     },
+    /// A file the process writes once, at the end of its work, could not be written (a full
+    /// disk, a folder made read-only). A restart would redo the work and fail the same way, so
+    /// the process exits with [`EXIT_FINAL_WRITE`], which the launcher reads as "do not
+    /// restart" ([`ServiceError::exit_code`]).
+    #[error("cannot write its final files: {0}")]
+    FinalWrite(#[source] DirError),
+}
+
+/// The exit code of a service process that could not write its final files
+/// ([`ServiceError::FinalWrite`]): the launcher never restarts a process that exits with it, and
+/// ends the run at once. (1 is any other failure, 2 the user's input.)
+pub const EXIT_FINAL_WRITE: u8 = 3;
+
+impl ServiceError {
+    /// The exit code of a service process that failed with this error: [`EXIT_FINAL_WRITE`]
+    /// for [`ServiceError::FinalWrite`], 1 for every other failure.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            ServiceError::FinalWrite(_) => EXIT_FINAL_WRITE,
+            _ => 1,
+        }
+    }
 }
 
 /// Leave when the launcher `launcher` (this process's parent) ends: the kernel sends this

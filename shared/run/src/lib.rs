@@ -8,4 +8,4 @@ pub mod dir;
 pub mod say;
 
 pub use affinity::{allowed_cpus, pin_main_thread, pool_builder};
-pub use context::{follow_launcher, RunContext, ServiceError};
+pub use context::{follow_launcher, RunContext, ServiceError, EXIT_FINAL_WRITE};

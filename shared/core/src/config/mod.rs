@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 mod effort;
 mod envelope;
+pub mod limits;
 mod pool;
 mod runtime;
 
@@ -35,10 +36,22 @@ pub const MAX_STEPS: usize = 1_000_000;
 // Limits that keep every quantity of a run finite. Each value below is legal alone far beyond
 // any physical use; together they bound what a run computes: a distance stays below 1e11 m, an
 // RSS below 1e5 dB in size, a gradient entry below 1e8, one measurement's information below
-// 1e28, and a million steps of eight agents below 1e35, all far inside f64.
+// 1e28, and a million steps of eight agents below 1e35, all far inside f64. The bounds of a
+// measurement ([`limits`]: where it was taken, its RSS and noise variance) hold for every
+// measurement a legal config can make, and are checked wherever measurements come from outside
+// (a flight file, an external world).
 
 /// Largest size of a coordinate (m) of a sensor range or an agent start.
 pub const MAX_COORDINATE: f64 = 1e6;
+/// Largest size of a coordinate (m) of where an agent measures: a start's bound plus the most
+/// steps of the longest moves (the farthest a run's agent can fly).
+pub const MAX_POSITION: f64 = MAX_COORDINATE + MAX_STEPS as f64 * MAX_MOVE;
+/// Largest size of an RSS (dB). Every measurement a legal run makes is far inside: its mean has
+/// |K| ≤ 1e4 plus γ ≤ 1e3 times |log10 d|, which is below 324 for any nonzero f64 distance d
+/// below 1e11 m, so |μ| < 3.4e5, and its noise has σ ≤ 1e3. And it keeps the estimator's sums
+/// finite: a residual stays below 1.4e6, its square over σ² ≥ 1e-6 below 2e18, and the sum over
+/// a million steps of eight agents below 2e25 (an RSS of 1e155 would overflow its own square).
+pub const MAX_ABS_RSS: f64 = 1e6;
 /// Longest move (m): `moves.step_length` and `moves.climb`.
 pub const MAX_MOVE: f64 = 1e4;
 /// Largest path-loss exponent γ.
@@ -66,6 +79,14 @@ fn within(key: &str, what: &str, value: f64, low: f64, high: f64) -> Result<(), 
             format!("{what} must be in [{low}, {high}], got {value:?}"),
         ))
     }
+}
+
+/// Why `value` of `key` is outside `limit`, if it is.
+fn limit(key: &str, limit: limits::Limit, value: f64) -> Result<(), ConfigError> {
+    limit
+        .check(value)
+        .map(|_| ())
+        .map_err(|e| invalid(key, e.to_string()))
 }
 
 /// Why `beta`, over `steps` steps of horizon `horizon`, gives a dp_s penalty that overflows.
@@ -447,7 +468,7 @@ impl Config {
         }
         for (key, r) in [("world.x", w.x), ("world.y", w.y), ("world.z", w.z)] {
             for v in r {
-                within(key, "a coordinate (m)", v, -MAX_COORDINATE, MAX_COORDINATE)?;
+                limit(key, limits::COORDINATE, v)?;
             }
         }
         for v in w.k {
@@ -456,13 +477,7 @@ impl Config {
         within("world.gamma", "the largest γ", w.gamma[1], 0.0, MAX_GAMMA)?;
         if w.noise_var[0] > 0.0 {
             for v in w.noise_var {
-                within(
-                    "world.noise_var",
-                    "σ² (dB²)",
-                    v,
-                    MIN_NOISE_VAR,
-                    MAX_NOISE_VAR,
-                )?;
+                limit("world.noise_var", limits::NOISE_VAR, v)?;
             }
         }
         if w.gamma[0] <= 0.0 {
@@ -498,7 +513,7 @@ impl Config {
                 ));
             }
             for v in a.start {
-                within(&key, "a coordinate (m)", v, -MAX_COORDINATE, MAX_COORDINATE)?;
+                limit(&key, limits::COORDINATE, v)?;
             }
         }
         let m = &self.moves;

@@ -19,8 +19,13 @@ pub const MAX_TIMEOUT_S: f64 = 365.0 * 24.0 * 3600.0;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Wait {
-    /// Poll, yielding the CPU between polls; block after a while without messages.
+    /// `fimrh run` picks [`Wait::Spin`] or [`Wait::Event`] at start from the CPUs that are free
+    /// (fimrh-launch's `choose_wait`), and writes its choice into the run folder's
+    /// `config.toml`, so every process of the run waits the same way. A process started by hand
+    /// with `auto` waits as with [`Wait::Event`].
     #[default]
+    Auto,
+    /// Poll, yielding the CPU between polls; block after a while without messages.
     Spin,
     /// Block on the paired event service: no CPU while idle.
     Event,
@@ -30,8 +35,18 @@ impl Wait {
     /// The name in configs and on the command line.
     pub fn name(self) -> &'static str {
         match self {
+            Wait::Auto => "auto",
             Wait::Spin => "spin",
             Wait::Event => "event",
+        }
+    }
+
+    /// How a receiver waits with this setting: [`Wait::Auto`] not resolved by a launcher waits
+    /// as [`Wait::Event`] (it spends no CPU while idle, whatever else runs).
+    pub fn concrete(self) -> Wait {
+        match self {
+            Wait::Auto | Wait::Event => Wait::Event,
+            Wait::Spin => Wait::Spin,
         }
     }
 }
@@ -39,10 +54,12 @@ impl Wait {
 impl std::str::FromStr for Wait {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        [Wait::Spin, Wait::Event]
+        [Wait::Auto, Wait::Spin, Wait::Event]
             .into_iter()
             .find(|m| m.name() == s)
-            .ok_or_else(|| format!("unknown wait mode `{s}`, expected `spin` or `event`"))
+            .ok_or_else(|| {
+                format!("unknown wait mode `{s}`, expected `auto`, `spin` or `event`")
+            })
     }
 }
 
@@ -95,9 +112,9 @@ impl PipelineCpu {
         match self {
             PipelineCpu::None => None,
             PipelineCpu::Cpu(c) => Some(c),
-            PipelineCpu::Auto => match wait {
-                Wait::Event => allowed.first().copied(),
+            PipelineCpu::Auto => match wait.concrete() {
                 Wait::Spin => None,
+                Wait::Auto | Wait::Event => allowed.first().copied(),
             },
         }
     }
@@ -231,7 +248,7 @@ pub struct RuntimeConfig {
 impl Default for RuntimeConfig {
     fn default() -> Self {
         Self {
-            wait: Wait::Spin,
+            wait: Wait::Auto,
             timeout_s: 60.0,
             workers: 2,
             worker_threads: 1,

@@ -235,19 +235,30 @@ impl Problem<'_> {
                 return (g0 + dg, k0 + dk);
             }
         }
-        // Along an edge the other variable's best value, clamped.
+        // Along an edge the other variable's best value, clamped. Not f64::clamp, which panics
+        // on a NaN bound: a θ that is not finite (a step from sums that overflowed) gives NaN
+        // bounds here, and its NaN objective is then refused by the descent.
+        let clamp = |v: f64, lo: f64, hi: f64| {
+            if v < lo {
+                lo
+            } else if v > hi {
+                hi
+            } else {
+                v
+            }
+        };
         let k_at = |dg: f64| {
             if akk > 0.0 {
-                (-(ckv + agk * dg) / akk).clamp(klo, khi)
+                clamp(-(ckv + agk * dg) / akk, klo, khi)
             } else {
-                0.0f64.clamp(klo, khi)
+                clamp(0.0, klo, khi)
             }
         };
         let g_at = |dk: f64| {
             if agg > 0.0 {
-                (-(cgv + agk * dk) / agg).clamp(glo, ghi)
+                clamp(-(cgv + agk * dk) / agg, glo, ghi)
             } else {
-                0.0f64.clamp(glo, ghi)
+                clamp(0.0, glo, ghi)
             }
         };
         let candidates = [
