@@ -39,7 +39,7 @@ fn run_matches_sim_byte_for_byte_with_any_pool_size() {
             "--realization",
             "1",
         ]);
-        for (workers, wait) in [("1", "spin"), ("2", "event"), ("4", "spin"), ("0", "event")] {
+        for (workers, wait) in [("1", "spin"), ("2", "event"), ("4", "spin"), ("0", "auto")] {
             let out = dir.join(format!("run-{method}-{horizon}-{workers}"));
             let o = out.to_str().expect("utf-8");
             run_ok(&[
@@ -580,7 +580,7 @@ fn a_joint_search_with_a_deadline_over_the_pool_certifies_its_gap() {
     );
     let mut exact_config = config.clone();
     exact_config.planner.deadline_ms = None;
-    let planner = PlannerRole::new(&exact_config, exact_config.planner.method, 0);
+    let mut planner = PlannerRole::new(&exact_config, exact_config.planner.method, 0);
     let problems = planner.problems(1, &positions, &params, &noise, &info);
     let exact = team::joint_cost(&problems, &team::joint_search(&problems).expect("exact"));
     let tol = 1e-9 * exact.abs();

@@ -8,6 +8,7 @@ mod experiment;
 mod faults;
 mod garbage;
 mod in_process;
+mod plan_at;
 mod plan_cli;
 mod protocol;
 mod runtime;

@@ -51,6 +51,16 @@ def test_refuses_a_team_coordination_other_than_sequential(tmp_path, coordinatio
     assert f'planner.coordination = "{coordination}" with 2 agents' in err, err
 
 
+def test_refuses_planning_at_the_truth(tmp_path):
+    cfg = quick_config(tmp_path)
+    text = cfg.read_text()
+    assert text.count("[planner]\n") == 1
+    cfg.write_text(text.replace("[planner]\n", '[planner]\nplan_at = "truth"\n'))
+    code, err = planner(cfg)
+    assert code == 2, err
+    assert 'planner.plan_at = "truth"' in err, err
+
+
 def test_names_every_refused_key_at_once(tmp_path):
     cfg = team_config(tmp_path, "rounds", criterion="d_optimal", discount=0.5, prior=False)
     code, err = planner(cfg)

@@ -15,8 +15,8 @@
 //! With several agents every agent measures once per step and all measurements go into the one
 //! estimator.
 
-use crate::config::Config;
-use crate::estimate::Estimator;
+use crate::config::{Config, PlanAt};
+use crate::estimate::{Estimator, Positions};
 use crate::fisher::{self, Block};
 use crate::model::{NodeParams, Sensor};
 use crate::plan::{Method, Plan, PlanError, PlanProblem, SearchStats};
@@ -154,6 +154,42 @@ impl EstimatorRole {
     }
 }
 
+/// What `planner.plan_at = "truth"` plans on: the realization's true parameters, and the
+/// information of every measurement position so far evaluated there (with the prior the
+/// estimator starts from). It sees the positions the planner is given, so the in-process loop
+/// and the coordinator keep the same one and get the same bits.
+#[derive(Debug, Clone)]
+struct Oracle {
+    truth: Vec<NodeParams>,
+    noise_var: Vec<f64>,
+    prior: Option<Block>,
+    positions: Positions,
+}
+
+impl Oracle {
+    fn new(config: &Config, realization: usize) -> Self {
+        let sensors = scenario::draw_sensors(config, realization);
+        let bounds = estimator_settings(config).bounds;
+        Self {
+            truth: sensors.iter().map(|s| s.params).collect(),
+            noise_var: sensors.iter().map(|s| s.noise_var).collect(),
+            prior: config
+                .estimator
+                .prior
+                .then(|| fisher::uniform_prior(&bounds.ranges())),
+            positions: Positions::new(),
+        }
+    }
+
+    /// Count one step's measurement positions, and the information at the truth after them.
+    fn step(&mut self, positions: &[Vector3<f64>]) -> Vec<Block> {
+        for x in positions {
+            self.positions.push(x);
+        }
+        fisher::accumulated_information(self.prior, &self.positions, &self.truth, &self.noise_var)
+    }
+}
+
 /// The planner's part of the loop: every agent's problem on the shared information, and the
 /// coordinated plans.
 #[derive(Debug, Clone)]
@@ -161,6 +197,7 @@ pub struct PlannerRole {
     config: Config,
     method: Method,
     rng: ChaCha8Rng,
+    oracle: Option<Oracle>,
 }
 
 impl PlannerRole {
@@ -170,19 +207,28 @@ impl PlannerRole {
             config: config.clone(),
             method,
             rng: scenario::rng(config.seed, realization, Stream::Planner),
+            oracle: (config.planner.plan_at == PlanAt::Truth)
+                .then(|| Oracle::new(config, realization)),
         }
     }
 
-    /// Every agent's planning problem after `taken` steps, from the agents' positions and the
-    /// step's estimate.
+    /// Every agent's planning problem after `taken` steps, from the agents' positions (where
+    /// this step's measurements were taken) and the step's estimate. With `planner.plan_at =
+    /// "truth"` the problems hold the true parameters and the information there instead; call
+    /// it once per step, in step order.
     pub fn problems(
-        &self,
+        &mut self,
         taken: usize,
         positions: &[Vector3<f64>],
         estimate: &[NodeParams],
         noise_var: &[f64],
         information: &[Block],
     ) -> Vec<PlanProblem> {
+        let at_truth = self.oracle.as_mut().map(|o| o.step(positions));
+        let (params, noise_var, information) = match (&self.oracle, &at_truth) {
+            (Some(o), Some(f)) => (o.truth.as_slice(), o.noise_var.as_slice(), f.as_slice()),
+            _ => (estimate, noise_var, information),
+        };
         positions
             .iter()
             .map(|&x| {
@@ -191,7 +237,7 @@ impl PlannerRole {
                     self.method,
                     taken,
                     x,
-                    estimate,
+                    params,
                     noise_var,
                     information,
                 )
@@ -359,6 +405,83 @@ mod tests {
                 (0..24).any(|m| (ms.delta(m) - d).norm() < 1e-9),
                 "step {d:?} is no move"
             );
+        }
+    }
+
+    /// With `plan_at = "truth"` every planning problem holds the true parameters and the
+    /// information of the positions measured so far at the truth, checked against the design's
+    /// formula written out here (prior diag(1/v) plus g gᵀ/σ² per measurement); the estimates
+    /// stay the estimator's.
+    #[test]
+    fn planning_at_the_truth_plans_on_the_truth_and_its_information() {
+        let mut c = quick();
+        c.steps = 6;
+        c.planner.plan_at = PlanAt::Truth;
+        let mut seen = Vec::new();
+        let r = simulate_observed(&c, Method::Dp, 2, |s| {
+            seen.push((s.taken, s.problems.to_vec()));
+            Ok::<(), PlanError>(())
+        })
+        .expect("sim");
+        assert_eq!(seen.len(), 5);
+        let ranges = c.ranges();
+        for (taken, problems) in &seen {
+            let positions: Vec<Vector3<f64>> =
+                r.trajectory[..*taken].iter().map(|p| p.position).collect();
+            for (j, sensor) in r.truth.iter().enumerate() {
+                let node = &problems[0].nodes[j];
+                assert_eq!(node.params, sensor.params);
+                let p = &sensor.params;
+                let mut f = nalgebra::Matrix5::<f64>::zeros();
+                for (i, (a, b)) in ranges.iter().enumerate() {
+                    f[(i, i)] = 12.0 / ((b - a) * (b - a));
+                }
+                for x in &positions {
+                    let u = x - p.position;
+                    let d2 = u.norm_squared();
+                    let c = p.gamma / (d2 * std::f64::consts::LN_10);
+                    let g =
+                        nalgebra::Vector5::new(-d2.sqrt().log10(), 1.0, c * u.x, c * u.y, c * u.z);
+                    f += g * g.transpose() / sensor.noise_var;
+                }
+                for (a, b) in node.information.iter().zip(f.iter()) {
+                    assert!(
+                        (a - b).abs() <= 1e-9 * b.abs().max(1e-12),
+                        "taken {taken}, sensor {j}: {a} against {b}"
+                    );
+                }
+            }
+        }
+        // The estimator still estimates.
+        let truth: Vec<NodeParams> = r.truth.iter().map(|s| s.params).collect();
+        assert_ne!(r.final_estimate(), truth.as_slice());
+        // And the flights differ from planning at the estimate.
+        c.planner.plan_at = PlanAt::Estimate;
+        let e = simulate(&c, Method::Dp, 2).expect("sim");
+        assert_ne!(e.trajectory, r.trajectory);
+    }
+
+    /// With `truncate_at_end` the horizon of each planning step is min(T, steps − taken), and
+    /// each plan has that many moves; without it, T to the end.
+    #[test]
+    fn truncate_at_end_plans_only_the_steps_that_remain() {
+        for truncate in [false, true] {
+            let mut c = quick();
+            c.steps = 7;
+            c.planner.horizon = 3;
+            c.planner.truncate_at_end = truncate;
+            let mut horizons = Vec::new();
+            simulate_observed(&c, Method::Dp, 0, |s| {
+                let h = s.problems[0].settings.horizon;
+                assert_eq!(s.plans[0].moves.len(), h);
+                horizons.push((s.taken, h));
+                Ok::<(), PlanError>(())
+            })
+            .expect("sim");
+            let want: Vec<(usize, usize)> = (1..7)
+                .map(|taken| (taken, if truncate { 3.min(7 - taken) } else { 3 }))
+                .collect();
+            assert_eq!(horizons, want, "truncate_at_end = {truncate}");
         }
     }
 

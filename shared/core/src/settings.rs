@@ -23,6 +23,17 @@ pub fn planner_settings(config: &Config, method: Method) -> PlannerSettings {
     }
 }
 
+/// The horizon of the planning step after `taken` steps: `planner.horizon`, or with
+/// `planner.truncate_at_end` no more than the moves that remain (`steps − taken`, at least 1).
+pub fn horizon_at(config: &Config, taken: usize) -> usize {
+    let t = config.planner.horizon;
+    if config.planner.truncate_at_end {
+        t.min(config.steps.saturating_sub(taken)).max(1)
+    } else {
+        t
+    }
+}
+
 /// Estimator settings of a config.
 pub fn estimator_settings(config: &Config) -> EstimatorSettings {
     EstimatorSettings {
@@ -65,7 +76,10 @@ pub fn plan_problem(
             })
             .collect(),
         moves: move_set(config),
-        settings: planner_settings(config, method),
+        settings: PlannerSettings {
+            horizon: horizon_at(config, taken),
+            ..planner_settings(config, method)
+        },
         envelope: config.envelope(),
         keep_away: Vec::new(),
     }

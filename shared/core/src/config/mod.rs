@@ -342,6 +342,41 @@ pub struct PlannerConfig {
     /// the best plan found (runs are then not reproducible).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub deadline_ms: Option<u64>,
+    /// What the planner evaluates its cost at: the current estimate (the paper's way) or the
+    /// true parameters (an oracle arm, for studies).
+    #[serde(default, skip_serializing_if = "PlanAt::is_estimate")]
+    pub plan_at: PlanAt,
+    /// Near the end of the mission, plan only the steps that remain (a horizon of
+    /// min(T, steps − taken)).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub truncate_at_end: bool,
+}
+
+/// What the planner plans on (`planner.plan_at`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PlanAt {
+    /// The current estimate θ̂ and the information evaluated there (the paper's way).
+    #[default]
+    Estimate,
+    /// The true parameters and the information of every measurement so far evaluated there:
+    /// an oracle arm, for studies of what the estimate's error costs. The estimator still
+    /// estimates, and the errors reported are its errors.
+    Truth,
+}
+
+impl PlanAt {
+    fn is_estimate(&self) -> bool {
+        *self == PlanAt::Estimate
+    }
+
+    /// The key's value, as a config writes it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlanAt::Estimate => "estimate",
+            PlanAt::Truth => "truth",
+        }
+    }
 }
 
 /// Estimator keys.
@@ -591,6 +626,21 @@ impl Config {
                     format!("must be in 1..={MAX_DEADLINE_MS} (a year), or absent, got {d}"),
                 ));
             }
+        }
+        if p.plan_at == PlanAt::Truth && self.runtime.world == RoleHost::External {
+            return Err(invalid(
+                "planner.plan_at",
+                "`truth` plans at the true parameters, which an external world (runtime.world \
+                 = \"external\") keeps to itself; plan at the `estimate`, or let fimrh run the \
+                 world",
+            ));
+        }
+        if p.plan_at == PlanAt::Truth && self.runtime.planner == RoleHost::External {
+            return Err(invalid(
+                "planner.plan_at",
+                "`truth` is fimrh's planner planning at the true parameters; an external \
+                 planner (runtime.planner = \"external\") plans on the estimates it is sent",
+            ));
         }
         if p.methods.is_empty() {
             return Err(invalid("planner.methods", "must list at least one method"));

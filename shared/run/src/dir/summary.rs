@@ -24,6 +24,9 @@ use std::path::Path;
 pub struct Summary {
     /// The planner method (`external` for an external planner).
     pub method: String,
+    /// What the planner planned on (`planner.plan_at`): `estimate` or `truth`.
+    #[serde(default = "plan_at_estimate")]
+    pub plan_at: String,
     /// The master seed.
     pub seed: u64,
     /// The realization of the seed.
@@ -63,6 +66,10 @@ pub struct Summary {
     /// Fits that stopped at the estimator's iteration cap over the run (sensors × steps).
     #[serde(default)]
     pub fits_capped: usize,
+}
+
+fn plan_at_estimate() -> String {
+    "estimate".into()
 }
 
 /// The `timings` of [`Summary`].
@@ -107,6 +114,7 @@ impl Summary {
             } else {
                 r.method.name().to_string()
             },
+            plan_at: config.planner.plan_at.as_str().to_string(),
             seed: config.seed,
             realization,
             steps: config.steps,
@@ -349,6 +357,7 @@ mod tests {
     fn non_finite_numbers_are_written_as_words_and_read_back() {
         let mut s = Summary {
             method: "dp".into(),
+            plan_at: "estimate".into(),
             seed: 1,
             realization: 0,
             steps: 1,

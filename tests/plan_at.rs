@@ -1,0 +1,98 @@
+//! `planner.plan_at` and `planner.truncate_at_end` in the multi-process runtime: the same
+//! trajectory and estimates as `fimrh sim`, byte for byte, for 0, 1 and 2 workers, and the
+//! settings a config cannot hold together refused with exit 2.
+
+use crate::common::{fimrh, quick_config, read, runtime_lock, scratch, stderr};
+use fimrh_core::config::PlanAt;
+
+fn run_ok(args: &[&str]) {
+    let o = fimrh(args);
+    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
+}
+
+#[test]
+fn planning_at_the_truth_and_a_truncated_horizon_run_as_in_sim() {
+    let _lock = runtime_lock();
+    let dir = scratch("plan-at");
+    for (method, plan_at, truncate) in [
+        ("dp", PlanAt::Truth, false),
+        ("dp", PlanAt::Truth, true),
+        ("prune", PlanAt::Estimate, true),
+        ("greedy", PlanAt::Truth, false),
+    ] {
+        let cfg = quick_config(&dir, |c| {
+            c.steps = 8;
+            c.planner.horizon = 3;
+            c.planner.plan_at = plan_at;
+            c.planner.truncate_at_end = truncate;
+        });
+        let cfg = cfg.to_str().expect("utf-8");
+        let what = format!("{method} plan_at={} truncate={truncate}", plan_at.as_str());
+        let sim = dir.join("sim");
+        let sim_s = sim.to_str().expect("utf-8");
+        run_ok(&["sim", cfg, "--out", sim_s, "--method", method]);
+        let summary: serde_json::Value =
+            serde_json::from_str(&read(&sim.join("summary.json"))).expect("json");
+        assert_eq!(summary["plan_at"], plan_at.as_str(), "{what}");
+        for workers in ["0", "1", "2"] {
+            let out = dir.join(format!("run-{workers}"));
+            let o = out.to_str().expect("utf-8");
+            run_ok(&[
+                "run",
+                cfg,
+                "--out",
+                o,
+                "--method",
+                method,
+                "--workers",
+                workers,
+            ]);
+            for f in ["trajectory.csv", "estimates.csv"] {
+                assert_eq!(
+                    read(&sim.join(f)),
+                    read(&out.join(f)),
+                    "{what}: {f} of `run --workers {workers}` differs from `sim`"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn planning_at_the_truth_needs_fimrhs_world_and_planner() {
+    let dir = scratch("plan-at-external");
+    let cfg = quick_config(&dir, |c| c.planner.plan_at = PlanAt::Truth);
+    let out = dir.join("out");
+    let o = fimrh(&[
+        "run",
+        cfg.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--world",
+        "external",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("planner.plan_at"), "{}", stderr(&o));
+    assert!(!out.join("summary.json").exists(), "refused before the run");
+    let o = fimrh(&[
+        "run",
+        cfg.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--planner",
+        "external",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("external planner"), "{}", stderr(&o));
+    let bad = dir.join("bad.toml");
+    let text = read(&cfg).replace("plan_at = \"truth\"", "plan_at = \"oracle\"");
+    std::fs::write(&bad, text).expect("config");
+    let o = fimrh(&[
+        "sim",
+        bad.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("plan_at"), "{}", stderr(&o));
+}
