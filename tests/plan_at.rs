@@ -1,9 +1,11 @@
 //! `planner.plan_at` and `planner.truncate_at_end` in the multi-process runtime: the same
-//! trajectory and estimates as `fimrh sim`, byte for byte, for 0, 1 and 2 workers, and the
-//! settings a config cannot hold together refused with exit 2.
+//! trajectory, estimates and measurements as `fimrh sim`, byte for byte, for 0, 1 and 2
+//! workers, planner.csv's costs at the estimate and at the truth, and the settings a config
+//! cannot hold together refused with exit 2.
 
 use crate::common::{fimrh, quick_config, read, runtime_lock, scratch, stderr};
 use fimrh_core::config::PlanAt;
+use fimrh_run::dir::{self, PlannerRow};
 
 fn run_ok(args: &[&str]) {
     let o = fimrh(args);
@@ -54,6 +56,39 @@ fn planning_at_the_truth_and_a_truncated_horizon_run_as_in_sim() {
                     "{what}: {f} of `run --workers {workers}` differs from `sim`"
                 );
             }
+            // measurements.csv: the same after the line that names the run.
+            let tail = |p: &std::path::Path| {
+                let text = read(&p.join("measurements.csv"));
+                text.split_once('\n').map(|(_, rest)| rest.to_string())
+            };
+            assert_eq!(tail(&sim), tail(&out), "{what}: measurements.csv");
+            check_plan_costs(&out, method, plan_at, &what);
+        }
+    }
+}
+
+/// planner.csv holds, on every step's row, the chosen plan's cost at the estimate and at the
+/// truth; for one agent and an exact search, the one the planner planned on is the plan's own
+/// cost (two computations: the search's and `team::joint_cost`'s).
+fn check_plan_costs(out: &std::path::Path, method: &str, plan_at: PlanAt, what: &str) {
+    let rows: Vec<PlannerRow> = dir::read(out, dir::PLANNER_LOG).expect("planner.csv");
+    assert!(!rows.is_empty(), "{what}");
+    for r in &rows {
+        let (Some(at_estimate), Some(at_truth)) = (r.cost_at_estimate, r.cost_at_truth) else {
+            panic!("{what}: step {} lacks a cost: {r:?}", r.step);
+        };
+        assert!(at_estimate.is_finite() && at_truth.is_finite(), "{what}: {r:?}");
+        let planned_on = match plan_at {
+            PlanAt::Estimate => at_estimate,
+            PlanAt::Truth => at_truth,
+        };
+        if method == "dp" {
+            assert!(
+                (r.cost - planned_on).abs() <= 1e-9 * r.cost.abs(),
+                "{what}: step {}: the plan's cost {} against its evaluation {planned_on}",
+                r.step,
+                r.cost
+            );
         }
     }
 }

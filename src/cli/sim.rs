@@ -39,7 +39,8 @@ impl SimArgs {
         }
         let loc: Vec<f64> = result.errors().iter().map(|e| e.0).collect();
         say!(
-            "{}: {} steps, median location error {:.2} m, tr(F⁻¹) at the truth {:.3}; wrote {}",
+            "{}: {} steps, median location error {:.2} m, tr(F⁻¹) at the truth {:.3} (with the \
+             prior); wrote {}",
             result.method,
             config.steps,
             median(&loc),

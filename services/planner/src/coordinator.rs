@@ -179,16 +179,17 @@ pub fn run(ctx: &RunContext) -> Result<CoordinatorReport, ServiceError> {
         // and the next samples loaned.
         std::thread::yield_now();
         moves.prepare(agents)?;
+        let costs = planner.costs(&plans);
         for (agent, p) in plans.iter().enumerate() {
             report.plans += 1;
             report.search.merge(&p.stats);
             let st = p.stats;
             // The step's planning time and the estimate's latency are logged once, on agent
             // 0's row.
-            let (secs, latency) = if agent == 0 {
-                (seconds, latency)
+            let (secs, latency, costs) = if agent == 0 {
+                (seconds, latency, costs)
             } else {
-                (0.0, None)
+                (0.0, None, None)
             };
             log.push(PlannerRow {
                 step,
@@ -200,6 +201,8 @@ pub fn run(ctx: &RunContext) -> Result<CoordinatorReport, ServiceError> {
                 subtrees_pruned: st.subtrees_pruned,
                 estimate_latency: latency,
                 gap: p.gap,
+                cost_at_estimate: costs.map(|c| c.at_estimate),
+                cost_at_truth: costs.and_then(|c| c.at_truth),
             });
         }
         step += 1;

@@ -15,8 +15,8 @@
 //! With several agents every agent measures once per step and all measurements go into the one
 //! estimator.
 
-use crate::config::{Config, PlanAt};
-use crate::estimate::{Estimator, Positions};
+use crate::config::{Config, PlanAt, RoleHost};
+use crate::estimate::Estimator;
 use crate::fisher::{self, Block};
 use crate::model::{NodeParams, Sensor};
 use crate::plan::{Method, Plan, PlanError, PlanProblem, SearchStats};
@@ -47,6 +47,9 @@ pub struct SimResult {
     pub truth: Vec<Sensor>,
     /// Measurement positions, by step then agent.
     pub trajectory: Vec<TrajectoryPoint>,
+    /// Every measurement's RSS (dB), in the order of `trajectory`, one value per sensor each
+    /// (empty for a result read back from a run folder, whose measurements.csv holds them).
+    pub rss: Vec<f64>,
     /// Estimate after each step.
     pub estimates: Vec<Vec<NodeParams>>,
     /// tr(F⁻¹) at the estimate after each step.
@@ -154,16 +157,19 @@ impl EstimatorRole {
     }
 }
 
-/// What `planner.plan_at = "truth"` plans on: the realization's true parameters, and the
-/// information of every measurement position so far evaluated there (with the prior the
-/// estimator starts from). It sees the positions the planner is given, so the in-process loop
-/// and the coordinator keep the same one and get the same bits.
+/// The realization's true parameters, and the information of every measurement position so far
+/// evaluated there (with the prior the estimator starts from): what `planner.plan_at = "truth"`
+/// plans on, and where the planner evaluates its chosen plans at the truth. It sees the positions
+/// the planner is given, so the in-process loop and the coordinator keep the same one and get
+/// the same bits. The truth does not move, so the information is a running sum: one step costs
+/// the same at step 10,000 as at step 10.
 #[derive(Debug, Clone)]
 struct Oracle {
     truth: Vec<NodeParams>,
     noise_var: Vec<f64>,
     prior: Option<Block>,
-    positions: Positions,
+    /// Σ over the positions so far of each sensor's measurement information at the truth.
+    data: Vec<Block>,
 }
 
 impl Oracle {
@@ -177,17 +183,33 @@ impl Oracle {
                 .estimator
                 .prior
                 .then(|| fisher::uniform_prior(&bounds.ranges())),
-            positions: Positions::new(),
+            data: vec![Block::zeros(); sensors.len()],
         }
     }
 
     /// Count one step's measurement positions, and the information at the truth after them.
     fn step(&mut self, positions: &[Vector3<f64>]) -> Vec<Block> {
         for x in positions {
-            self.positions.push(x);
+            for ((d, p), &v) in self.data.iter_mut().zip(&self.truth).zip(&self.noise_var) {
+                *d += fisher::measurement_information(p, v, x);
+            }
         }
-        fisher::accumulated_information(self.prior, &self.positions, &self.truth, &self.noise_var)
+        self.data
+            .iter()
+            .map(|d| self.prior.map_or(*d, |b| b + d))
+            .collect()
     }
+}
+
+/// What the team's chosen plans cost ([`team::joint_cost`], the planner's cost of the shared
+/// information plus everything the plans add) at the estimate, and at the truth where the
+/// planner knows it (a world that fimrh runs): the per-step diagnostics of planner.csv.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanCosts {
+    /// At the step's estimate θ̂ and the information evaluated there.
+    pub at_estimate: f64,
+    /// At the true parameters and the information of the same measurements evaluated there.
+    pub at_truth: Option<f64>,
 }
 
 /// The planner's part of the loop: every agent's problem on the shared information, and the
@@ -197,7 +219,11 @@ pub struct PlannerRole {
     config: Config,
     method: Method,
     rng: ChaCha8Rng,
+    /// The truth, where the world is fimrh's (the coordinator draws it from the seed, as the
+    /// world does); an external world keeps it to itself.
     oracle: Option<Oracle>,
+    /// The last step's problems at the estimate and at the truth, for [`PlannerRole::costs`].
+    last: Option<(Vec<PlanProblem>, Option<Vec<PlanProblem>>)>,
 }
 
 impl PlannerRole {
@@ -207,14 +233,15 @@ impl PlannerRole {
             config: config.clone(),
             method,
             rng: scenario::rng(config.seed, realization, Stream::Planner),
-            oracle: (config.planner.plan_at == PlanAt::Truth)
+            oracle: (config.runtime.world == RoleHost::Process)
                 .then(|| Oracle::new(config, realization)),
+            last: None,
         }
     }
 
     /// Every agent's planning problem after `taken` steps, from the agents' positions (where
     /// this step's measurements were taken) and the step's estimate. With `planner.plan_at =
-    /// "truth"` the problems hold the true parameters and the information there instead; call
+    /// "truth"` the problems hold the true parameters and the information there instead. Call
     /// it once per step, in step order.
     pub fn problems(
         &mut self,
@@ -224,25 +251,44 @@ impl PlannerRole {
         noise_var: &[f64],
         information: &[Block],
     ) -> Vec<PlanProblem> {
-        let at_truth = self.oracle.as_mut().map(|o| o.step(positions));
-        let (params, noise_var, information) = match (&self.oracle, &at_truth) {
-            (Some(o), Some(f)) => (o.truth.as_slice(), o.noise_var.as_slice(), f.as_slice()),
-            _ => (estimate, noise_var, information),
+        let at_truth = self.oracle.as_mut().map(|o| {
+            let f = o.step(positions);
+            (o.truth.clone(), o.noise_var.clone(), f)
+        });
+        let build = |params: &[NodeParams], noise_var: &[f64], information: &[Block]| {
+            positions
+                .iter()
+                .map(|&x| {
+                    plan_problem(
+                        &self.config,
+                        self.method,
+                        taken,
+                        x,
+                        params,
+                        noise_var,
+                        information,
+                    )
+                })
+                .collect::<Vec<_>>()
         };
-        positions
-            .iter()
-            .map(|&x| {
-                plan_problem(
-                    &self.config,
-                    self.method,
-                    taken,
-                    x,
-                    params,
-                    noise_var,
-                    information,
-                )
-            })
-            .collect()
+        let at_estimate = build(estimate, noise_var, information);
+        let at_truth = at_truth.map(|(p, v, f)| build(&p, &v, &f));
+        let planned = match (self.config.planner.plan_at, &at_truth) {
+            (PlanAt::Truth, Some(t)) => t.clone(),
+            _ => at_estimate.clone(),
+        };
+        self.last = Some((at_estimate, at_truth));
+        planned
+    }
+
+    /// What `plans` (planned on the last [`PlannerRole::problems`]) cost at the estimate and at
+    /// the truth; `None` before the first problems.
+    pub fn costs(&self, plans: &[Plan]) -> Option<PlanCosts> {
+        let (at_estimate, at_truth) = self.last.as_ref()?;
+        Some(PlanCosts {
+            at_estimate: team::joint_cost(at_estimate, plans),
+            at_truth: at_truth.as_ref().map(|t| team::joint_cost(t, plans)),
+        })
     }
 
     /// Plan every agent's moves as `planner.coordination` says; `solver` plans one problem or
@@ -310,6 +356,7 @@ where
         method,
         truth,
         trajectory: Vec::with_capacity(config.steps * agents),
+        rss: Vec::with_capacity(config.steps * agents * config.world.sensors),
         estimates: Vec::with_capacity(config.steps),
         costs: Vec::with_capacity(config.steps),
         plan_seconds: Vec::with_capacity(config.steps),
@@ -323,6 +370,7 @@ where
     for step in 0..config.steps {
         for (agent, y) in rss.iter_mut().enumerate() {
             world.measure_into(agent, y);
+            out.rss.extend_from_slice(y);
             out.trajectory.push(TrajectoryPoint {
                 step,
                 agent,
@@ -431,19 +479,7 @@ mod tests {
             for (j, sensor) in r.truth.iter().enumerate() {
                 let node = &problems[0].nodes[j];
                 assert_eq!(node.params, sensor.params);
-                let p = &sensor.params;
-                let mut f = nalgebra::Matrix5::<f64>::zeros();
-                for (i, (a, b)) in ranges.iter().enumerate() {
-                    f[(i, i)] = 12.0 / ((b - a) * (b - a));
-                }
-                for x in &positions {
-                    let u = x - p.position;
-                    let d2 = u.norm_squared();
-                    let c = p.gamma / (d2 * std::f64::consts::LN_10);
-                    let g =
-                        nalgebra::Vector5::new(-d2.sqrt().log10(), 1.0, c * u.x, c * u.y, c * u.z);
-                    f += g * g.transpose() / sensor.noise_var;
-                }
+                let f = by_hand(&ranges, &sensor.params, sensor.noise_var, &positions);
                 for (a, b) in node.information.iter().zip(f.iter()) {
                     assert!(
                         (a - b).abs() <= 1e-9 * b.abs().max(1e-12),
@@ -459,6 +495,121 @@ mod tests {
         c.planner.plan_at = PlanAt::Estimate;
         let e = simulate(&c, Method::Dp, 2).expect("sim");
         assert_ne!(e.trajectory, r.trajectory);
+    }
+
+    /// The prior diag(12/(b−a)²) of `ranges` plus g gᵀ/σ² of each measurement at `positions`,
+    /// g = ∂μ/∂θ at `p`, written out.
+    fn by_hand(
+        ranges: &[(f64, f64); 5],
+        p: &NodeParams,
+        noise_var: f64,
+        positions: &[Vector3<f64>],
+    ) -> nalgebra::Matrix5<f64> {
+        let mut f = nalgebra::Matrix5::<f64>::zeros();
+        for (i, (a, b)) in ranges.iter().enumerate() {
+            f[(i, i)] = 12.0 / ((b - a) * (b - a));
+        }
+        for x in positions {
+            let u = x - p.position;
+            let d2 = u.norm_squared();
+            let c = p.gamma / (d2 * std::f64::consts::LN_10);
+            let g = nalgebra::Vector5::new(-d2.sqrt().log10(), 1.0, c * u.x, c * u.y, c * u.z);
+            f += g * g.transpose() / noise_var;
+        }
+        f
+    }
+
+    /// tr F⁻¹ summed over sensors, by nalgebra's general inverse.
+    fn trace_inverse_by_hand(blocks: &[nalgebra::Matrix5<f64>]) -> f64 {
+        blocks
+            .iter()
+            .map(|f| f.try_inverse().expect("invertible").trace())
+            .sum()
+    }
+
+    /// `PlannerRole::costs` evaluates the chosen plan at the estimate and at the truth: each
+    /// equals tr F⁻¹ of the information written out by hand (the prior, the measurements so far,
+    /// and the plan's planned measurements, every term at the estimate or at the truth), and the
+    /// cost at whatever the planner planned on equals the plan's own cost.
+    #[test]
+    fn a_plans_cost_is_evaluated_at_the_estimate_and_at_the_truth() {
+        for plan_at in [PlanAt::Estimate, PlanAt::Truth] {
+            let mut c = quick();
+            c.planner.discount = 1.0;
+            c.planner.plan_at = plan_at;
+            let truth = scenario::draw_sensors(&c, 1);
+            let ranges = c.ranges();
+            // An estimate off the truth, inside the box.
+            let estimate: Vec<NodeParams> = truth
+                .iter()
+                .map(|s| {
+                    let mut p = s.params;
+                    p.position.x = (p.position.x + 40.0).min(ranges[2].1);
+                    p.position.y = (p.position.y - 30.0).max(ranges[3].0);
+                    p.gamma = (p.gamma * 1.1).min(ranges[0].1);
+                    p
+                })
+                .collect();
+            let noise: Vec<f64> = truth.iter().map(|s| s.noise_var).collect();
+            let mut planner = PlannerRole::new(&c, Method::Dp, 1);
+            let mut past = Vec::new();
+            let mut x = Vector3::from(c.agents[0].start);
+            for taken in 1..4 {
+                past.push(x);
+                let info: Vec<Block> = estimate
+                    .iter()
+                    .zip(&noise)
+                    .map(|(p, &v)| by_hand(&ranges, p, v, &past))
+                    .collect();
+                let problems = planner.problems(taken, &[x], &estimate, &noise, &info);
+                let plans = planner.plan_here(&problems).expect("plan");
+                let costs = planner.costs(&plans).expect("costs");
+                let mut planned = Vec::new();
+                let mut at = x;
+                for &m in &plans[0].moves {
+                    at += problems[0].moves.delta(m);
+                    planned.push(at);
+                }
+                let cost_at = |params: &[NodeParams]| {
+                    let all: Vec<Vector3<f64>> = past.iter().chain(&planned).copied().collect();
+                    let blocks: Vec<_> = params
+                        .iter()
+                        .zip(&noise)
+                        .map(|(p, &v)| by_hand(&ranges, p, v, &all))
+                        .collect();
+                    trace_inverse_by_hand(&blocks)
+                };
+                let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
+                let want_estimate = cost_at(&estimate);
+                let true_params: Vec<NodeParams> = truth.iter().map(|s| s.params).collect();
+                let want_truth = cost_at(&true_params);
+                assert!(close(costs.at_estimate, want_estimate), "{costs:?} {want_estimate}");
+                let got_truth = costs.at_truth.expect("the truth is known");
+                assert!(close(got_truth, want_truth), "{costs:?} {want_truth}");
+                let planned_on = match plan_at {
+                    PlanAt::Estimate => costs.at_estimate,
+                    PlanAt::Truth => got_truth,
+                };
+                assert!(close(plans[0].cost, planned_on), "{plan_at:?}: {costs:?}");
+                x = planned[0];
+            }
+        }
+        // An external world keeps the truth: no cost at the truth.
+        let mut c = quick();
+        c.runtime.world = RoleHost::External;
+        let mut planner = PlannerRole::new(&c, Method::Greedy, 0);
+        let x = Vector3::from(c.agents[0].start);
+        let truth = scenario::draw_sensors(&c, 0);
+        let params: Vec<NodeParams> = truth.iter().map(|s| s.params).collect();
+        let noise: Vec<f64> = truth.iter().map(|s| s.noise_var).collect();
+        let info: Vec<Block> = params
+            .iter()
+            .zip(&noise)
+            .map(|(p, &v)| by_hand(&c.ranges(), p, v, &[x]))
+            .collect();
+        let problems = planner.problems(1, &[x], &params, &noise, &info);
+        let plans = planner.plan_here(&problems).expect("plan");
+        assert_eq!(planner.costs(&plans).expect("costs").at_truth, None);
     }
 
     /// With `truncate_at_end` the horizon of each planning step is min(T, steps − taken), and

@@ -84,6 +84,7 @@ pub fn load(config: &Config, dir: &Path) -> Result<SimResult, DirError> {
         trace_crlb_at_truth: at_truth,
         truth,
         trajectory,
+        rss: Vec::new(),
         estimates,
         costs: estimator.iter().map(|r| r.cost).collect(),
         plan_seconds,

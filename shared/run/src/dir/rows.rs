@@ -223,6 +223,12 @@ pub struct PlannerRow {
     /// With a deadline that stopped the search: its certified gap (the optimum is at most this
     /// much below `cost`).
     pub gap: Option<f64>,
+    /// The team's chosen plans' cost (the planner's cost of the shared information plus what
+    /// the plans add) at the step's estimate (agent 0's row).
+    pub cost_at_estimate: Option<f64>,
+    /// The same plans' cost at the true parameters and the information there, where the
+    /// planner knows the truth (a world that fimrh runs; agent 0's row).
+    pub cost_at_truth: Option<f64>,
 }
 
 impl Row for PlannerRow {
@@ -236,8 +242,10 @@ impl Row for PlannerRow {
         "subtrees_pruned",
         "estimate_latency",
         "gap",
+        "cost_at_estimate",
+        "cost_at_truth",
     ];
-    const OPTIONAL: &'static [&'static str] = &["gap"];
+    const OPTIONAL: &'static [&'static str] = &["gap", "cost_at_estimate", "cost_at_truth"];
 
     fn write(&self, f: &mut Fields<'_>) {
         f.push(self.step)
@@ -248,7 +256,9 @@ impl Row for PlannerRow {
             .push(self.leaves_skipped)
             .push(self.subtrees_pruned)
             .opt(self.estimate_latency)
-            .opt(self.gap);
+            .opt(self.gap)
+            .opt(self.cost_at_estimate)
+            .opt(self.cost_at_truth);
     }
 
     fn read(r: &Record<'_>) -> Result<Self, DirError> {
@@ -262,6 +272,8 @@ impl Row for PlannerRow {
             subtrees_pruned: r.get(6)?,
             estimate_latency: r.opt(7)?,
             gap: r.opt(8)?,
+            cost_at_estimate: r.opt(9)?,
+            cost_at_truth: r.opt(10)?,
         })
     }
 }
@@ -416,6 +428,8 @@ mod tests {
             subtrees_pruned: 0,
             estimate_latency: None,
             gap: Some(0.5),
+            cost_at_estimate: Some(123.5),
+            cost_at_truth: None,
         }];
         assert_eq!(
             parse::<PlannerRow>("p", &table(&plan).expect("table")).expect("read"),

@@ -1,13 +1,17 @@
-//! `summary.json`, and the four files of a finished run (`sim`'s output, and what `run` writes
+//! `summary.json`, and the files of a finished run (`sim`'s output, and what `run` writes
 //! after its processes are done).
 
+use super::measurements::MeasurementLog;
 use super::{
     write_atomic, write_table, DirError, EstimateRow, TruthRow, ESTIMATES, SUMMARY, TRAJECTORY,
     TRUTH,
 };
 use fimrh_core::closed_loop::SimResult;
 use fimrh_core::config::{Config, RoleHost};
+use fimrh_core::estimate::Positions;
+use fimrh_core::fisher;
 use fimrh_core::stats::median;
+use fimrh_ipc::{Measurement, MAX_SENSORS};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -53,9 +57,15 @@ pub struct Summary {
     /// tr F⁻¹ of the final information at the final estimate.
     #[serde(with = "number")]
     pub trace_crlb_at_estimate: f64,
-    /// tr F⁻¹ of the final information at the truth (none without the truth).
+    /// tr F⁻¹ of the final information at the truth, with the prior the information starts
+    /// from (none without the truth).
     #[serde(default, skip_serializing_if = "Option::is_none", with = "opt_number")]
     pub trace_crlb_at_truth: Option<f64>,
+    /// The Cramér–Rao bound of the measurements alone: tr F⁻¹ at the truth of the final
+    /// information without the prior (none without the truth, or where that information is
+    /// singular).
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "opt_number")]
+    pub trace_crlb_at_truth_without_prior: Option<f64>,
     /// What the summary cannot say, and why (a run without the truth).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
@@ -100,6 +110,20 @@ pub struct Search {
     pub subtrees_pruned: u64,
 }
 
+/// tr F⁻¹ at the truth of the information of `r`'s measurements alone (+∞ where it is
+/// singular).
+fn crlb_without_prior(r: &SimResult) -> f64 {
+    let positions: Vec<_> = r.trajectory.iter().map(|p| p.position).collect();
+    let params: Vec<_> = r.truth.iter().map(|s| s.params).collect();
+    let noise: Vec<f64> = r.truth.iter().map(|s| s.noise_var).collect();
+    fisher::a_optimal(&fisher::accumulated_information(
+        None,
+        &Positions::from(positions.as_slice()),
+        &params,
+        &noise,
+    ))
+}
+
 impl Summary {
     /// The summary of run `r` of realization `realization` of `config`. A run whose truth is
     /// unknown (`r.truth` empty: an external world) gets the final estimate instead of errors.
@@ -135,6 +159,9 @@ impl Summary {
             }),
             trace_crlb_at_estimate: r.trace_crlb_at_estimate,
             trace_crlb_at_truth: known.then_some(r.trace_crlb_at_truth),
+            trace_crlb_at_truth_without_prior: known
+                .then(|| crlb_without_prior(r))
+                .filter(|v| v.is_finite()),
             note: (!known).then(|| {
                 "the world was external, so the truth is unknown: the errors and tr F⁻¹ at the \
                  truth need it; the final estimate and tr F⁻¹ at it are what can be known"
@@ -331,8 +358,9 @@ mod opt_numbers {
     }
 }
 
-/// Write the four files of a finished run into `dir`: trajectory.csv, estimates.csv,
-/// truth.csv and summary.json (last: it is there only if the others are). Returns the summary.
+/// Write the files of a finished run into `dir`: trajectory.csv, estimates.csv, truth.csv,
+/// measurements.csv and summary.json (last: it is there only if the others are). Returns the
+/// summary.
 pub fn write_sim(
     dir: &Path,
     config: &Config,
@@ -342,9 +370,47 @@ pub fn write_sim(
     write_table(dir, TRAJECTORY, &r.trajectory)?;
     write_table(dir, ESTIMATES, &EstimateRow::of(&r.estimates))?;
     write_table(dir, TRUTH, &TruthRow::of(&r.truth))?;
+    write_measurements(dir, r)?;
     let summary = Summary::of(config, realization, r);
     summary.write(dir)?;
     Ok(summary)
+}
+
+/// The run id that `sim`'s measurements.csv names in its first line: no run's estimator replays
+/// it, and every other line is what `run`'s world writes.
+pub const SIM_LOG_RUN: &str = "sim";
+
+/// `r`'s measurements as measurements.csv, the file `run`'s world writes.
+fn write_measurements(dir: &Path, r: &SimResult) -> Result<(), DirError> {
+    let sensors = r.truth.len();
+    let mut log = MeasurementLog::create(dir, SIM_LOG_RUN, sensors)?;
+    let mut noise_var = [0.0; MAX_SENSORS];
+    for (n, s) in noise_var.iter_mut().zip(&r.truth) {
+        *n = s.noise_var;
+    }
+    let per_point = r.rss.chunks_exact(sensors.max(1));
+    let mut step: Vec<Measurement> = Vec::new();
+    for (p, rss) in r.trajectory.iter().zip(per_point) {
+        if step.first().is_some_and(|m| m.step != p.step as u64) {
+            log.append_step(&step)?;
+            step.clear();
+        }
+        let mut m = Measurement {
+            step: p.step as u64,
+            agent: p.agent as u32,
+            sensors: sensors as u32,
+            position: [p.position.x, p.position.y, p.position.z],
+            rss: [0.0; MAX_SENSORS],
+            noise_var,
+            sent_ns: 0,
+        };
+        m.rss[..sensors].copy_from_slice(rss);
+        step.push(m);
+    }
+    if !step.is_empty() {
+        log.append_step(&step)?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -369,6 +435,7 @@ mod tests {
             final_estimate: None,
             trace_crlb_at_estimate: f64::INFINITY,
             trace_crlb_at_truth: Some(4.25),
+            trace_crlb_at_truth_without_prior: None,
             note: None,
             timings: Timings {
                 plan_seconds_total: 0.0,
