@@ -12,8 +12,8 @@ are those of `fimrh sim CONFIG --method greedy`.
 
 That is all it implements, and it refuses (exit code 2, before it takes the role) a config
 that asks for more: `planner.criterion` other than `a_optimal`, `planner.discount` other than
-1, `planner.plan_at` other than `estimate`, with two or more agents `planner.coordination`
-other than `sequential`, and `estimator.prior = false` (the information of the first steps is then singular). It plans
+1, `planner.plan_at` other than `estimate`, `planner.belief` other than `point`, with two or
+more agents `planner.coordination` other than `sequential`, and `estimator.prior = false` (the information of the first steps is then singular). It plans
 greedy whatever `planner.method` says (and so ignores `horizon`, `beam`, `beta`,
 `branch_and_bound` and `deadline_ms`, as `greedy` does), and says so when it is not `greedy`.
 """
@@ -60,6 +60,12 @@ def unsupported(cfg):
         out.append(
             f"planner.plan_at = {show(plan_at)}: this planner plans at the estimates it is sent "
             "(`estimate`); the truth is the world's"
+        )
+    belief = get(cfg, "planner.belief", "point")
+    if belief != "point":
+        out.append(
+            f"planner.belief = {show(belief)}: this planner plans at the point estimate "
+            "(`point`), not over draws of its uncertainty"
         )
     prior = get(cfg, "estimator.prior", True)
     if prior is not True:

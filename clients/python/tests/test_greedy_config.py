@@ -51,14 +51,21 @@ def test_refuses_a_team_coordination_other_than_sequential(tmp_path, coordinatio
     assert f'planner.coordination = "{coordination}" with 2 agents' in err, err
 
 
-def test_refuses_planning_at_the_truth(tmp_path):
+@pytest.mark.parametrize(
+    "line, says",
+    [
+        ('plan_at = "truth"', 'planner.plan_at = "truth"'),
+        ('belief = "samples"', 'planner.belief = "samples"'),
+    ],
+)
+def test_refuses_planning_at_the_truth_or_over_draws(tmp_path, line, says):
     cfg = quick_config(tmp_path)
     text = cfg.read_text()
     assert text.count("[planner]\n") == 1
-    cfg.write_text(text.replace("[planner]\n", '[planner]\nplan_at = "truth"\n'))
+    cfg.write_text(text.replace("[planner]\n", f"[planner]\n{line}\n"))
     code, err = planner(cfg)
     assert code == 2, err
-    assert 'planner.plan_at = "truth"' in err, err
+    assert says in err, err
 
 
 def test_names_every_refused_key_at_once(tmp_path):

@@ -16,6 +16,7 @@ use crate::seal::{End, Session};
 use crate::RemoteError;
 use fimrh_core::config::Config;
 use fimrh_core::plan::KERNEL_VERSION;
+use fimrh_core::settings::plan_nodes;
 use fimrh_planner::job::Prepared;
 use fimrh_run::say;
 use std::net::SocketAddr;
@@ -322,8 +323,8 @@ pub fn run(opts: &JoinOptions) -> Result<WorkerReport, RemoteError> {
                 return Ok(report);
             }
             Kind::Problem => match frame::decode_problem(&mut r) {
-                Ok(p) if p.sensors as usize != config.world.sensors => {
-                    drop_frame(&mut report, &format!("a problem of {} sensors", p.sensors));
+                Ok(p) if p.sensors as usize != plan_nodes(&config) => {
+                    drop_frame(&mut report, &format!("a problem of {} nodes", p.sensors));
                 }
                 Ok(p) if current.as_ref().is_some_and(|c| c.seq >= p.seq) => {}
                 Ok(p) => match Prepared::new(&config, &p) {

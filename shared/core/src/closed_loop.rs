@@ -15,8 +15,9 @@
 //! With several agents every agent measures once per step and all measurements go into the one
 //! estimator.
 
-use crate::config::{Config, PlanAt, RoleHost};
-use crate::estimate::Estimator;
+use crate::belief;
+use crate::config::{Belief, Config, PlanAt, RoleHost};
+use crate::estimate::{Bounds, Estimator};
 use crate::fisher::{self, Block};
 use crate::model::{NodeParams, Sensor};
 use crate::plan::{Method, Plan, PlanError, PlanProblem, SearchStats};
@@ -224,6 +225,9 @@ pub struct PlannerRole {
     oracle: Option<Oracle>,
     /// The last step's problems at the estimate and at the truth, for [`PlannerRole::costs`].
     last: Option<(Vec<PlanProblem>, Option<Vec<PlanProblem>>)>,
+    /// With `planner.belief = "samples"`: the draws' stream, the box they are clipped to, and
+    /// the draws per sensor ([`crate::belief`]).
+    belief: Option<(ChaCha8Rng, Bounds, usize)>,
 }
 
 impl PlannerRole {
@@ -236,13 +240,21 @@ impl PlannerRole {
             oracle: (config.runtime.world == RoleHost::Process)
                 .then(|| Oracle::new(config, realization)),
             last: None,
+            belief: (config.planner.belief == Belief::Samples).then(|| {
+                (
+                    scenario::rng(config.seed, realization, Stream::Belief),
+                    estimator_settings(config).bounds,
+                    config.planner.belief_samples,
+                )
+            }),
         }
     }
 
     /// Every agent's planning problem after `taken` steps, from the agents' positions (where
     /// this step's measurements were taken) and the step's estimate. With `planner.plan_at =
-    /// "truth"` the problems hold the true parameters and the information there instead. Call
-    /// it once per step, in step order.
+    /// "truth"` the problems hold the true parameters and the information there instead; with
+    /// `planner.belief = "samples"` their nodes are draws around that point ([`crate::belief`]).
+    /// Call it once per step, in step order.
     pub fn problems(
         &mut self,
         taken: usize,
@@ -273,10 +285,13 @@ impl PlannerRole {
         };
         let at_estimate = build(estimate, noise_var, information);
         let at_truth = at_truth.map(|(p, v, f)| build(&p, &v, &f));
-        let planned = match (self.config.planner.plan_at, &at_truth) {
+        let mut planned = match (self.config.planner.plan_at, &at_truth) {
             (PlanAt::Truth, Some(t)) => t.clone(),
             _ => at_estimate.clone(),
         };
+        if let Some((rng, bounds, samples)) = &mut self.belief {
+            belief::on_draws(rng, &mut planned, *samples, bounds);
+        }
         self.last = Some((at_estimate, at_truth));
         planned
     }
@@ -583,7 +598,10 @@ mod tests {
                 let want_estimate = cost_at(&estimate);
                 let true_params: Vec<NodeParams> = truth.iter().map(|s| s.params).collect();
                 let want_truth = cost_at(&true_params);
-                assert!(close(costs.at_estimate, want_estimate), "{costs:?} {want_estimate}");
+                assert!(
+                    close(costs.at_estimate, want_estimate),
+                    "{costs:?} {want_estimate}"
+                );
                 let got_truth = costs.at_truth.expect("the truth is known");
                 assert!(close(got_truth, want_truth), "{costs:?} {want_truth}");
                 let planned_on = match plan_at {
@@ -610,6 +628,103 @@ mod tests {
         let problems = planner.problems(1, &[x], &params, &noise, &info);
         let plans = planner.plan_here(&problems).expect("plan");
         assert_eq!(planner.costs(&plans).expect("costs").at_truth, None);
+    }
+
+    /// With `planner.belief = "samples"` the problem's nodes are K draws of every sensor, the
+    /// same for every agent of the step, inside the box, and dp's plan is the exact optimum of
+    /// the belief cost: the brute-force minimum over every feasible two-move plan of
+    /// Σ_draws Σ_sensors tr F⁻¹, written out by hand.
+    #[test]
+    fn the_belief_planner_is_exact_for_the_cost_over_the_draws() {
+        let mut c = quick();
+        c.planner.discount = 1.0;
+        c.planner.horizon = 2;
+        c.planner.belief = Belief::Samples;
+        c.planner.belief_samples = 3;
+        c.agents.push(crate::config::AgentConfig {
+            start: [-100.0, 100.0, 50.0],
+        });
+        c.validate().expect("valid");
+        let truth = scenario::draw_sensors(&c, 0);
+        let params: Vec<NodeParams> = truth.iter().map(|s| s.params).collect();
+        let noise: Vec<f64> = truth.iter().map(|s| s.noise_var).collect();
+        let ranges = c.ranges();
+        let starts: Vec<Vector3<f64>> = c.agents.iter().map(|a| Vector3::from(a.start)).collect();
+        let info: Vec<Block> = params
+            .iter()
+            .zip(&noise)
+            .map(|(p, &v)| by_hand(&ranges, p, v, &starts))
+            .collect();
+        let mut planner = PlannerRole::new(&c, Method::Dp, 0);
+        let problems = planner.problems(1, &starts, &params, &noise, &info);
+        let m = c.world.sensors;
+        assert_eq!(problems[0].nodes.len(), 3 * m);
+        assert_eq!(
+            problems[0].nodes, problems[1].nodes,
+            "one set of draws per step"
+        );
+        let bounds = estimator_settings(&c).bounds;
+        for (i, n) in problems[0].nodes.iter().enumerate() {
+            let j = i % m;
+            assert_eq!(n.noise_var, noise[j]);
+            assert_eq!(n.information, info[j]);
+            let v = n.params.to_vector();
+            assert!((0..5).all(|k| (bounds.lo[k]..=bounds.hi[k]).contains(&v[k])));
+            assert_ne!(n.params, params[j], "a draw, not the point");
+        }
+        // One agent's problem, by brute force.
+        let p = &problems[0];
+        let data = |n: &crate::plan::PlanNode, planned: &[Vector3<f64>]| {
+            let mut f = nalgebra::Matrix5::<f64>::zeros();
+            let q = &n.params;
+            for x in planned {
+                let u = x - q.position;
+                let d2 = u.norm_squared();
+                let g_c = q.gamma / (d2 * std::f64::consts::LN_10);
+                let g = nalgebra::Vector5::new(
+                    -d2.sqrt().log10(),
+                    1.0,
+                    g_c * u.x,
+                    g_c * u.y,
+                    g_c * u.z,
+                );
+                f += g * g.transpose() / n.noise_var;
+            }
+            f
+        };
+        let cost = |moves: &[usize]| -> Option<f64> {
+            let mut at = p.position;
+            let mut planned = Vec::new();
+            for &mv in moves {
+                at += p.moves.delta(mv);
+                if !p.envelope.contains(&at) {
+                    return None;
+                }
+                planned.push(at);
+            }
+            let blocks: Vec<_> = p
+                .nodes
+                .iter()
+                .map(|n| n.information + data(n, &planned))
+                .collect();
+            Some(trace_inverse_by_hand(&blocks))
+        };
+        let n_moves = crate::plan::N_MOVES;
+        let best = (0..n_moves * n_moves)
+            .filter_map(|i| cost(&[i / n_moves, i % n_moves]))
+            .fold(f64::INFINITY, f64::min);
+        let plan = crate::plan::plan(p, &mut rand::rng()).expect("plan");
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
+        assert!(
+            close(plan.cost, best),
+            "dp {} against brute force {best}",
+            plan.cost
+        );
+        let own = cost(&plan.moves).expect("feasible");
+        assert!(
+            close(own, best),
+            "dp's plan costs {own} by hand, the optimum {best}"
+        );
     }
 
     /// With `truncate_at_end` the horizon of each planning step is min(T, steps − taken), and

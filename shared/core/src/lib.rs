@@ -2,6 +2,7 @@
 //! costs, the maximum-likelihood estimator, the receding-horizon planners, random scenarios and
 //! the in-process closed loop. No IPC and no logging backend live here.
 
+pub mod belief;
 pub mod closed_loop;
 pub mod config;
 pub mod estimate;

@@ -17,6 +17,8 @@ pub enum Stream {
     Noise = 1,
     /// The `random` planner.
     Planner = 2,
+    /// The draws of `planner.belief = "samples"`.
+    Belief = 3,
 }
 
 /// A ChaCha8 generator for one stream of realization `realization` under master seed `seed`.

@@ -1,7 +1,7 @@
 //! A config's settings for each part of the closed loop: the planner's, the estimator's, the move
 //! set, and the planning problem of one agent.
 
-use crate::config::Config;
+use crate::config::{Belief, Config};
 use crate::estimate::{Bounds, EstimatorSettings};
 use crate::fisher::Block;
 use crate::model::NodeParams;
@@ -49,6 +49,15 @@ pub fn move_set(config: &Config) -> MoveSet {
     MoveSet {
         step_length: config.moves.step_length,
         climb: config.moves.climb,
+    }
+}
+
+/// The nodes of a planning problem of `config`: one per sensor, or with `planner.belief =
+/// "samples"` one per draw of each sensor ([`crate::belief`]).
+pub fn plan_nodes(config: &Config) -> usize {
+    match config.planner.belief {
+        Belief::Point => config.world.sensors,
+        Belief::Samples => config.world.sensors * config.planner.belief_samples,
     }
 }
 

@@ -350,6 +350,49 @@ pub struct PlannerConfig {
     /// min(T, steps − taken)).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub truncate_at_end: bool,
+    /// What the planner believes the parameters are: the point it plans at, or samples of the
+    /// estimate's uncertainty around it.
+    #[serde(default, skip_serializing_if = "Belief::is_point")]
+    pub belief: Belief,
+    /// Draws per sensor of `belief = "samples"` (K).
+    #[serde(default = "eight", skip_serializing_if = "is_eight")]
+    pub belief_samples: usize,
+}
+
+fn eight() -> usize {
+    8
+}
+
+fn is_eight(n: &usize) -> bool {
+    *n == 8
+}
+
+/// What the planner believes the parameters are (`planner.belief`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Belief {
+    /// The point it plans at (`planner.plan_at`), as if it were exact (the paper's way).
+    #[default]
+    Point,
+    /// `planner.belief_samples` draws per sensor from N(θ, F⁻¹) around that point, clipped to
+    /// the box: a plan's cost is the cost of the draws' information together, as if each draw
+    /// were a sensor (for A- and D-optimal, K times the mean over the draws; see
+    /// docs/architecture.md).
+    Samples,
+}
+
+impl Belief {
+    fn is_point(&self) -> bool {
+        *self == Belief::Point
+    }
+
+    /// The key's value, as a config writes it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Belief::Point => "point",
+            Belief::Samples => "samples",
+        }
+    }
 }
 
 /// What the planner plans on (`planner.plan_at`).
@@ -641,6 +684,26 @@ impl Config {
                 "`truth` is fimrh's planner planning at the true parameters; an external \
                  planner (runtime.planner = \"external\") plans on the estimates it is sent",
             ));
+        }
+        if p.belief == Belief::Samples {
+            let most = MAX_SENSORS / w.sensors.max(1);
+            if p.belief_samples == 0 || p.belief_samples > most {
+                return Err(invalid(
+                    "planner.belief_samples",
+                    format!(
+                        "must be in 1..={most} with {} sensors (draws × sensors are the nodes of \
+                         a planning problem, at most {MAX_SENSORS}), got {}",
+                        w.sensors, p.belief_samples
+                    ),
+                ));
+            }
+            if !self.estimator.prior {
+                return Err(invalid(
+                    "planner.belief",
+                    "`samples` draws from N(θ̂, F⁻¹), which needs the information to be \
+                     invertible from the first step: set estimator.prior = true",
+                ));
+            }
         }
         if p.methods.is_empty() {
             return Err(invalid("planner.methods", "must list at least one method"));
