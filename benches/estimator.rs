@@ -1,12 +1,35 @@
-//! One re-estimation of every sensor, as the closed loop does after a step: `n30`, the paper's
-//! last step (5 sensors × 30 measurements, 8 starts), on one thread, and `n6000`, the soak's
-//! last step (5 sensors × 6,000 measurements, 1 start), on one thread and on two. The cases are
-//! in `shared/core/examples/estimator_count/cases.rs`; that example counts instructions.
+//! One re-estimation of every sensor, as the closed loop does after a step.
+//!
+//! - `estimate_m5_{n30,n6000}_threads{1,2}`: `n30`, the paper's last step (5 sensors × 30
+//!   measurements, 8 starts), on one thread, and `n6000`, the soak's last step (5 sensors ×
+//!   6,000 measurements, 1 start), on one thread and on two. The cases are in
+//!   `shared/core/examples/estimator_count/cases.rs`; that example counts instructions.
+//! - `step_m5_s8/{100,1000,10000}`: the step's cost against the number of measurements
+//!   (docs/performance.md, the estimator): config/quick.toml's 5 sensors and default estimator
+//!   (8 starts, the prior), one agent walking at random over the region, on one thread; the
+//!   estimator has fitted after the last but one measurement, so the timed update adds one
+//!   measurement and refits, as a step of the closed loop does.
+//!
+//! `cargo bench --bench estimator -- step_m5` runs the second group alone.
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
+use fimrh_core::config::Config;
+use fimrh_core::estimate::Estimator;
+use fimrh_core::scenario::World;
+use fimrh_core::settings;
+use rand::{Rng, SeedableRng};
 
 #[path = "../shared/core/examples/estimator_count/cases.rs"]
 mod estimator_cases;
+
+const QUICK_TOML: &str = include_str!("../config/quick.toml");
+
+fn one_thread() -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool")
+}
 
 fn bench_estimate(c: &mut Criterion) {
     for (case, threads) in [("n30", 1), ("n6000", 1), ("n6000", 2)] {
@@ -26,5 +49,57 @@ fn bench_estimate(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench_estimate);
+/// An estimator of config/quick.toml holding `n` measurements of one agent's random walk
+/// (moves drawn from a seeded stream, kept inside the region at 20–80 m), fitted after the
+/// first n − 1 (and after every 500th before that, so the warm start is a mission's).
+fn walk_case(n: usize) -> Estimator {
+    let config = Config::from_toml(QUICK_TOML).expect("quick.toml");
+    let mut world = World::new(&config, 0);
+    let noise: Vec<f64> = world.sensors().iter().map(|s| s.noise_var).collect();
+    let mut est = Estimator::new(settings::estimator_settings(&config), noise, true);
+    let moves = settings::move_set(&config);
+    let mut walk = rand_chacha::ChaCha8Rng::seed_from_u64(28);
+    for i in 0..n {
+        let y = world.measure(0);
+        est.add(world.agents()[0], &y);
+        if i + 2 == n || i % 500 == 499 {
+            est.update();
+        }
+        loop {
+            let m = walk.random_range(0..24);
+            let p = world.agents()[0] + moves.delta(m);
+            if p.x.abs() <= 100.0
+                && p.y.abs() <= 100.0
+                && (20.0..=80.0).contains(&p.z)
+                && world.apply(&[m]).is_ok()
+            {
+                break;
+            }
+        }
+    }
+    est
+}
+
+fn bench_step(c: &mut Criterion) {
+    let pool = one_thread();
+    let mut group = c.benchmark_group("step_m5_s8");
+    group.sample_size(20);
+    for n in [100, 1_000, 10_000] {
+        // Fitted at n − 1 measurements; the timed update takes in the n-th and refits.
+        let full = walk_case(n);
+        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter_batched(
+                || full.clone(),
+                |mut e| {
+                    pool.install(|| e.update());
+                    e
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_estimate, bench_step);
 criterion_main!(benches);

@@ -215,6 +215,37 @@ fn log_distance(theta: &Vector5<f64>, x: V, y: V, z: V) -> V {
     d2.ln() * V::splat(HALF_LOG10_E)
 }
 
+/// L = log10 d from one measurement position `x` to each of `points`, into `out` (as long as
+/// `points`): the arithmetic of [`log_distance`] (d² = ‖p − x‖², clamped at [`MIN_D2`]), over
+/// [`LANES`] points at a time. The start scan's sums ([`super::scan`]) add one measurement with
+/// it.
+pub(crate) fn log_distances(points: &Positions, x: &Vector3<f64>, out: &mut [f64]) {
+    let n = points.len().min(out.len());
+    let at = Vector5::new(0.0, 0.0, x.x, x.y, x.z);
+    let full = n / LANES * LANES;
+    let mut i = 0;
+    while i < full {
+        let l = log_distance(
+            &at,
+            V::load(&points.x, i),
+            V::load(&points.y, i),
+            V::load(&points.z, i),
+        );
+        out[i..i + LANES].copy_from_slice(&l.0);
+        i += LANES;
+    }
+    if full < n {
+        // Padding lanes 1 m from x, so that they stay finite; they are not written.
+        let l = log_distance(
+            &at,
+            V::load_partial(&points.x, full, n, x.x + 1.0),
+            V::load_partial(&points.y, full, n, x.y),
+            V::load_partial(&points.z, full, n, x.z),
+        );
+        out[full..n].copy_from_slice(&l.0[..n - full]);
+    }
+}
+
 /// One block of measurements: the coordinates, the RSS and, for the last block of a count that
 /// is no multiple of [`LANES`], the weight of each lane (0 for padding).
 #[derive(Debug, Clone, Copy)]

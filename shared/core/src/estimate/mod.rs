@@ -16,13 +16,16 @@
 //! Each fit starts from the last estimate (warm start) and, to escape the mirror ambiguities of
 //! distance-only data, from the best basins of a scan of the whole box: the objective with γ and
 //! K projected out is a function of the position alone, evaluated on a grid ([`scan_starts`]);
-//! its local minima, best first, are the other starts. The lowest objective wins, the earlier
-//! start on a tie; the winner is then polished: descended again from half a grid cell to each
-//! side in x and y, since one cell can hold two basins.
+//! its local minima, best first, are the other starts. At a grid point that function needs only
+//! the count and five running sums over the measurements, kept per node and point ([`scan`]), so
+//! the scan costs the same at the ten-thousandth measurement as at the tenth. The lowest
+//! objective wins, the earlier start on a tie; the winner is then polished: descended again from
+//! half a grid cell to each side in x and y, since one cell can hold two basins.
 
 mod cg;
 mod kernel;
 mod lm;
+mod scan;
 
 pub use kernel::{information, Linearisation, Positions};
 
@@ -199,8 +202,16 @@ impl Problem<'_> {
     /// The objective at the best γ and K in the box for the position s of θ, and that point:
     /// [`Problem::project`]'s objective and point, from the cheaper [`kernel::linear_sums`].
     pub fn projected_objective(&self, theta: &Vector5<f64>) -> (Vector5<f64>, f64) {
-        let sums = kernel::linear_sums(self.positions, self.rss, theta);
-        let (gamma, k) = self.best_linear(&sums);
+        self.projected_from(&kernel::linear_sums(self.positions, self.rss, theta))
+    }
+
+    /// [`Problem::projected_objective`] at the sums' position from sums taken elsewhere (the
+    /// start scan's running sums, [`scan::ScanSums`]): only the count and the sums of
+    /// [`kernel::linear_sums`] are read. The weight 1/σ², the box's clamp of (γ, K) and the
+    /// prior enter here, not in the sums.
+    pub(crate) fn projected_from(&self, sums: &kernel::Sums) -> (Vector5<f64>, f64) {
+        let theta = &sums.theta;
+        let (gamma, k) = self.best_linear(sums);
         let objective = sums.objective(gamma, k, self.noise_var);
         let t = Vector5::new(gamma, k, theta[2], theta[3], theta[4]);
         (t, objective + self.prior.map_or(0.0, |p| p.penalty(&t)))
@@ -358,39 +369,51 @@ pub const SCAN_CELLS_Z: usize = 2;
 /// Cells of the start scan.
 pub const SCAN_CELLS: usize = SCAN_CELLS_XY * SCAN_CELLS_XY * SCAN_CELLS_Z;
 
-/// Up to `count` starts from a scan of the box: the objective at every point of a
-/// [`SCAN_CELLS_XY`]² × [`SCAN_CELLS_Z`] grid over the position that includes the box's faces,
-/// with the best γ and K for each ([`Problem::project`]); then the points no neighbour beats
-/// (the local minima of the grid, ties to the earlier point), best first. A grid with fewer
-/// local minima gives fewer starts.
-fn scan_starts(problem: &Problem, count: usize) -> Vec<Vector5<f64>> {
+/// The scan of the box for one node: at every point of a [`SCAN_CELLS_XY`]² × [`SCAN_CELLS_Z`]
+/// grid over the position that includes the box's faces ([`scan::cell_point`]), the objective
+/// with the best γ and K for it ([`Problem::projected_objective`]; non-finite as +∞) and that
+/// point, each evaluated directly from the measurements: O(points × measurements). The estimator
+/// takes the same values from running sums instead ([`scan::ScanSums::cells`]); this is their
+/// yardstick in the tests.
+#[cfg(test)]
+fn scan_direct(problem: &Problem) -> Vec<(f64, Vector5<f64>)> {
+    (0..SCAN_CELLS)
+        .map(|c| {
+            let (t, f) = problem.projected_objective(&scan::cell_point(problem.bounds, c));
+            (if f.is_finite() { f } else { f64::INFINITY }, t)
+        })
+        .collect()
+}
+
+/// Up to `count` starts from a scan of the box ([`scan::ScanSums::cells`]: the objective with
+/// the best γ and K at every grid point): the points no neighbour beats (the local minima of
+/// the grid, ties to the earlier point), best first. A grid with fewer local minima gives fewer
+/// starts. Each start is the point [`Problem::projected_objective`] gives for its cell, taken
+/// again directly from the measurements (O(measurements) for each of at most `count`), so that
+/// it is bit for bit the point of a direct scan and the descents do not depend on the rounding
+/// of the running sums.
+fn scan_starts(problem: &Problem, cells: &[f64], count: usize) -> Vec<Vector5<f64>> {
+    scan_minima(cells, count)
+        .into_iter()
+        .map(|c| {
+            problem
+                .projected_objective(&scan::cell_point(problem.bounds, c))
+                .0
+        })
+        .collect()
+}
+
+/// The cells of the scan's values `cells` that no neighbour beats, best first, at most `count`
+/// (see [`scan_starts`]).
+fn scan_minima(cells: &[f64], count: usize) -> Vec<usize> {
     if count == 0 {
         return Vec::new();
     }
-    let b = problem.bounds;
-    let centre = b.centre();
     let dims = [SCAN_CELLS_XY, SCAN_CELLS_XY, SCAN_CELLS_Z];
-    let coords = |c: usize| [c % dims[0], c / dims[0] % dims[1], c / (dims[0] * dims[1])];
-    let cells: Vec<(f64, Vector5<f64>)> = (0..SCAN_CELLS)
-        .map(|c| {
-            let ix = coords(c);
-            let mut theta = centre;
-            for (a, (&i, &n)) in ix.iter().zip(&dims).enumerate() {
-                let v = if n > 1 {
-                    i as f64 / (n - 1) as f64
-                } else {
-                    0.5
-                };
-                theta[2 + a] = b.lo[2 + a] + v * (b.hi[2 + a] - b.lo[2 + a]);
-            }
-            let (t, f) = problem.projected_objective(&theta);
-            (if f.is_finite() { f } else { f64::INFINITY }, t)
-        })
-        .collect();
     // (objective, cell) orders the cells, ties to the earlier one.
-    let order = |a: &usize, b: &usize| cells[*a].0.total_cmp(&cells[*b].0).then(a.cmp(b));
+    let order = |a: &usize, b: &usize| cells[*a].total_cmp(&cells[*b]).then(a.cmp(b));
     let is_minimum = |c: usize| {
-        let ix = coords(c).map(|i| i as isize);
+        let ix = scan::coords(c).map(|i| i as isize);
         (0..9).all(|k| {
             let d = [k % 3, k / 3 % 3, 1].map(|v| v as isize - 1);
             let nb: [isize; 3] = std::array::from_fn(|a| ix[a] + d[a]);
@@ -402,12 +425,12 @@ fn scan_starts(problem: &Problem, count: usize) -> Vec<Vector5<f64>> {
             order(&c, &other).is_lt()
         })
     };
-    let mut minima: Vec<usize> = (0..SCAN_CELLS)
-        .filter(|&c| cells[c].0.is_finite() && is_minimum(c))
+    let mut minima: Vec<usize> = (0..cells.len().min(SCAN_CELLS))
+        .filter(|&c| cells[c].is_finite() && is_minimum(c))
         .collect();
     minima.sort_by(order);
     minima.truncate(count);
-    minima.into_iter().map(|c| cells[c].1).collect()
+    minima
 }
 
 /// Start `index` of a fit that the scan did not fill: 0 is the warm start; the others are the
@@ -424,13 +447,40 @@ pub fn start_point(bounds: &Bounds, warm: &Vector5<f64>, index: usize) -> Vector
     })
 }
 
-/// Fit one node from its measurements (`positions[i]`, `rss[i]`), starting at `warm`.
+/// Fit one node from its measurements (`positions[i]`, `rss[i]`), starting at `warm`. The start
+/// scan's sums are taken here from all the measurements; [`Estimator`] keeps them from step to
+/// step instead.
 pub fn fit_node(
     positions: &Positions,
     rss: &[f64],
     noise_var: f64,
     warm: &NodeParams,
     settings: &EstimatorSettings,
+) -> NodeFit {
+    let scan = (settings.starts > 1).then(|| {
+        let mut s = scan::ScanSums::new(&settings.bounds, 1);
+        s.absorb(positions, &[rss]);
+        s
+    });
+    fit_node_scanned(
+        positions,
+        rss,
+        noise_var,
+        warm,
+        settings,
+        scan.as_ref().map(|s| (s, 0)),
+    )
+}
+
+/// [`fit_node`] with the start scan's sums of the node (`scan`: the sums and the node's index
+/// in them), which hold exactly these measurements; `None` only for a single start.
+fn fit_node_scanned(
+    positions: &Positions,
+    rss: &[f64],
+    noise_var: f64,
+    warm: &NodeParams,
+    settings: &EstimatorSettings,
+    scan: Option<(&scan::ScanSums, usize)>,
 ) -> NodeFit {
     let b = &settings.bounds;
     let prior = (settings.objective == Objective::Map).then(|| Prior::of_box(b));
@@ -443,7 +493,13 @@ pub fn fit_node(
     };
     let warm_v = b.clamp(&warm.to_vector());
     let starts = settings.starts.max(1);
-    let scanned = scan_starts(&problem, starts - 1);
+    let scanned = match scan {
+        Some((sums, j)) if starts > 1 => {
+            let cells: Vec<f64> = sums.cells(j, &problem).iter().map(|c| c.0).collect();
+            scan_starts(&problem, &cells, starts - 1)
+        }
+        _ => Vec::new(),
+    };
     // One descent from `theta0`, start number `start`: it replaces `best` if it ends lower.
     // Returns the residual evaluations it spent.
     let descend = |theta0: &Vector5<f64>, start: usize, best: &mut Option<NodeFit>| {
@@ -463,6 +519,7 @@ pub fn fit_node(
         d.evaluations
     };
     let mut best: Option<NodeFit> = None;
+    // The scan counts one evaluation a point, as when it evaluated each from the measurements.
     let mut evaluations = if starts > 1 { SCAN_CELLS } else { 0 };
     for s in 0..starts {
         let theta0 = match s.checked_sub(1).and_then(|i| scanned.get(i)) {
@@ -495,8 +552,8 @@ pub fn fit_node(
     fit
 }
 
-/// The whole-network estimator: every measurement so far, the current estimate, and the
-/// accumulated information at the estimate.
+/// The whole-network estimator: every measurement so far, the start scan's running sums, the
+/// current estimate, and the accumulated information at the estimate.
 #[derive(Debug, Clone)]
 pub struct Estimator {
     settings: EstimatorSettings,
@@ -505,6 +562,9 @@ pub struct Estimator {
     positions: Positions,
     /// rss[j][i]: node j in measurement i.
     rss: Vec<Vec<f64>>,
+    /// The start scan's sums of every node, brought up to date at each update (with more than
+    /// one start).
+    scan: Option<scan::ScanSums>,
     estimate: Vec<NodeParams>,
     evaluations: usize,
     capped: usize,
@@ -522,6 +582,7 @@ impl Estimator {
             noise_var,
             positions: Positions::new(),
             rss: vec![Vec::new(); m],
+            scan: (settings.starts > 1).then(|| scan::ScanSums::new(&settings.bounds, m)),
             estimate: vec![centre; m],
             evaluations: 0,
             capped: 0,
@@ -541,18 +602,24 @@ impl Estimator {
         self.positions.len()
     }
 
-    /// Re-estimate every node from all measurements, warm-started at the last estimate.
+    /// Re-estimate every node from all measurements, warm-started at the last estimate. The
+    /// start scan adds only the measurements since the last update to its sums.
     pub fn update(&mut self) {
         use rayon::prelude::*;
+        if let Some(scan) = &mut self.scan {
+            scan.absorb(&self.positions, &self.rss);
+        }
+        let scan = self.scan.as_ref();
         let fits: Vec<NodeFit> = (0..self.estimate.len())
             .into_par_iter()
             .map(|j| {
-                fit_node(
+                fit_node_scanned(
                     &self.positions,
                     &self.rss[j],
                     self.noise_var[j],
                     &self.estimate[j],
                     &self.settings,
+                    scan.map(|s| (s, j)),
                 )
             })
             .collect();

@@ -311,3 +311,162 @@ fn fits_of_ambiguous_flights_reach_the_reference_optimum() {
         "fits above the reference's optimum: {misses:?}"
     );
 }
+
+/// Random problems for the start scan: `n` measurements of a node that may lie outside the box
+/// in γ and K (so that the box's clamp of (γ, K) binds at many cells, on either edge), with noise.
+fn scan_problem(n: usize, rng: &mut ChaCha8Rng) -> (Vec<Vector3<f64>>, Vec<f64>, f64) {
+    let truth = NodeParams {
+        gamma: rng.random_range(2.0..14.0),
+        k: rng.random_range(-45.0..5.0),
+        position: Vector3::new(
+            rng.random_range(-120.0..120.0),
+            rng.random_range(-120.0..120.0),
+            rng.random_range(-2.0..12.0),
+        ),
+    };
+    let noise_var = rng.random_range(0.5..6.0);
+    let noise = Normal::new(0.0, f64::sqrt(noise_var)).expect("normal");
+    let xs = positions(n, rng);
+    let ys = xs
+        .iter()
+        .map(|x| truth.mean_rss(x) + noise.sample(rng))
+        .collect();
+    (xs, ys, noise_var)
+}
+
+/// The scan's values and points from the running sums against the direct evaluation at every
+/// cell (to 10⁻⁹ relative), for MLE and MAP, with the measurements taken in at once and a few
+/// at a time; the cells whose best (γ, K) lies on the box's edges are among them; and the
+/// starts chosen from both are the same points, bit for bit.
+#[test]
+fn scan_from_running_sums_matches_the_direct_scan() {
+    let b = bounds();
+    let map = Prior::of_box(&b);
+    let mut rng = ChaCha8Rng::seed_from_u64(28);
+    let close = |a: f64, b: f64| a == b || (a - b).abs() <= 1e-9 * a.abs().max(b.abs());
+    let mut edges = [0usize; 4];
+    for trial in 0..24 {
+        let n = [0, 1, 2, 3, 7, 40, 333, 1_001][trial % 8];
+        let (xs, ys, noise_var) = scan_problem(n, &mut rng);
+        let pos = Positions::from(xs.as_slice());
+        // All at once, and in chunks of 1 to 50, as an estimator's updates take them in.
+        let mut whole = scan::ScanSums::new(&b, 1);
+        whole.absorb(&pos, &[&ys]);
+        let mut chunked = scan::ScanSums::new(&b, 1);
+        let mut grown = Positions::new();
+        let mut i = 0;
+        while i < n {
+            let end = (i + rng.random_range(1..50)).min(n);
+            for x in &xs[i..end] {
+                grown.push(x);
+            }
+            chunked.absorb(&grown, &[&ys[..end]]);
+            i = end;
+        }
+        assert_eq!(chunked.count(0), n);
+        assert_eq!(whole.count(0), n);
+        for prior in [None, Some(&map)] {
+            let problem = Problem {
+                positions: &pos,
+                rss: &ys,
+                noise_var,
+                bounds: &b,
+                prior,
+            };
+            let direct = scan_direct(&problem);
+            for sums in [&whole, &chunked] {
+                let cells = sums.cells(0, &problem);
+                for (c, ((f, t), (fd, td))) in cells.iter().zip(&direct).enumerate() {
+                    assert!(close(*f, *fd), "trial {trial} cell {c}: {f} against {fd}");
+                    for a in 0..PARAMS {
+                        assert!(
+                            close(t[a], td[a]),
+                            "trial {trial} cell {c} parameter {a}: {} against {}",
+                            t[a],
+                            td[a]
+                        );
+                    }
+                }
+                let values: Vec<f64> = cells.iter().map(|c| c.0).collect();
+                let direct_values: Vec<f64> = direct.iter().map(|c| c.0).collect();
+                assert_eq!(
+                    scan_minima(&values, 7),
+                    scan_minima(&direct_values, 7),
+                    "trial {trial}: the scan's minima"
+                );
+                let starts = scan_starts(&problem, &values, 7);
+                let want: Vec<Vector5<f64>> = scan_minima(&direct_values, 7)
+                    .into_iter()
+                    .map(|c| direct[c].1)
+                    .collect();
+                assert_eq!(starts, want, "trial {trial}: the starts");
+            }
+            for (_, t) in &direct {
+                edges[0] += usize::from(t[0] == b.lo[0]);
+                edges[1] += usize::from(t[0] == b.hi[0]);
+                edges[2] += usize::from(t[1] == b.lo[1]);
+                edges[3] += usize::from(t[1] == b.hi[1]);
+            }
+        }
+    }
+    assert!(
+        edges.iter().all(|&e| e > 0),
+        "cells on each edge of the (γ, K) box: {edges:?}"
+    );
+}
+
+/// An estimator's fits, step after step with the scan's sums kept between updates, are bit for
+/// bit those of fresh fits from all the measurements so far (whose scan sums everything again),
+/// for MLE and MAP.
+#[test]
+fn kept_scan_sums_give_the_fits_of_fresh_ones() {
+    for objective in [Objective::Mle, Objective::Map] {
+        let mut rng = ChaCha8Rng::seed_from_u64(2828);
+        let noise_var: Vec<f64> = (0..3).map(|_| rng.random_range(0.5..6.0)).collect();
+        let truths: Vec<NodeParams> = (0..3)
+            .map(|_| NodeParams {
+                gamma: rng.random_range(5.0..10.0),
+                k: rng.random_range(-30.0..-10.0),
+                position: Vector3::new(
+                    rng.random_range(-90.0..90.0),
+                    rng.random_range(-90.0..90.0),
+                    rng.random_range(0.0..10.0),
+                ),
+            })
+            .collect();
+        let settings = EstimatorSettings {
+            objective,
+            ..settings()
+        };
+        let mut est = Estimator::new(settings, noise_var.clone(), true);
+        let mut xs = Vec::new();
+        let mut rss = vec![Vec::new(); 3];
+        for step in 0..40 {
+            // One to three measurements between updates.
+            for _ in 0..1 + step % 3 {
+                let x = positions(1, &mut rng)[0];
+                let y: Vec<f64> = truths
+                    .iter()
+                    .zip(&noise_var)
+                    .map(|(t, v)| t.mean_rss(&x) + rng.random_range(-1.0..1.0) * v.sqrt())
+                    .collect();
+                est.add(x, &y);
+                xs.push(x);
+                for (r, v) in rss.iter_mut().zip(&y) {
+                    r.push(*v);
+                }
+            }
+            let warm = est.estimate().to_vec();
+            est.update();
+            let pos = Positions::from(xs.as_slice());
+            for j in 0..3 {
+                let fresh = fit_node(&pos, &rss[j], noise_var[j], &warm[j], &settings);
+                assert_eq!(
+                    est.estimate()[j],
+                    fresh.params,
+                    "{objective:?} step {step} node {j}"
+                );
+            }
+        }
+    }
+}
