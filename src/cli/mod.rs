@@ -27,7 +27,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// One realization in process; writes trajectory.csv, estimates.csv, truth.csv, summary.json.
+    /// One realization in process; writes trajectory.csv, estimates.csv, truth.csv,
+    /// measurements.csv, summary.json.
     Sim(sim::SimArgs),
     /// Every method over every realization; writes runs.csv, costs.csv, timing.csv, figures
     /// and report.md. A config with [team_experiment] sweeps team sizes, coordination schemes

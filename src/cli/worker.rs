@@ -63,7 +63,7 @@ impl WorkerArgs {
                 timeout: std::time::Duration::from_secs_f64(self.timeout_s),
                 protocol_version: self
                     .protocol_version
-                    .unwrap_or(fimrh_remote::PROTOCOL_VERSION),
+                    .unwrap_or(fimrh_remote::NET_VERSION),
             };
             fimrh_remote::run_worker(&opts).map_err(remote_error)?;
             Ok(())

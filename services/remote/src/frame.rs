@@ -10,10 +10,11 @@ use fimrh_ipc::{
     Job, JobResult, Problem, WirePlan, MAX_AGENTS, MAX_DEPTH, MAX_HORIZON, MAX_SENSORS,
 };
 
-/// The version of these frames and of the join handshake. A worker whose version differs is
+/// The version of these network frames and of the join handshake (not the shared-memory
+/// protocol's, `fimrh_ipc::PROTOCOL_VERSION`). A worker whose version differs is
 /// refused at join. Version 2 seals every frame after the join ([`crate::seal`]) and takes
 /// challenges that the gateway does not store.
-pub const PROTOCOL_VERSION: u16 = 2;
+pub const NET_VERSION: u16 = 2;
 
 const MAGIC: &[u8; 4] = b"FMRH";
 /// Largest frame read (a problem of 64 sensors and 8 agents is about 17 KB; a config a few KB).
@@ -75,7 +76,7 @@ pub struct Writer(Vec<u8>);
 impl Writer {
     /// A frame of `kind` at this build's protocol version.
     pub fn new(kind: Kind) -> Self {
-        Self::with_version(kind, PROTOCOL_VERSION)
+        Self::with_version(kind, NET_VERSION)
     }
 
     /// A frame of `kind` that claims protocol `version` (a test's worker of another version).

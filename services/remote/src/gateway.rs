@@ -21,7 +21,7 @@
 //! worker out. Refusals and dropped frames are said a few times, then summed up at most every
 //! [`QUIET`].
 
-use crate::frame::{self, Kind, Reader, Writer, PROTOCOL_VERSION};
+use crate::frame::{self, Kind, Reader, Writer, NET_VERSION};
 use crate::net::{self, Keys, CHALLENGE};
 use crate::seal::{End, Session};
 use crate::RemoteError;
@@ -234,11 +234,11 @@ fn join(shared: &Shared, payload: &[u8]) -> Vec<u8> {
             return refuse(shared, format!("not a fimrh join ({e})"));
         }
     };
-    if h.version != PROTOCOL_VERSION {
+    if h.version != NET_VERSION {
         return refuse(
             shared,
             format!(
-                "it speaks protocol version {}, this run speaks {PROTOCOL_VERSION}: run the \
+                "it speaks protocol version {}, this run speaks {NET_VERSION}: run the \
                  same fimrh release on both hosts",
                 h.version
             ),
@@ -445,11 +445,11 @@ pub fn run(ctx: &RunContext) -> Result<GatewayReport, RemoteError> {
             let event = s.open(slot, &bytes).and_then(|(nonce, h, body)| {
                 let mut r = Reader::body(&body);
                 match (h.version, h.kind) {
-                    (PROTOCOL_VERSION, Kind::Result) => {
+                    (NET_VERSION, Kind::Result) => {
                         let (x, ns) = frame::decode_result(&mut r, (first + slot) as u32)?;
                         Ok(Event::Result(nonce, x, ns))
                     }
-                    (PROTOCOL_VERSION, Kind::Heartbeat) => {
+                    (NET_VERSION, Kind::Heartbeat) => {
                         r.end()?;
                         Ok(Event::Beat { slot, nonce })
                     }

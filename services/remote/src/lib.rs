@@ -17,7 +17,7 @@ pub mod worker;
 /// The Zenoh this pool speaks, for programs and tests that talk to a run's pool directly.
 pub use zenoh;
 
-pub use frame::PROTOCOL_VERSION;
+pub use frame::NET_VERSION;
 pub use gateway::{run as run_gateway, GatewayReport};
 pub use worker::{run as run_worker, JoinOptions, WorkerReport};
 

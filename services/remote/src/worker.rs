@@ -9,7 +9,7 @@
 //! gone for longer than the run's `timeout_s`. A cut link is survived: Zenoh reconnects, the
 //! token comes back, and the gateway serves the slot again.
 
-use crate::frame::{self, Kind, Reader, Writer, PROTOCOL_VERSION};
+use crate::frame::{self, Kind, Reader, Writer, NET_VERSION};
 use crate::gateway::BEAT_EVERY;
 use crate::net::{self, Keys, CHALLENGE};
 use crate::seal::{End, Session};
@@ -310,7 +310,7 @@ pub fn run(opts: &JoinOptions) -> Result<WorkerReport, RemoteError> {
             }
         };
         let mut r = Reader::body(&body);
-        if h.version != PROTOCOL_VERSION {
+        if h.version != NET_VERSION {
             drop_frame(
                 &mut report,
                 &format!("a frame of protocol version {}", h.version),

@@ -57,9 +57,7 @@ impl std::str::FromStr for Wait {
         [Wait::Auto, Wait::Spin, Wait::Event]
             .into_iter()
             .find(|m| m.name() == s)
-            .ok_or_else(|| {
-                format!("unknown wait mode `{s}`, expected `auto`, `spin` or `event`")
-            })
+            .ok_or_else(|| format!("unknown wait mode `{s}`, expected `auto`, `spin` or `event`"))
     }
 }
 
