@@ -467,7 +467,10 @@ fn a_full_disk_is_refused_at_the_start() {
 /// The method sweep's paired tests on config/quick.toml (5 methods, 6 realizations): every pair
 /// of methods on four measures, with median differences that runs.csv reproduces, p-values
 /// the exact distribution of 6 pairs can take, Holm's adjustment over all 40, and, since 6
-/// pairs cannot reach 0.05 / 40, no significant difference.
+/// pairs cannot reach 0.05 / 40, no significant difference; beside each, the Hodges–Lehmann
+/// effect, which for location error is recomputed here from runs.csv by enumerating the Walsh
+/// averages of the nonzero differences (at most 6: the exact 95 % interval is then their range,
+/// at confidence 1 − 2/2ⁿ where n ≤ 5).
 fn paired_tests_section(report: &str, runs_csv: &str) {
     let section = report
         .split("## Paired tests between methods\n")
@@ -502,8 +505,9 @@ fn paired_tests_section(report: &str, runs_csv: &str) {
     let mut p_adj: Vec<(f64, f64)> = Vec::new();
     for line in section.lines() {
         let c: Vec<&str> = line.split('|').map(str::trim).collect();
-        // | A | B | measure | pairs | equal | median of A − B | Wilcoxon p | Holm-adjusted p |
-        if c.len() != 10 || c[4].parse::<usize>().is_err() {
+        // | A | B | measure | pairs | equal | median of A − B | A − B or A / B [95 % CI] |
+        // Wilcoxon p | Holm-adjusted p |
+        if c.len() != 11 || c[4].parse::<usize>().is_err() {
             continue;
         }
         rows += 1;
@@ -512,9 +516,12 @@ fn paired_tests_section(report: &str, runs_csv: &str) {
         let ib = methods.iter().position(|m| *m == b).expect("method");
         assert!(ia > ib, "{line}");
         assert_eq!(c[4], "6", "{line}");
-        let (p, adj): (f64, f64) = (c[7].parse().expect("p"), c[8].parse().expect("adjusted"));
+        let (p, adj): (f64, f64) = (c[8].parse().expect("p"), c[9].parse().expect("adjusted"));
         assert!(p > 0.0 && p <= adj && adj <= 1.0, "{line}");
         p_adj.push((p, adj));
+        if c[3] == "final tr F⁻¹ at the truth" {
+            assert!(c[7].starts_with("ratio ") || c[7] == "all equal", "{line}");
+        }
         if !seen.contains(&(a.to_string(), b.to_string())) {
             seen.push((a.to_string(), b.to_string()));
         }
@@ -539,11 +546,14 @@ fn paired_tests_section(report: &str, runs_csv: &str) {
             // every difference has the same sign.
             assert!((p * 32.0 - (p * 32.0).round()).abs() < 0.02, "{line}");
             if d.iter().all(|x| *x < 0.0) || d.iter().all(|x| *x > 0.0) {
-                assert_eq!(c[7], "0.031", "{line}");
+                assert_eq!(c[8], "0.031", "{line}");
             }
         }
         if zeros == 6 {
-            assert_eq!(c[7], "1.000", "{line}");
+            assert_eq!(c[8], "1.000", "{line}");
+            assert_eq!(c[7], "all equal", "{line}");
+        } else {
+            check_effect(c[7], &d, line);
         }
     }
     assert_eq!(rows, 40, "{section}");
@@ -553,9 +563,21 @@ fn paired_tests_section(report: &str, runs_csv: &str) {
     assert!(p_adj.windows(2).all(|w| w[0].1 <= w[1].1), "{p_adj:?}");
     assert!(section.contains("Significant at α = 0.05 after the Holm correction:\n\n- none."));
     for (a, b) in &seen {
+        let sentence = section
+            .lines()
+            .find(|l| {
+                l.starts_with(&format!(
+                    "- no significant difference between `{a}` and `{b}` on location error ("
+                ))
+            })
+            .unwrap_or_else(|| panic!("{a}, {b}:\n{section}"));
+        for measure in ["γ error (", "K error (", "or final tr F⁻¹ at the truth ("] {
+            assert!(sentence.contains(measure), "{measure}: {sentence}");
+        }
         assert!(
-            section.contains(&format!("- no significant difference between `{a}` and `{b}` on location error, γ error, K error or final tr F⁻¹ at the truth.")),
-            "{a}, {b}:\n{section}"
+            sentence.contains(&format!("(`{a}` / `{b}` = "))
+                || sentence.contains("at the truth (equal in every realization)"),
+            "{sentence}"
         );
     }
     assert!(
@@ -588,6 +610,53 @@ fn team_config(dir: &std::path::Path, steps: usize) -> std::path::PathBuf {
 }
 
 /// Parse a csv into rows of (header → value).
+/// The effect cell "e [lo, hi]" (or "… at c %") of a difference against the paired
+/// differences `d` of the runs: the median of the Walsh averages (dᵢ + dⱼ)/2, i ≤ j, of the
+/// nonzero d, and, for n ≤ 6 of them, the interval their range (the exact 95 % ranks are 1 and
+/// n(n+1)/2 there), written "at" 1 − 2/2ⁿ where that is below 95 %. The numbers are written to
+/// three significant digits of the largest, so each is within 0.5 % of it.
+fn check_effect(cell: &str, d: &[f64], line: &str) {
+    let nonzero: Vec<f64> = d.iter().copied().filter(|x| *x != 0.0).collect();
+    let n = nonzero.len();
+    assert!((1..=6).contains(&n), "{line}");
+    let mut walsh = Vec::new();
+    for i in 0..n {
+        for j in i..n {
+            walsh.push((nonzero[i] + nonzero[j]) / 2.0);
+        }
+    }
+    walsh.sort_by(f64::total_cmp);
+    let m = walsh.len();
+    let estimate = if m % 2 == 1 {
+        walsh[m / 2]
+    } else {
+        (walsh[m / 2 - 1] + walsh[m / 2]) / 2.0
+    };
+    let (lo, hi) = (walsh[0], walsh[m - 1]);
+    let (numbers, level) = match cell.split_once(" at ") {
+        Some((numbers, level)) => (numbers, Some(level)),
+        None => (cell, None),
+    };
+    let want_level = 1.0 - 2.0 / f64::from(1u32 << n);
+    match level {
+        Some(l) => assert_eq!(l, format!("{:.1} %", 100.0 * want_level), "{line}"),
+        None => assert!(want_level >= 0.95, "{line}"),
+    }
+    let (e, rest) = numbers.split_once(" [").expect("estimate [low, high]");
+    let (l, h) = rest
+        .trim_end_matches(']')
+        .split_once(", ")
+        .expect("low, high");
+    let top = estimate.abs().max(lo.abs()).max(hi.abs());
+    for (shown, want) in [(e, estimate), (l, lo), (h, hi)] {
+        let shown: f64 = shown.parse().expect("number");
+        assert!(
+            (shown - want).abs() <= 0.005 * top + 1e-12,
+            "{line}: {want} ({estimate}, [{lo}, {hi}])"
+        );
+    }
+}
+
 fn csv_rows(text: &str) -> Vec<HashMap<String, String>> {
     let mut lines = text.lines();
     let head: Vec<String> = lines
@@ -907,8 +976,9 @@ fn team_paired_tests(report: &str) {
         let mut rows = 0;
         for line in section.lines() {
             let c: Vec<&str> = line.split('|').map(str::trim).collect();
-            // | budget, agents | A | B | measure | pairs | equal | median | p | adjusted p |
-            if c.len() != 11 || c[5].parse::<usize>().is_err() {
+            // | budget, agents | A | B | measure | pairs | equal | median | effect | p |
+            // adjusted p |
+            if c.len() != 12 || c[5].parse::<usize>().is_err() {
                 continue;
             }
             rows += 1;
@@ -918,13 +988,22 @@ fn team_paired_tests(report: &str) {
                 "{line}"
             );
             assert_ne!(c[2], c[3], "{line}");
-            let (p, adj): (f64, f64) = (c[8].parse().expect("p"), c[9].parse().expect("adj"));
+            let (p, adj): (f64, f64) = (c[9].parse().expect("p"), c[10].parse().expect("adj"));
             assert!(p > 0.0 && p <= adj && adj <= 1.0, "{line}");
+            // Two pairs: an interval at 1 − 2/2² = 50 % (or 0 % for one nonzero difference).
+            assert!(
+                c[8] == "all equal" || c[8].ends_with(" at 50.0 %") || c[8].ends_with(" at 0.0 %"),
+                "{line}"
+            );
+            if c[4] == "final tr F⁻¹ at the truth" && c[8] != "all equal" {
+                assert!(c[8].starts_with("ratio "), "{line}");
+            }
         }
         assert_eq!(rows, 72, "{section}");
         assert!(section.contains("- none."), "{section}");
         assert!(
-            section.contains("equal steps, 2 agents: no significant difference between `sequential` and `independent` on location error, γ error or final tr F⁻¹ at the truth."),
+            section.contains("equal steps, 2 agents: no significant difference between `sequential` and `independent` on location error (")
+                && section.contains("or final tr F⁻¹ at the truth ("),
             "{section}"
         );
     }

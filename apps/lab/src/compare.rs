@@ -1,14 +1,34 @@
 //! Paired comparisons for the reports: two arms (methods, or coordination schemes) compared on
 //! the same realizations with the Wilcoxon signed-rank test, the p-values of every comparison in
-//! a report adjusted together with the Holm–Bonferroni step-down method, and the tables and
-//! sentences that say what is significant.
+//! a report adjusted together with the Holm–Bonferroni step-down method, beside each test the
+//! Hodges–Lehmann estimate of the difference (or of the ratio, for a measure that spans orders
+//! of magnitude) with its 95 % confidence interval, and the tables and sentences that say what
+//! is significant and how large a difference the data rule out.
 
-use fimrh_core::stats::{holm, median, wilcoxon, StatsError, Wilcoxon, WilcoxonOptions};
+use fimrh_core::stats::{
+    hodges_lehmann, hodges_lehmann_ratio, holm, median, wilcoxon, Shift, ShiftOptions, StatsError,
+    Wilcoxon, WilcoxonMethod, WilcoxonOptions,
+};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 /// The family-wise significance level of the reports' statements.
 pub(crate) const ALPHA: f64 = 0.05;
+
+/// The confidence level of the effect sizes' intervals (each on its own, not adjusted for the
+/// family).
+pub(crate) const CONFIDENCE: f64 = 0.95;
+
+/// How a measure's effect size is expressed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Effect {
+    /// The Hodges–Lehmann estimate of the difference A − B, in the measure's unit.
+    Difference,
+    /// The Hodges–Lehmann estimate of the ratio A / B (of the log ratios, exponentiated): for a
+    /// positive measure that spans orders of magnitude (tr F⁻¹), where a difference would be
+    /// dominated by the realizations with the largest values.
+    Ratio,
+}
 
 /// A quantity compared between arms, one value per realization; lower is better.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -17,6 +37,8 @@ pub(crate) struct Measure {
     pub name: &'static str,
     /// Its unit ("m", "dB", or "" for none).
     pub unit: &'static str,
+    /// The form of its effect size.
+    pub effect: Effect,
 }
 
 impl Measure {
@@ -50,6 +72,9 @@ pub(crate) struct Comparison {
     pub median_difference: f64,
     /// The two-sided signed-rank test with scipy's defaults.
     pub test: Result<Wilcoxon, StatsError>,
+    /// The Hodges–Lehmann estimate of A − B (or of A / B, as the measure's [`Effect`] says) and
+    /// its [`CONFIDENCE`] interval, from the same differences as the test (the zeros dropped).
+    pub shift: Result<Shift, StatsError>,
     /// The Holm-adjusted p over the family ([`adjust`]); `None` where the test failed.
     pub adjusted: Option<f64>,
 }
@@ -68,6 +93,16 @@ impl Comparison {
             .filter_map(|(r, v)| b_of.get(r).map(|w| (*v, *w)))
             .unzip();
         let d: Vec<f64> = x.iter().zip(&y).map(|(x, y)| x - y).collect();
+        let options = WilcoxonOptions::default();
+        let shift_options = ShiftOptions {
+            zero_method: options.zero_method,
+            confidence: CONFIDENCE,
+            method: WilcoxonMethod::Auto,
+        };
+        let shift = match measure.effect {
+            Effect::Difference => hodges_lehmann(&d, shift_options),
+            Effect::Ratio => hodges_lehmann_ratio(&x, &y, shift_options),
+        };
         Self {
             context: context.to_string(),
             a: a.to_string(),
@@ -75,7 +110,8 @@ impl Comparison {
             measure,
             pairs: x.len(),
             median_difference: median(&d),
-            test: wilcoxon(&x, &y, WilcoxonOptions::default()),
+            test: wilcoxon(&x, &y, options),
+            shift,
             adjusted: None,
         }
     }
@@ -96,6 +132,95 @@ impl Comparison {
             None
         }
     }
+}
+
+impl Comparison {
+    /// The effect size as the table shows it: "-55.7 [-63.2, -48.1]" for a difference,
+    /// "ratio 0.381 [0.352, 0.412]" for a ratio, the interval's level added where it is not
+    /// 95 % ("at 93.8 %": five or fewer differences, whose range is the widest interval);
+    /// "all equal" where no difference is nonzero.
+    fn effect_cell(&self) -> String {
+        match &self.shift {
+            Ok(s) => {
+                let lead = match self.measure.effect {
+                    Effect::Difference => "",
+                    Effect::Ratio => "ratio ",
+                };
+                let [e, l, h] = aligned([s.estimate, s.low, s.high]);
+                format!("{lead}{e} [{l}, {h}]{}", level_note(s))
+            }
+            Err(StatsError::NoDifferences { .. }) => "all equal".to_string(),
+            Err(e) => format!("– ({e})"),
+        }
+    }
+
+    /// The effect size in a sentence: "`dp` − `greedy` = 11.7 m, 95 % CI [-2.14, 14.3]" (or
+    /// "`dp` / `greedy` = 1.15, 95 % CI [0.95, 1.38]"); with `b_first`, of B − A (B / A): the
+    /// estimate negated (inverted) and the interval's ends swapped. `None` where there is none.
+    fn effect_words(&self, b_first: bool) -> Option<String> {
+        let s = self.shift.as_ref().ok()?;
+        let (first, second) = if b_first {
+            (&self.b, &self.a)
+        } else {
+            (&self.a, &self.b)
+        };
+        let (e, l, h) = match (b_first, self.measure.effect) {
+            (false, _) => (s.estimate, s.low, s.high),
+            (true, Effect::Difference) => (-s.estimate, -s.high, -s.low),
+            (true, Effect::Ratio) => (1.0 / s.estimate, 1.0 / s.high, 1.0 / s.low),
+        };
+        let [e, l, h] = aligned([e, l, h]);
+        let (op, unit) = match self.measure.effect {
+            Effect::Difference if !self.measure.unit.is_empty() => {
+                ("−", format!(" {}", self.measure.unit))
+            }
+            Effect::Difference => ("−", String::new()),
+            Effect::Ratio => ("/", String::new()),
+        };
+        let level = if s.method == WilcoxonMethod::Exact && s.confidence < CONFIDENCE {
+            format!("{:.1} %", 100.0 * s.confidence)
+        } else {
+            format!("{:.0} %", 100.0 * CONFIDENCE)
+        };
+        Some(format!(
+            "`{first}` {op} `{second}` = {e}{unit}, {level} CI [{l}, {h}]"
+        ))
+    }
+}
+
+/// " at 93.8 %" where an exact interval's confidence is below [`CONFIDENCE`], else nothing.
+fn level_note(s: &Shift) -> String {
+    if s.method == WilcoxonMethod::Exact && s.confidence < CONFIDENCE {
+        format!(" at {:.1} %", 100.0 * s.confidence)
+    } else {
+        String::new()
+    }
+}
+
+/// The three numbers with the same decimals: three significant digits of the largest in
+/// magnitude (no decimals from 100 up; scientific notation where it is below 1e-4 or from
+/// 1e6).
+fn aligned(v: [f64; 3]) -> [String; 3] {
+    let top = v.iter().map(|x| x.abs()).fold(0.0, f64::max);
+    if !top.is_finite() {
+        return v.map(|x| format!("{x}"));
+    }
+    if top != 0.0 && !(1e-4..1e6).contains(&top) {
+        return v.map(|x| format!("{x:.2e}"));
+    }
+    let digits = if top == 0.0 {
+        0
+    } else {
+        (2.0 - top.log10().floor()).max(0.0) as usize
+    };
+    // A value that rounds to zero is written without its sign.
+    v.map(|x| {
+        let s = format!("{x:.digits$}");
+        match s.strip_prefix('-') {
+            Some(rest) if rest.bytes().all(|b| b == b'0' || b == b'.') => rest.to_string(),
+            _ => s,
+        }
+    })
 }
 
 /// Set every comparison's Holm-adjusted p over the whole family (the comparisons whose test
@@ -142,7 +267,8 @@ fn sig3(x: f64) -> String {
 /// The paragraph that says how the section's tests were made, for a family of `m` comparisons.
 pub(crate) fn method_words(m: usize, unit_words: &str) -> String {
     format!(
-        "{unit_words} The test is the two-sided Wilcoxon signed-rank test of the paired differences A − B, as scipy's `wilcoxon(a, b)` computes it: a realization where both give exactly the same value is left out (the pairs column counts every realization both have, the equal column those left out); the p-value is exact (the distribution of the signed-rank sum given the ranks) up to 50 pairs without ties or zeros and up to 13 pairs otherwise, else the normal approximation with the tie correction and no continuity correction. The p-values of all {m} comparisons in this report are adjusted together with the Holm–Bonferroni step-down method, which keeps the probability of any false finding of a difference at most α = {ALPHA}; only the adjusted p decides what is significant."
+        "{unit_words} The test is the two-sided Wilcoxon signed-rank test of the paired differences A − B, as scipy's `wilcoxon(a, b)` computes it: a realization where both give exactly the same value is left out (the pairs column counts every realization both have, the equal column those left out); the p-value is exact (the distribution of the signed-rank sum given the ranks) up to 50 pairs without ties or zeros and up to 13 pairs otherwise, else the normal approximation with the tie correction and no continuity correction. The p-values of all {m} comparisons in this report are adjusted together with the Holm–Bonferroni step-down method, which keeps the probability of any false finding of a difference at most α = {ALPHA}; only the adjusted p decides what is significant. Beside each test is an effect size with its {conf} % confidence interval, from the same nonzero differences that the test ranks (so it is the typical difference where the two differ; the equal column says how often they do not): the Hodges–Lehmann estimate of the shift A − B, the median of the Walsh averages (dᵢ + dⱼ)/2 over i ≤ j, and the distribution-free interval between the Walsh averages of rank k and M + 1 − k of the M = n(n+1)/2, k from the exact null distribution of the signed-rank statistic up to n = 50 differences and from its normal approximation above (as R's `wilcox.test(…, conf.int = TRUE)`; with ties the level is approximate; at five or fewer differences 95 % cannot be reached and the interval, their range, says its level). For tr F⁻¹, whose values span orders of magnitude, the effect is the ratio A / B: the same estimate and interval of the log ratios ln(A/B), exponentiated (marked \"ratio\"); the other measures' are differences in their units. Each interval is at {conf} % on its own, not adjusted for the family, so an interval can exclude 0 (or 1) where the adjusted p is above α, and with ties or under the normal approximation it need not agree exactly with its test; a difference outside the interval is one the data rule out at that level.",
+        conf = 100.0 * CONFIDENCE
     )
 }
 
@@ -155,9 +281,9 @@ pub(crate) fn write_table(out: &mut String, comparisons: &[&Comparison], context
     };
     let _ = writeln!(
         out,
-        "{head}| A | B | measure | pairs | equal | median of A − B | Wilcoxon p | Holm-adjusted p |"
+        "{head}| A | B | measure | pairs | equal | median of A − B | A − B or A / B [95 % CI] | Wilcoxon p | Holm-adjusted p |"
     );
-    let _ = writeln!(out, "{rule}|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "{rule}|---|---|---|---|---|---|---|---|---|");
     for c in comparisons {
         let lead = if context.is_some() {
             format!("| {} ", c.context)
@@ -171,12 +297,13 @@ pub(crate) fn write_table(out: &mut String, comparisons: &[&Comparison], context
         };
         let _ = writeln!(
             out,
-            "{lead}| {} | {} | {} | {} | {equal} | {:.3} | {p} | {adjusted} |",
+            "{lead}| {} | {} | {} | {} | {equal} | {:.3} | {} | {p} | {adjusted} |",
             c.a,
             c.b,
             c.measure.label(),
             c.pairs,
-            c.median_difference
+            c.median_difference,
+            c.effect_cell()
         );
     }
 }
@@ -213,9 +340,13 @@ pub(crate) fn write_findings(
         } else {
             format!("{}: ", c.context)
         };
+        let effect = c
+            .effect_words(lower == c.b.as_str())
+            .map(|e| format!("; {e}"))
+            .unwrap_or_default();
         let _ = writeln!(
             out,
-            "- {lead}`{lower}` has a lower {} than `{higher}` (Holm-adjusted p = {}).",
+            "- {lead}`{lower}` has a lower {} than `{higher}` (Holm-adjusted p = {}{effect}).",
             c.measure.name,
             format_p(c.adjusted.unwrap_or(f64::NAN))
         );
@@ -229,7 +360,7 @@ pub(crate) fn write_findings(
         "\nNo significant difference at α = {ALPHA} after the correction:\n"
     );
     // Group by (context, a, b), in the order of first appearance.
-    let mut groups: Vec<(&str, &str, &str, Vec<&str>)> = Vec::new();
+    let mut groups: Vec<(&str, &str, &str, Vec<String>)> = Vec::new();
     let mut untested = Vec::new();
     for c in comparisons {
         if c.test.is_err() || c.adjusted.is_none() {
@@ -240,9 +371,16 @@ pub(crate) fn write_findings(
             continue;
         }
         let key = (c.context.as_str(), c.a.as_str(), c.b.as_str());
+        let words = match (c.effect_words(false), &c.shift) {
+            (Some(e), _) => format!("{} ({e})", c.measure.name),
+            (None, Err(StatsError::NoDifferences { .. })) => {
+                format!("{} (equal in every realization)", c.measure.name)
+            }
+            (None, _) => c.measure.name.to_string(),
+        };
         match groups.iter_mut().find(|g| (g.0, g.1, g.2) == key) {
-            Some(g) => g.3.push(c.measure.name),
-            None => groups.push((key.0, key.1, key.2, vec![c.measure.name])),
+            Some(g) => g.3.push(words),
+            None => groups.push((key.0, key.1, key.2, vec![words])),
         }
     }
     if groups.is_empty() {
@@ -254,10 +392,11 @@ pub(crate) fn write_findings(
         } else {
             format!("{context}: ")
         };
+        let words: Vec<&str> = measures.iter().map(String::as_str).collect();
         let _ = writeln!(
             out,
             "- {lead}no significant difference between `{a}` and `{b}` on {}.",
-            or_list(measures)
+            or_list(&words)
         );
     }
     for c in untested {
@@ -290,10 +429,12 @@ mod tests {
     const LOCATION: Measure = Measure {
         name: "location error",
         unit: "m",
+        effect: Effect::Difference,
     };
     const GAMMA: Measure = Measure {
         name: "γ error",
         unit: "",
+        effect: Effect::Difference,
     };
 
     /// 20 realizations of a base sample; the values are arbitrary and distinct.
@@ -336,9 +477,15 @@ mod tests {
         assert_eq!(planted.test.as_ref().map(|t| t.p), Ok(p));
         assert_eq!(planted.adjusted, Some(4.0 * p));
         assert!((planted.median_difference + 5.095).abs() < 1e-9);
+        // d = −5 − 0.01 r, r = 0..20, an arithmetic progression: its Walsh averages are
+        // symmetric about its centre −5.095, and those of rank 53 and 158 (the exact 95 % ranks
+        // of 20 differences) are −5.125 and −5.065 (computed with Python's fractions).
+        let shift = planted.shift.as_ref().expect("an effect");
+        assert!((shift.estimate + 5.095).abs() < 1e-9, "{shift:?}");
+        assert!((shift.low + 5.125).abs() < 1e-9 && (shift.high + 5.065).abs() < 1e-9);
         assert!(
             s.contains(
-                "- `dp` has a lower location error than `random` (Holm-adjusted p = 7.6e-6)."
+                "- `dp` has a lower location error than `random` (Holm-adjusted p = 7.6e-6; `dp` − `random` = -5.09 m, 95 % CI [-5.12, -5.06])."
             ),
             "{s}"
         );
@@ -347,17 +494,18 @@ mod tests {
             "{s}"
         );
         assert!(
-            s.contains("- no significant difference between `greedy` and `random` on location error or γ error."),
+            s.contains("- no significant difference between `greedy` and `random` on location error (equal in every realization) or γ error (equal in every realization)."),
             "{s}"
         );
         assert_eq!(family[2].test.as_ref().map(|t| (t.n, t.p)), Ok((0, 1.0)));
         assert!(s.contains(
-            "| greedy | random | location error (m) | 20 | 20 | 0.000 | 1.000 | 1.000 |"
+            "| greedy | random | location error (m) | 20 | 20 | 0.000 | all equal | 1.000 | 1.000 |"
         ));
         assert!(!family[2].significant() && !family[3].significant());
         assert!(!s.contains("- none."), "{s}");
         assert!(
-            s.contains("| dp | random | location error (m) | 20 | 0 | -5.095 | 1.9e-6 | 7.6e-6 |")
+            s.contains("| dp | random | location error (m) | 20 | 0 | -5.095 | -5.09 [-5.12, -5.06] | 1.9e-6 | 7.6e-6 |"),
+            "{s}"
         );
     }
 
@@ -376,12 +524,15 @@ mod tests {
             LOCATION,
         )];
         let s = section(&mut family);
+        // a − b = 3 + 0.1 r: centre 3.95, Walsh averages of rank 53 and 158 3.65 and 4.25; the
+        // sentence names `b` first, so it gives b − a.
         assert!(
             s.contains(
-                "- 2 agents: `b` has a lower location error than `a` (Holm-adjusted p = 1.9e-6)."
+                "- 2 agents: `b` has a lower location error than `a` (Holm-adjusted p = 1.9e-6; `b` − `a` = -3.95 m, 95 % CI [-4.25, -3.65])."
             ),
             "{s}"
         );
+        assert!(s.contains("| 3.950 | 3.95 [3.65, 4.25] |"), "{s}");
         assert!(
             s.contains("No significant difference at α = 0.05 after the correction:\n\n- none.")
         );
@@ -417,6 +568,78 @@ mod tests {
             s.contains("were not tested: paired difference 0 is not finite"),
             "{s}"
         );
+    }
+
+    const TRACE: Measure = Measure {
+        name: "final tr F⁻¹ at the truth",
+        unit: "",
+        effect: Effect::Ratio,
+    };
+
+    /// A ratio measure: B = 2·A in every realization but for a spread of ±1 % factors, so the
+    /// ratio A / B is about 0.5 whatever the scale of the values (which span 10 to 10⁵); a
+    /// non-significant comparison says its interval; five pairs give their range at 15/16.
+    #[test]
+    fn ratios_and_intervals_in_words() {
+        let b: PerRealization = (0..12)
+            .map(|r| (r, 10f64.powi((r % 5) as i32 + 1) * (1.0 + 0.01 * r as f64)))
+            .collect();
+        let a: PerRealization = b
+            .iter()
+            .map(|&(r, v)| (r, 0.5 * v * (1.0 + 0.002 * (r as f64 - 5.5))))
+            .collect();
+        let mut family = vec![Comparison::new("", ("dp", &a), ("greedy", &b), TRACE)];
+        let s = section(&mut family);
+        let shift = family[0].shift.as_ref().expect("an effect");
+        // The ratios are 0.5 (1 + 0.002 (r − 5.5)), symmetric about 0.5 up to the logarithm's
+        // curvature.
+        assert!((shift.estimate - 0.5).abs() < 1e-5, "{shift:?}");
+        assert!(shift.low > 0.494 && shift.high < 0.506 && shift.low < 0.5 && shift.high > 0.5);
+        assert!(s.contains("| ratio 0.500 [0.4"), "{s}");
+        assert!(
+            s.contains("(Holm-adjusted p = 4.9e-4; `dp` / `greedy` = 0.500, 95 % CI [0.4"),
+            "{s}"
+        );
+        // Read the other way round, the ratio inverts.
+        let mut family = vec![Comparison::new("", ("greedy", &b), ("dp", &a), TRACE)];
+        let s = section(&mut family);
+        assert!(s.contains("| ratio 2.00 [1.9"), "{s}");
+        assert!(s.contains("; `dp` / `greedy` = 0.500, 95 % CI [0.4"), "{s}");
+
+        // No significant difference: the sentence carries the interval, here including 0.
+        let x: PerRealization = vec![(0, 3.0), (1, 5.0), (2, 2.0), (3, 7.0), (4, 4.0)];
+        let y: PerRealization = vec![(0, 4.0), (1, 3.5), (2, 2.5), (3, 5.5), (4, 4.5)];
+        // d = −1, 1.5, −0.5, 1.5, −0.5: n = 5, so the range at 1 − 2/2⁵ = 93.75 %.
+        let mut family = vec![Comparison::new("", ("dp", &x), ("greedy", &y), LOCATION)];
+        let s = section(&mut family);
+        assert!(
+            s.contains("| 5 | 0 | -0.500 | 0.25 [-1.00, 1.50] at 93.8 % | 0.875 |"),
+            "{s}"
+        );
+        assert!(
+            s.contains("- no significant difference between `dp` and `greedy` on location error (`dp` − `greedy` = 0.25 m, 93.8 % CI [-1.00, 1.50])."),
+            "{s}"
+        );
+    }
+
+    #[test]
+    fn numbers_are_aligned_to_three_significant_digits() {
+        assert_eq!(
+            aligned([-55.72, -63.21, -48.09]),
+            ["-55.7", "-63.2", "-48.1"]
+        );
+        assert_eq!(aligned([-0.071, -0.3, 0.15]), ["-0.071", "-0.300", "0.150"]);
+        assert_eq!(
+            aligned([16131.2, 14000.0, 18000.0]),
+            ["16131", "14000", "18000"]
+        );
+        assert_eq!(aligned([0.0, 0.0, 0.0]), ["0", "0", "0"]);
+        assert_eq!(
+            aligned([2e-6, 1e-6, 3e-6]),
+            ["2.00e-6", "1.00e-6", "3.00e-6"]
+        );
+        assert_eq!(aligned([-0.0, 1.0, 2.0]), ["0.00", "1.00", "2.00"]);
+        assert_eq!(aligned([-0.001, -1.23, 0.44]), ["0.00", "-1.23", "0.44"]);
     }
 
     #[test]

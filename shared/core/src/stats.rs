@@ -1,6 +1,9 @@
 //! Statistics of samples: the one definition of a quantile, median and mean that every report,
 //! figure, summary and benchmark uses, and the paired tests the reports use to compare methods:
-//! the Wilcoxon signed-rank test ([`wilcoxon`]) and the Holm–Bonferroni adjustment ([`holm`]).
+//! the Wilcoxon signed-rank test ([`wilcoxon`]), the Holm–Bonferroni adjustment ([`holm`]), and
+//! the effect size beside each test: the Hodges–Lehmann estimate of the paired shift with its
+//! distribution-free confidence interval ([`hodges_lehmann`], and [`hodges_lehmann_ratio`] for
+//! the ratio of positive quantities that span orders of magnitude).
 
 /// Quantile `q` of the finite values of `values`, linearly interpolated between order
 /// statistics (the "type 7" rule of R and numpy's default); `q` is clamped to [0, 1]. NaN when
@@ -77,6 +80,25 @@ pub enum StatsError {
         n: usize,
         /// [`MAX_EXACT`].
         max: usize,
+    },
+    /// The confidence level given to [`hodges_lehmann`] is not in (0, 1).
+    #[error("confidence level {0} is not in (0, 1)")]
+    InvalidConfidence(f64),
+    /// [`hodges_lehmann`] was left no difference to estimate from.
+    #[error("no nonzero paired difference (all {zeros} are zero)")]
+    NoDifferences {
+        /// The number of zero differences that were dropped.
+        zeros: usize,
+    },
+    /// A value given to [`hodges_lehmann_ratio`] is not a positive finite number.
+    #[error("value {index} of sample {sample} is not positive and finite: {value}")]
+    NotPositive {
+        /// 0 for the first sample, 1 for the second.
+        sample: usize,
+        /// Its index.
+        index: usize,
+        /// Its value.
+        value: f64,
     },
     /// A p-value given to [`holm`] is NaN or outside [0, 1].
     #[error("p-value {index} is not in [0, 1]: {value}")]
@@ -375,6 +397,334 @@ fn subset_sum_pmf(weights: &[usize]) -> Vec<f64> {
         }
     }
     pmf
+}
+
+/// Options of [`hodges_lehmann`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShiftOptions {
+    /// Which differences the estimate and the interval are computed from, as the signed-rank
+    /// test that they stand beside: under [`ZeroMethod::Wilcox`] the zero differences are
+    /// dropped (R's `wilcox.test(conf.int = TRUE)` does the same); under
+    /// [`ZeroMethod::Pratt`] and [`ZeroMethod::Zsplit`], whose tests rank the zeros, every
+    /// difference is kept.
+    pub zero_method: ZeroMethod,
+    /// The confidence level asked for, in (0, 1).
+    pub confidence: f64,
+    /// Where the interval's ranks come from: `Auto` is [`Exact`](WilcoxonMethod::Exact) for
+    /// at most 50 differences used (R's rule: exact below 50) and
+    /// [`Asymptotic`](WilcoxonMethod::Asymptotic) above.
+    pub method: WilcoxonMethod,
+}
+
+impl Default for ShiftOptions {
+    /// Zeros dropped (the default test's treatment), 95 %, automatic choice of the ranks.
+    fn default() -> Self {
+        Self {
+            zero_method: ZeroMethod::Wilcox,
+            confidence: 0.95,
+            method: WilcoxonMethod::Auto,
+        }
+    }
+}
+
+/// The Hodges–Lehmann estimate of a paired shift and its confidence interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shift {
+    /// The number n of differences used (all, less the zeros under [`ZeroMethod::Wilcox`]).
+    pub n: usize,
+    /// The differences that are exactly zero.
+    pub zeros: usize,
+    /// The median of the n(n+1)/2 Walsh averages (the pseudo-median; R's `(pseudo)median`).
+    pub estimate: f64,
+    /// The interval's lower end, the Walsh average of rank `ranks.0`.
+    pub low: f64,
+    /// The interval's upper end, the Walsh average of rank `ranks.1`.
+    pub high: f64,
+    /// The 1-based ranks, among the ascending Walsh averages, of `low` and `high`:
+    /// (k, n(n+1)/2 + 1 − k).
+    pub ranks: (usize, usize),
+    /// The interval's confidence: under `Exact`, the exact coverage 1 − 2·P(V ≤ k − 1) for the
+    /// signed-rank statistic V of n untied differences, at least the level asked for except
+    /// where n is too small to reach it (n ≤ 5 at 95 %: the interval is then the range of the
+    /// differences); under `Asymptotic`, the normal approximation of that coverage.
+    pub confidence: f64,
+    /// The distribution the ranks come from: `Exact` or `Asymptotic`, never `Auto`.
+    pub method: WilcoxonMethod,
+}
+
+/// The Hodges–Lehmann estimate of the centre of symmetry of the paired differences `d`, with
+/// the distribution-free confidence interval that inverts the signed-rank test (Hodges &
+/// Lehmann 1963; Bauer 1972; Hollander & Wolfe, *Nonparametric Statistical Methods*, §3.2–3.3;
+/// R's `wilcox.test(d, conf.int = TRUE)`).
+///
+/// Of the n differences used (see [`ShiftOptions::zero_method`]), the estimate is the median
+/// of the M = n(n+1)/2 Walsh averages (dᵢ + dⱼ)/2, i ≤ j. The interval is
+/// [W₍ₖ₎, W₍M+1−k₎] of the ascending Walsh averages W₍₁₎ ≤ … ≤ W₍M₎:
+///
+/// - `Exact`: k is the smallest q with P(V ≤ q) ≥ α/2 (α = 1 − confidence), at least 1, for V
+///   the signed-rank statistic of n untied differences under the null (each of the 2ⁿ sign
+///   patterns equally likely); this is R's `qsignrank(α/2, n)` with its `if (qu == 0) qu <- 1`.
+///   Since the number of Walsh averages below the true centre is distributed as V, the
+///   interval covers the centre of any continuous symmetric distribution with probability
+///   exactly 1 − 2·P(V ≤ k − 1) ([`Shift::confidence`]).
+/// - `Asymptotic`: V is taken as normal with mean n(n+1)/4 and variance n(n+1)(2n+1)/24, with
+///   the continuity correction: k = ⌈n(n+1)/4 − ½ − z₁₋α/₂ · sd⌉, at least 1. (For n > 50 R
+///   inverts the normal statistic by root finding instead, which gives an interval between
+///   Walsh averages; the order statistics here keep the interval's ends actual Walsh
+///   averages, as Hollander & Wolfe's large-sample approximation does.)
+///
+/// With ties among the |dᵢ| the ranks are those of untied data, so the coverage is then
+/// approximate (R switches to its normal approximation with a tie correction); where many
+/// differences are equal the interval can be one point.
+///
+/// The Walsh averages are not formed: the k-th is found by bisection over the doubles, each
+/// step counting the averages at most a value in O(n) over the sorted differences, so the
+/// cost is O(n log n) whatever n.
+pub fn hodges_lehmann(d: &[f64], options: ShiftOptions) -> Result<Shift, StatsError> {
+    if let Some((index, &value)) = d.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(StatsError::NonFinite { index, value });
+    }
+    let confidence = options.confidence;
+    if !(confidence > 0.0 && confidence < 1.0) {
+        return Err(StatsError::InvalidConfidence(confidence));
+    }
+    let zeros = d.iter().filter(|v| **v == 0.0).count();
+    let mut used: Vec<f64> = match options.zero_method {
+        ZeroMethod::Wilcox => d.iter().copied().filter(|v| *v != 0.0).collect(),
+        ZeroMethod::Pratt | ZeroMethod::Zsplit => d.to_vec(),
+    };
+    let n = used.len();
+    if n == 0 {
+        return Err(StatsError::NoDifferences { zeros });
+    }
+    used.sort_by(f64::total_cmp);
+    let m = n * (n + 1) / 2;
+    let estimate = if m % 2 == 1 {
+        walsh_order_statistic(&used, m.div_ceil(2))
+    } else {
+        0.5 * walsh_order_statistic(&used, m / 2) + 0.5 * walsh_order_statistic(&used, m / 2 + 1)
+    };
+    let method = match options.method {
+        WilcoxonMethod::Auto if n <= 50 => WilcoxonMethod::Exact,
+        WilcoxonMethod::Auto => WilcoxonMethod::Asymptotic,
+        other => other,
+    };
+    let half_alpha = (1.0 - confidence) / 2.0;
+    let (k, achieved) = match method {
+        WilcoxonMethod::Exact => {
+            if n > MAX_EXACT {
+                return Err(StatsError::TooLargeForExact { n, max: MAX_EXACT });
+            }
+            let ranks: Vec<usize> = (1..=n).collect();
+            let pmf = subset_sum_pmf(&ranks);
+            // R's qsignrank: the first q whose cumulative probability reaches α/2, with its
+            // fuzz of 10 ε against rounding in the sum.
+            let mut cdf = 0.0;
+            let mut q = 0;
+            for (v, p) in pmf.iter().enumerate() {
+                cdf += p;
+                q = v;
+                if cdf >= half_alpha - 10.0 * f64::EPSILON {
+                    break;
+                }
+            }
+            let k = q.max(1);
+            let below: f64 = pmf[..k].iter().sum();
+            (k, 1.0 - 2.0 * below)
+        }
+        WilcoxonMethod::Auto | WilcoxonMethod::Asymptotic => {
+            let nf = n as f64;
+            let mean = nf * (nf + 1.0) / 4.0;
+            let sd = (nf * (nf + 1.0) * (2.0 * nf + 1.0) / 24.0).sqrt();
+            let z = normal_quantile(1.0 - half_alpha);
+            let k = (mean - 0.5 - z * sd).ceil().max(1.0) as usize;
+            let k = k.min(m.div_ceil(2));
+            let below = normal_cdf((k as f64 - 0.5 - mean) / sd);
+            (k, 1.0 - 2.0 * below)
+        }
+    };
+    let upper = m + 1 - k;
+    Ok(Shift {
+        n,
+        zeros,
+        estimate,
+        low: walsh_order_statistic(&used, k),
+        high: walsh_order_statistic(&used, upper),
+        ranks: (k, upper),
+        confidence: achieved,
+        method,
+    })
+}
+
+/// The Hodges–Lehmann estimate of the ratio a/b of paired positive values, with its
+/// confidence interval: [`hodges_lehmann`] of the log ratios ln(aᵢ/bᵢ), its estimate and ends
+/// exponentiated (so the estimate is the median of the Walsh geometric means of the ratios).
+/// This is the form for quantities that span orders of magnitude, where a difference is
+/// dominated by the largest realizations. A pair with aᵢ = bᵢ is a zero, as in the test of
+/// aᵢ − bᵢ.
+pub fn hodges_lehmann_ratio(
+    a: &[f64],
+    b: &[f64],
+    options: ShiftOptions,
+) -> Result<Shift, StatsError> {
+    if a.len() != b.len() {
+        return Err(StatsError::LengthMismatch {
+            x: a.len(),
+            y: b.len(),
+        });
+    }
+    for (sample, values) in [a, b].into_iter().enumerate() {
+        if let Some((index, &value)) = values
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !(v.is_finite() && **v > 0.0))
+        {
+            return Err(StatsError::NotPositive {
+                sample,
+                index,
+                value,
+            });
+        }
+    }
+    let logs: Vec<f64> = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| if x == y { 0.0 } else { (x / y).ln() })
+        .collect();
+    let s = hodges_lehmann(&logs, options)?;
+    Ok(Shift {
+        estimate: s.estimate.exp(),
+        low: s.low.exp(),
+        high: s.high.exp(),
+        ..s
+    })
+}
+
+/// A key whose unsigned order is the order of the doubles (−0 just below +0).
+fn order_key(x: f64) -> u64 {
+    let bits = x.to_bits();
+    if bits >> 63 == 1 {
+        !bits
+    } else {
+        bits | (1 << 63)
+    }
+}
+
+/// The double of an [`order_key`].
+fn from_order_key(key: u64) -> f64 {
+    if key >> 63 == 1 {
+        f64::from_bits(key & !(1 << 63))
+    } else {
+        f64::from_bits(!key)
+    }
+}
+
+/// The Walsh average of two differences; non-decreasing in each, and never overflowing.
+fn walsh(a: f64, b: f64) -> f64 {
+    0.5 * a + 0.5 * b
+}
+
+/// The number of Walsh averages of the ascending `sorted` (pairs i ≤ j) that are at most `t`.
+fn walsh_at_most(sorted: &[f64], t: f64) -> usize {
+    let mut count = 0;
+    // For each i, the Walsh averages with j in i..end are at most t; end only falls as i grows.
+    let mut end = sorted.len();
+    for (i, &a) in sorted.iter().enumerate() {
+        while end > i && walsh(a, sorted[end - 1]) > t {
+            end -= 1;
+        }
+        if end <= i {
+            break;
+        }
+        count += end - i;
+    }
+    count
+}
+
+/// The k-th smallest (1-based, 1 ≤ k ≤ n(n+1)/2) Walsh average of the finite, ascending,
+/// non-empty `sorted`: the least double t with at least k averages at most t, found by
+/// bisection over the doubles between the smallest and largest difference (at most 64 steps).
+fn walsh_order_statistic(sorted: &[f64], k: usize) -> f64 {
+    let (Some(&first), Some(&last)) = (sorted.first(), sorted.last()) else {
+        return f64::NAN;
+    };
+    let (mut lo, mut hi) = (order_key(first), order_key(last));
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if walsh_at_most(sorted, from_order_key(mid)) >= k {
+            hi = mid;
+        } else {
+            lo = mid + 1;
+        }
+    }
+    // + 0.0 turns a −0 into +0.
+    from_order_key(lo) + 0.0
+}
+
+/// The standard normal distribution function Φ.
+fn normal_cdf(x: f64) -> f64 {
+    0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)
+}
+
+/// The standard normal quantile Φ⁻¹(p) for p in (0, 1): Acklam's rational approximation
+/// (relative error below 1.15e-9), refined by one Halley step on Φ, which leaves it at about
+/// the precision of `erfc`.
+pub fn normal_quantile(p: f64) -> f64 {
+    if !(p > 0.0 && p < 1.0) {
+        return if p == 0.0 {
+            f64::NEG_INFINITY
+        } else if p == 1.0 {
+            f64::INFINITY
+        } else {
+            f64::NAN
+        };
+    }
+    const A: [f64; 6] = [
+        -3.969_683_028_665_376e1,
+        2.209_460_984_245_205e2,
+        -2.759_285_104_469_687e2,
+        1.383_577_518_672_69e2,
+        -3.066_479_806_614_716e1,
+        2.506_628_277_459_239,
+    ];
+    const B: [f64; 5] = [
+        -5.447_609_879_822_406e1,
+        1.615_858_368_580_409e2,
+        -1.556_989_798_598_866e2,
+        6.680_131_188_771_972e1,
+        -1.328_068_155_288_572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    let x = if p < 0.02425 {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p > 1.0 - 0.02425 {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    };
+    let e = normal_cdf(x) - p;
+    let u = e * (2.0 * std::f64::consts::PI).sqrt() * (x * x / 2.0).exp();
+    x - u / (1.0 + x * u / 2.0)
 }
 
 /// The Holm–Bonferroni step-down adjustment of the p-values of a family of m tests (Holm
@@ -800,5 +1150,412 @@ mod signed_rank_tests {
             "capped at 1"
         );
         assert!(holm(&[]).expect("valid").is_empty());
+    }
+}
+
+/// The Hodges–Lehmann estimate and interval against references computed without this code:
+/// the Walsh averages enumerated and sorted, the null distribution of the signed-rank
+/// statistic by enumerating every sign pattern, values computed in exact rational arithmetic by
+/// a Python script (standard library only: `fractions`, `statistics.NormalDist`), the duality
+/// with the scipy-checked test above, and the interval's coverage by Monte Carlo.
+#[cfg(test)]
+mod shift_tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The Walsh averages (dᵢ + dⱼ)/2, i ≤ j, of the nonzero `d`, ascending.
+    fn brute_walsh(d: &[f64]) -> Vec<f64> {
+        let d: Vec<f64> = d.iter().copied().filter(|v| *v != 0.0).collect();
+        let mut w = Vec::new();
+        for i in 0..d.len() {
+            for j in i..d.len() {
+                w.push((d[i] + d[j]) / 2.0);
+            }
+        }
+        w.sort_by(f64::total_cmp);
+        w
+    }
+
+    /// The smallest q with P(V ≤ q) ≥ α/2, at least 1, and 1 − 2·P(V ≤ k − 1), from the
+    /// counts of the signed-rank statistic over all 2ⁿ sign patterns of the ranks 1..=n.
+    fn brute_rank(n: usize, confidence: f64) -> (usize, f64) {
+        let top = n * (n + 1) / 2;
+        let mut count = vec![0u64; top + 1];
+        for pattern in 0u64..(1 << n) {
+            let v: usize = (0..n)
+                .filter(|r| pattern >> r & 1 == 1)
+                .map(|r| r + 1)
+                .sum();
+            count[v] += 1;
+        }
+        let total = (1u64 << n) as f64;
+        let half_alpha = (1.0 - confidence) / 2.0;
+        let mut cum = 0;
+        let mut q = 0;
+        for (v, c) in count.iter().enumerate() {
+            cum += c;
+            q = v;
+            if cum as f64 / total >= half_alpha {
+                break;
+            }
+        }
+        let k = q.max(1);
+        let below: u64 = count[..k].iter().sum();
+        (k, 1.0 - 2.0 * below as f64 / total)
+    }
+
+    fn median_of_sorted(w: &[f64]) -> f64 {
+        let m = w.len();
+        if m % 2 == 1 {
+            w[m / 2]
+        } else {
+            (w[m / 2 - 1] + w[m / 2]) / 2.0
+        }
+    }
+
+    fn hl(d: &[f64]) -> Shift {
+        hodges_lehmann(d, ShiftOptions::default()).expect("valid")
+    }
+
+    /// Exact rational results of the Python reference (R's rule: k = qsignrank(α/2, n)).
+    #[test]
+    #[allow(clippy::approx_constant)] // 3.14 is a measurement of the data set, not π.
+    fn small_samples_match_an_exact_rational_reference() {
+        let d: Vec<f64> = [12.5, 7.0, 9.25, 14.0, 5.5, 11.0, 8.75, 13.5, 6.0, 10.0]
+            .iter()
+            .zip([10.0, 7.5, 5.25, 11.0, 6.5, 4.0, 9.0, 7.5, 0.5, 11.5])
+            .map(|(x, y)| x - y)
+            .collect();
+        let s = hl(&d);
+        assert_eq!((s.n, s.zeros, s.method), (10, 0, WilcoxonMethod::Exact));
+        assert_eq!(
+            (s.estimate, s.low, s.high, s.ranks),
+            (2.5, -0.375, 5.0, (9, 47))
+        );
+        assert_eq!(s.confidence, 487.0 / 512.0);
+        // One zero, dropped as the default test drops it: 8 differences, ties among them.
+        let s = hl(&[2.0, 0.0, -1.0, 3.0, 2.0, 4.0, 1.0, 3.0, -1.0]);
+        assert_eq!((s.n, s.zeros), (8, 1));
+        assert_eq!(
+            (s.estimate, s.low, s.high, s.ranks),
+            (1.75, 0.0, 3.0, (4, 33))
+        );
+        assert_eq!(s.confidence, 123.0 / 128.0);
+        // Six differences: the interval is their range, at confidence 1 − 2/2⁶.
+        let s = hl(&[0.5, 1.0, 1.5, 2.0, 2.5, 3.0]);
+        assert_eq!(
+            (s.estimate, s.low, s.high, s.ranks),
+            (1.75, 0.5, 3.0, (1, 21))
+        );
+        assert_eq!(s.confidence, 31.0 / 32.0);
+        // Five cannot reach 95 %: the range, at 1 − 2/2⁵.
+        let s = hl(&[3.0, -1.0, 4.0, 1.5, -0.5]);
+        assert_eq!(
+            (s.estimate, s.low, s.high, s.ranks),
+            (1.5, -1.0, 4.0, (1, 15))
+        );
+        assert_eq!(s.confidence, 15.0 / 16.0);
+        // Hollander & Wolfe's depression data (R's `?wilcox.test` example), x − y: the
+        // pseudo-median 0.46 of the textbook, [W₍₆₎, W₍₄₀₎] at 1 − 20/512.
+        let x = [1.83, 0.50, 1.62, 2.48, 1.68, 1.88, 1.55, 3.06, 1.30];
+        let y = [0.878, 0.647, 0.598, 2.05, 1.06, 1.29, 1.06, 3.14, 1.29];
+        let d: Vec<f64> = x.iter().zip(y).map(|(a, b)| a - b).collect();
+        let s = hl(&d);
+        assert_eq!(s.ranks, (6, 40));
+        assert_eq!(s.confidence, 1.0 - 20.0 / 512.0);
+        for (got, want) in [(s.estimate, 0.46), (s.low, 0.01), (s.high, 0.786)] {
+            assert!((got - want).abs() < 1e-12, "{s:?}");
+        }
+    }
+
+    /// The lower rank k of the exact 95 % interval for n = 1 ..= 50 (Python, exact counts), and
+    /// at 90 % and 99 % for n = 20.
+    #[test]
+    fn exact_ranks_match_the_reference_table() {
+        const K: [usize; 50] = [
+            1, 1, 1, 1, 1, 1, 3, 4, 6, 9, 11, 14, 18, 22, 26, 30, 35, 41, 47, 53, 59, 66, 74, 82,
+            90, 99, 108, 117, 127, 138, 148, 160, 171, 183, 196, 209, 222, 236, 250, 265, 280, 295,
+            311, 328, 344, 362, 379, 397, 416, 435,
+        ];
+        for (n, &k) in (1..=50).zip(&K) {
+            let d: Vec<f64> = (1..=n).map(f64::from).collect();
+            let s = hl(&d);
+            let m = (n * (n + 1) / 2) as usize;
+            assert_eq!(s.ranks, (k, m + 1 - k), "n = {n}");
+            assert_eq!(s.method, WilcoxonMethod::Exact);
+            if n >= 6 {
+                assert!(s.confidence >= 0.95, "n = {n}: {}", s.confidence);
+            }
+        }
+        let d: Vec<f64> = (1..=20).map(f64::from).collect();
+        for (confidence, k, achieved) in [
+            (0.90, 61, 0.9026927947998047),
+            (0.99, 38, 0.9905643463134766),
+        ] {
+            let o = ShiftOptions {
+                confidence,
+                ..ShiftOptions::default()
+            };
+            let s = hodges_lehmann(&d, o).expect("valid");
+            assert_eq!(s.ranks.0, k, "{confidence}");
+            assert!(
+                (s.confidence - achieved).abs() < 1e-15,
+                "{confidence}: {s:?}"
+            );
+        }
+    }
+
+    /// Python's `statistics.NormalDist().inv_cdf` (Wichura's AS 241).
+    #[test]
+    fn normal_quantiles_match_python() {
+        for (p, want) in [
+            (0.975, 1.9599639845400536),
+            (0.995, 2.5758293035489),
+            (1e-10, -6.361340902404056),
+            (0.5, 0.0),
+        ] {
+            let got = normal_quantile(p);
+            assert!(
+                (got - want).abs() <= 1e-14 * want.abs().max(1.0),
+                "{p}: {got}"
+            );
+        }
+        assert_eq!(normal_quantile(0.0), f64::NEG_INFINITY);
+        assert!(normal_quantile(1.5).is_nan());
+    }
+
+    /// Random samples (integers, so ties and zeros, and continuous values) against the sorted
+    /// Walsh averages and the ranks from all 2ⁿ sign patterns.
+    #[test]
+    fn estimate_and_interval_match_brute_force() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1972);
+        let mut exact_ranks = vec![(0, 0.0); 17];
+        for (n, slot) in exact_ranks.iter_mut().enumerate().skip(1) {
+            *slot = brute_rank(n, 0.95);
+        }
+        for trial in 0..400 {
+            let n = rng.random_range(1..=16usize);
+            let d: Vec<f64> = (0..n)
+                .map(|_| {
+                    if trial % 2 == 0 {
+                        f64::from(rng.random_range(-6..=6i32)) * 0.5
+                    } else {
+                        rng.random::<f64>() * 200.0 - 80.0
+                    }
+                })
+                .collect();
+            let w = brute_walsh(&d);
+            let Ok(s) = hodges_lehmann(&d, ShiftOptions::default()) else {
+                assert!(w.is_empty(), "{d:?}");
+                continue;
+            };
+            let nz = d.iter().filter(|v| **v != 0.0).count();
+            let (k, confidence) = exact_ranks[nz];
+            assert_eq!(s.n, nz);
+            assert_eq!(s.ranks, (k, w.len() + 1 - k), "{d:?}");
+            assert_eq!(s.estimate, median_of_sorted(&w), "{d:?}");
+            assert_eq!((s.low, s.high), (w[k - 1], w[w.len() - k]), "{d:?}");
+            assert_eq!(s.confidence, confidence);
+            // Every order statistic, not only the ones the interval uses.
+            let mut sorted: Vec<f64> = d.iter().copied().filter(|v| *v != 0.0).collect();
+            sorted.sort_by(f64::total_cmp);
+            for (i, want) in w.iter().enumerate() {
+                assert_eq!(
+                    walsh_order_statistic(&sorted, i + 1),
+                    *want,
+                    "{d:?}, rank {}",
+                    i + 1
+                );
+            }
+        }
+    }
+
+    /// The exact interval excludes 0 exactly when the exact test rejects at its level: for
+    /// untied differences without zeros, W+ is the number of positive Walsh averages.
+    #[test]
+    fn the_exact_interval_is_the_exact_tests_acceptance_region() {
+        let mut rng = ChaCha8Rng::seed_from_u64(45);
+        let (mut inside, mut outside) = (0, 0);
+        for _ in 0..300 {
+            let n = rng.random_range(6..=50usize);
+            let shift = rng.random::<f64>() * 1.5;
+            let d: Vec<f64> = (0..n)
+                .map(|_| rng.random::<f64>() * 2.0 - 1.0 + shift)
+                .collect();
+            let s = hl(&d);
+            let t = signed_rank(&d, WilcoxonOptions::default()).expect("valid");
+            assert!(!t.ties && t.zeros == 0 && t.method == WilcoxonMethod::Exact);
+            let excludes = s.low > 0.0 || s.high < 0.0;
+            let rejects = t.p <= 1.0 - s.confidence + 1e-12;
+            assert_eq!(excludes, rejects, "n = {n}, p = {}, {s:?}", t.p);
+            if excludes {
+                outside += 1;
+            } else {
+                inside += 1;
+            }
+        }
+        assert!(inside > 30 && outside > 30, "{inside} {outside}");
+    }
+
+    /// A draw from the Laplace distribution (symmetric, heavy-tailed) centred at `centre`.
+    fn laplace(rng: &mut ChaCha8Rng, centre: f64) -> f64 {
+        let u: f64 = rng.random::<f64>() - 0.5;
+        centre - 3.0 * u.signum() * (1.0 - 2.0 * u.abs()).ln()
+    }
+
+    /// Over 20,000 samples of 10 from a symmetric distribution shifted by θ, the exact
+    /// interval covers θ with its exact probability 487/512 = 0.951; over 4,000 samples of 60
+    /// the normal approximation covers it at about 95 %. The tolerance is 4 binomial standard
+    /// deviations, √(c(1 − c)/N): 0.0061 and 0.014.
+    #[test]
+    fn the_interval_covers_a_symmetric_shift_as_it_says() {
+        let theta = 3.7;
+        let mut rng = ChaCha8Rng::seed_from_u64(20261222);
+        for (n, draws, method) in [
+            (10, 20_000, WilcoxonMethod::Exact),
+            (60, 4_000, WilcoxonMethod::Asymptotic),
+        ] {
+            let mut covered = 0;
+            let mut confidence = 0.0;
+            for _ in 0..draws {
+                let d: Vec<f64> = (0..n).map(|_| laplace(&mut rng, theta)).collect();
+                let s = hl(&d);
+                assert_eq!(s.method, method);
+                confidence = s.confidence;
+                covered += usize::from(s.low <= theta && theta <= s.high);
+            }
+            let rate = covered as f64 / draws as f64;
+            let sd = (confidence * (1.0 - confidence) / draws as f64).sqrt();
+            assert!(confidence >= 0.95 - 1e-3, "n = {n}: {confidence}");
+            assert!(
+                (rate - confidence).abs() <= 4.0 * sd,
+                "n = {n}: covered {rate}, said {confidence} ± {sd}"
+            );
+            assert!(rate >= 0.95 - 4.0 * sd, "n = {n}: {rate}");
+        }
+    }
+
+    /// The normal approximation's rank is within one of the exact rank from n = 20 to 50.
+    #[test]
+    fn normal_ranks_follow_the_exact_ones() {
+        for n in 20..=50 {
+            let d: Vec<f64> = (1..=n).map(f64::from).collect();
+            let exact = hl(&d);
+            let o = ShiftOptions {
+                method: WilcoxonMethod::Asymptotic,
+                ..ShiftOptions::default()
+            };
+            let normal = hodges_lehmann(&d, o).expect("valid");
+            assert!(
+                exact.ranks.0.abs_diff(normal.ranks.0) <= 1,
+                "n = {n}: {exact:?} {normal:?}"
+            );
+            assert!(
+                (exact.confidence - normal.confidence).abs() < 0.01,
+                "n = {n}"
+            );
+        }
+        let d: Vec<f64> = (1..=51).map(f64::from).collect();
+        assert_eq!(hl(&d).method, WilcoxonMethod::Asymptotic);
+    }
+
+    /// The estimate moves with a shift of the data and the ratio scales with it; zeros are
+    /// dropped or kept as the test's zero method says.
+    #[test]
+    fn equivariance_zeros_and_ratios() {
+        let d = [0.25, -1.5, 2.0, 3.25, 0.75, -0.5, 1.0, 4.5, 2.75];
+        let s = hl(&d);
+        let moved: Vec<f64> = d.iter().map(|v| v + 8.0).collect();
+        let t = hl(&moved);
+        assert_eq!(
+            (t.estimate, t.low, t.high),
+            (s.estimate + 8.0, s.low + 8.0, s.high + 8.0)
+        );
+        let all_zero = [0.0; 7];
+        assert_eq!(
+            hodges_lehmann(&all_zero, ShiftOptions::default()),
+            Err(StatsError::NoDifferences { zeros: 7 })
+        );
+        let pratt = ShiftOptions {
+            zero_method: ZeroMethod::Pratt,
+            ..ShiftOptions::default()
+        };
+        let p = hodges_lehmann(&all_zero, pratt).expect("valid");
+        assert_eq!(
+            (p.n, p.zeros, p.estimate, p.low, p.high),
+            (7, 7, 0.0, 0.0, 0.0)
+        );
+        let with_zeros = [0.0, 0.0, 0.0, 1.0, 2.0, 3.0, -1.0, 4.0];
+        let w = hl(&with_zeros);
+        assert_eq!((w.n, w.zeros, w.estimate), (5, 3, 2.0));
+        let p = hodges_lehmann(&with_zeros, pratt).expect("valid");
+        assert_eq!(
+            (p.n, p.zeros, p.estimate),
+            (
+                8,
+                3,
+                median_of_sorted(&{
+                    let mut v = Vec::new();
+                    for i in 0..8 {
+                        for j in i..8 {
+                            v.push((with_zeros[i] + with_zeros[j]) / 2.0);
+                        }
+                    }
+                    v.sort_by(f64::total_cmp);
+                    v
+                })
+            )
+        );
+        // a = 2.5 b everywhere: the ratio is 2.5 with a one-point interval.
+        let b = [1200.0, 35000.0, 8.0, 410.0, 9100.0, 77.0, 5600.0];
+        let a: Vec<f64> = b.iter().map(|v| v * 2.5).collect();
+        let r = hodges_lehmann_ratio(&a, &b, ShiftOptions::default()).expect("valid");
+        for v in [r.estimate, r.low, r.high] {
+            assert!((v - 2.5).abs() < 1e-12, "{r:?}");
+        }
+        // Against the brute-force Walsh averages of the log ratios.
+        let a = [1300.0, 30000.0, 9.5, 400.0, 12000.0, 60.0, 5600.0];
+        let logs: Vec<f64> = a.iter().zip(&b).map(|(x, y)| (x / y).ln()).collect();
+        let w = brute_walsh(&logs);
+        let r = hodges_lehmann_ratio(&a, &b, ShiftOptions::default()).expect("valid");
+        // The last pair is equal, so six log ratios are used: the interval is their range.
+        assert_eq!((r.n, r.zeros, r.ranks), (6, 1, (1, 21)));
+        for (got, want) in [
+            (r.estimate, median_of_sorted(&w)),
+            (r.low, w[0]),
+            (r.high, w[20]),
+        ] {
+            assert!((got.ln() - want).abs() < 1e-12, "{r:?}");
+        }
+        // Equal pairs are the zeros, dropped as the test drops them.
+        let r = hodges_lehmann_ratio(&[5.0, 6.0, 7.0], &[5.0, 3.0, 3.5], ShiftOptions::default())
+            .expect("valid");
+        assert_eq!((r.n, r.zeros), (2, 1));
+        assert!((r.estimate - 2.0).abs() < 1e-12);
+        assert!(matches!(
+            hodges_lehmann_ratio(&[1.0, 0.0], &[1.0, 2.0], ShiftOptions::default()),
+            Err(StatsError::NotPositive {
+                sample: 0,
+                index: 1,
+                ..
+            })
+        ));
+        assert!(matches!(
+            hodges_lehmann_ratio(&[1.0], &[1.0, 2.0], ShiftOptions::default()),
+            Err(StatsError::LengthMismatch { .. })
+        ));
+        assert!(matches!(
+            hodges_lehmann(&[1.0, f64::NAN], ShiftOptions::default()),
+            Err(StatsError::NonFinite { index: 1, .. })
+        ));
+        let bad = ShiftOptions {
+            confidence: 1.0,
+            ..ShiftOptions::default()
+        };
+        assert_eq!(
+            hodges_lehmann(&[1.0], bad),
+            Err(StatsError::InvalidConfidence(1.0))
+        );
     }
 }

@@ -137,18 +137,22 @@ const MEASURES: [Measure; 4] = [
     Measure {
         name: "location error",
         unit: "m",
+        effect: compare::Effect::Difference,
     },
     Measure {
         name: "γ error",
         unit: "",
+        effect: compare::Effect::Difference,
     },
     Measure {
         name: "K error",
         unit: "dB",
+        effect: compare::Effect::Difference,
     },
     Measure {
         name: "final tr F⁻¹ at the truth",
         unit: "",
+        effect: compare::Effect::Ratio,
     },
 ];
 

@@ -210,14 +210,17 @@ const MEASURES: [Measure; 3] = [
     Measure {
         name: "location error",
         unit: "m",
+        effect: compare::Effect::Difference,
     },
     Measure {
         name: "γ error",
         unit: "",
+        effect: compare::Effect::Difference,
     },
     Measure {
         name: "final tr F⁻¹ at the truth",
         unit: "",
+        effect: compare::Effect::Ratio,
     },
 ];
 
