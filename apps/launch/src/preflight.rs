@@ -143,6 +143,8 @@ pub fn shm_need(config: &Config) -> ShmNeed {
 
 /// Room in a file system: what an unprivileged process may still write, in bytes (None if it
 /// cannot be read).
+// The counts' types are the platform's (u64 on 64-bit Linux, u32 elsewhere).
+#[allow(clippy::useless_conversion)]
 pub fn free_bytes(path: &Path) -> Option<u64> {
     let s = nix::sys::statvfs::statvfs(path).ok()?;
     Some(u64::from(s.blocks_available()).saturating_mul(u64::from(s.fragment_size())))
