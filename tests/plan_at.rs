@@ -93,7 +93,10 @@ fn check_plan_costs(
         let (Some(at_estimate), Some(at_truth)) = (r.cost_at_estimate, r.cost_at_truth) else {
             panic!("{what}: step {} lacks a cost: {r:?}", r.step);
         };
-        assert!(at_estimate.is_finite() && at_truth.is_finite(), "{what}: {r:?}");
+        assert!(
+            at_estimate.is_finite() && at_truth.is_finite(),
+            "{what}: {r:?}"
+        );
         let planned_on = match plan_at {
             PlanAt::Estimate => at_estimate,
             PlanAt::Truth => at_truth,
@@ -142,7 +145,10 @@ fn planning_at_the_truth_needs_fimrhs_world_and_planner() {
             "belief = \"samples\"\nbelief_samples = 13\n",
             "planner.belief_samples",
         ),
-        ("belief = \"samples\"\nbelief_samples = 0\n", "planner.belief_samples"),
+        (
+            "belief = \"samples\"\nbelief_samples = 0\n",
+            "planner.belief_samples",
+        ),
     ] {
         let text = read(&cfg).replace("[planner]\n", &format!("[planner]\n{edit}"));
         let path = dir.join("belief.toml");

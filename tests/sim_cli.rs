@@ -155,7 +155,10 @@ fn the_crlb_at_the_truth_is_given_with_and_without_the_prior() {
             let g = Vector5::new(-d2.sqrt().log10(), 1.0, c * u.x, c * u.y, c * u.z);
             f += g * g.transpose() / noise_var;
         }
-        without += f.try_inverse().expect("12 measurements of 5 parameters").trace();
+        without += f
+            .try_inverse()
+            .expect("12 measurements of 5 parameters")
+            .trace();
         for (i, (a, b)) in ranges.iter().enumerate() {
             f[(i, i)] += 12.0 / ((b - a) * (b - a));
         }
@@ -165,9 +168,15 @@ fn the_crlb_at_the_truth_is_given_with_and_without_the_prior() {
         serde_json::from_str(&read(&out.join("summary.json"))).expect("json");
     let close = |key: &str, want: f64| {
         let got = summary[key].as_f64().expect(key);
-        assert!((got - want).abs() <= 1e-8 * want, "{key}: {got} against {want}");
+        assert!(
+            (got - want).abs() <= 1e-8 * want,
+            "{key}: {got} against {want}"
+        );
     };
     close("trace_crlb_at_truth", with);
     close("trace_crlb_at_truth_without_prior", without);
-    assert!(with < without, "the prior adds information: {with} against {without}");
+    assert!(
+        with < without,
+        "the prior adds information: {with} against {without}"
+    );
 }

@@ -61,9 +61,7 @@ impl WorkerArgs {
                 secret,
                 threads: self.threads,
                 timeout: std::time::Duration::from_secs_f64(self.timeout_s),
-                protocol_version: self
-                    .protocol_version
-                    .unwrap_or(fimrh_remote::NET_VERSION),
+                protocol_version: self.protocol_version.unwrap_or(fimrh_remote::NET_VERSION),
             };
             fimrh_remote::run_worker(&opts).map_err(remote_error)?;
             Ok(())

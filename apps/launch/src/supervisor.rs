@@ -593,7 +593,11 @@ impl Supervisor {
             }
             self.procs[i].ended = Some(ended);
             if decision == AfterDeath::FinalWrite {
-                self.event(role, pid, "not restarted: it could not write its final files");
+                self.event(
+                    role,
+                    pid,
+                    "not restarted: it could not write its final files",
+                );
             }
             if !role.essential() {
                 // A lost worker: the coordinator deals its jobs to the others (or searches

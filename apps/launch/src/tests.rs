@@ -41,12 +41,24 @@ fn a_process_is_restarted_unless_a_restart_cannot_help() {
         // (restart, status, restarts within the window, run goes on, expected)
         (Restart::Allowed, sigkill, 0, true, A::Restart),
         (Restart::Allowed, exited(1), 0, true, A::Restart),
-        (Restart::Allowed, sigkill, RESTART_LIMIT - 1, true, A::Restart),
+        (
+            Restart::Allowed,
+            sigkill,
+            RESTART_LIMIT - 1,
+            true,
+            A::Restart,
+        ),
         (Restart::Allowed, sigkill, RESTART_LIMIT, true, A::TooOften),
         (Restart::Allowed, sigkill, 0, false, A::RunOver),
         // A failed final write is never restarted, even on its first death.
         (Restart::Allowed, exited(3), 0, true, A::FinalWrite),
-        (Restart::Allowed, exited(3), RESTART_LIMIT, true, A::FinalWrite),
+        (
+            Restart::Allowed,
+            exited(3),
+            RESTART_LIMIT,
+            true,
+            A::FinalWrite,
+        ),
         (Restart::Never, sigkill, 0, true, A::Off),
         (Restart::Never, exited(3), 0, true, A::Off),
     ];
