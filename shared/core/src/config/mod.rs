@@ -14,10 +14,12 @@ mod envelope;
 pub mod limits;
 mod pool;
 mod runtime;
+mod sweep;
 
 pub use effort::{Effort, PLAN_LEAVES_WARNING};
 pub use envelope::EnvelopeConfig;
 pub use pool::{parse_endpoint, PoolConfig, DEFAULT_LISTEN};
+pub use sweep::{value_text, SweepPoint, MAX_POINTS, MAX_RUNS};
 pub use runtime::{
     NoWorkers, PipelineCpu, RoleHost, RuntimeConfig, Wait, MAX_TIMEOUT_S, MAX_WORKERS,
     MAX_WORKER_THREADS,
@@ -135,6 +137,10 @@ pub struct Config {
     /// Planner workers on other hosts (`fimrh run` with the `remote` feature).
     #[serde(default)]
     pub pool: PoolConfig,
+    /// `fimrh experiment` over a grid of configs: dotted keys to the lists of values they take
+    /// ([`Config::sweep_points`]), in the order written.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<toml::Table>,
 }
 
 /// `[team_experiment]`: compare team sizes and coordination schemes at equal steps and/or equal
@@ -745,6 +751,9 @@ impl Config {
         }
         if let Some(t) = &self.team_experiment {
             self.validate_team_experiment(t)?;
+        }
+        if self.sweep.is_some() {
+            self.sweep_points()?;
         }
         self.validate_envelope()?;
         self.runtime.validate()?;

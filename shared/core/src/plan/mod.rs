@@ -123,6 +123,45 @@ impl Method {
     pub fn from_name(s: &str) -> Option<Method> {
         Method::ALL.into_iter().find(|m| m.name() == s)
     }
+
+    /// Whether this method's flights depend on the config key `key` (dotted, as a `[sweep]`
+    /// writes it). Every key but the planner's own is used by all; of `planner.*`, `random`
+    /// draws its moves from its own stream and uses none, `greedy` looks one move ahead (no
+    /// horizon, beam, β or branch and bound), `prune` has no β, deadline or branch and bound,
+    /// and `dp` and `dp_s` have no beam (and `dp` no β). A sweep does not repeat a method's
+    /// runs over values of a key it does not use.
+    pub fn uses(self, key: &str) -> bool {
+        let Some(planner_key) = key.strip_prefix("planner.") else {
+            return true;
+        };
+        let unused: &[&str] = match self {
+            Method::Random => &[
+                "horizon",
+                "beam",
+                "beta",
+                "discount",
+                "criterion",
+                "branch_and_bound",
+                "truncate_at_end",
+                "deadline_ms",
+                "plan_at",
+                "belief",
+                "belief_samples",
+            ],
+            Method::Greedy => &[
+                "horizon",
+                "beam",
+                "beta",
+                "branch_and_bound",
+                "truncate_at_end",
+                "deadline_ms",
+            ],
+            Method::Prune => &["beta", "branch_and_bound", "deadline_ms"],
+            Method::Dp => &["beam", "beta"],
+            Method::DpS => &["beam"],
+        };
+        !unused.contains(&planner_key)
+    }
 }
 
 impl std::fmt::Display for Method {
