@@ -8,6 +8,7 @@
 use crate::common::{agent, fimrh, quick_config, read, scratch, stderr};
 use fimrh_core::config::{Budget, Layout, TeamExperimentConfig};
 use fimrh_core::fisher::Criterion;
+use fimrh_core::plan::Method;
 use fimrh_core::team::Coordination;
 use std::collections::HashMap;
 use std::path::Path;
@@ -80,6 +81,126 @@ fn quick_experiment_writes_everything_and_rh_beats_random() {
     paired_tests_section(&report, &runs);
     let dir = scratch("experiment-shards");
     shards_merge_to_the_whole(&dir, "config/quick.toml", &out);
+}
+
+/// A `[sweep]` of `planner.horizon` × `planner.plan_at` over `greedy` and `dp`: every point is
+/// run, `greedy` once over the horizons (it has none), every table leads with the keys' columns,
+/// each point's runs are those of the config with its values written in by hand (no sweep),
+/// the report names the points, and 3 shards merge to the whole. A bad value is refused before
+/// anything runs, naming the point and the key.
+#[test]
+fn a_sweep_runs_every_point_once_per_method_and_shards_merge_to_the_whole() {
+    let dir = scratch("experiment-sweep");
+    let base = |c: &mut fimrh_core::config::Config| {
+        c.realizations = 3;
+        c.steps = 12;
+        c.planner.methods = vec![Method::Greedy, Method::Dp];
+    };
+    let config = quick_config(&dir, |c| {
+        base(c);
+        let mut t = toml::Table::new();
+        t.insert(
+            "planner.horizon".into(),
+            toml::Value::Array(vec![2.into(), 3.into()]),
+        );
+        t.insert(
+            "planner.plan_at".into(),
+            toml::Value::Array(vec!["estimate".into(), "truth".into()]),
+        );
+        c.sweep = Some(t);
+    });
+    let out = dir.join("whole");
+    let o = fimrh(&[
+        "experiment",
+        config.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    for f in [
+        "location_error.png",
+        "trace_crlb_at_truth.svg",
+        "trajectories.csv",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    assert!(!out.join("trajectories.png").exists());
+    let crlb = read(&out.join("crlb.csv"));
+    let mut lines = crlb.lines();
+    assert_eq!(
+        lines.next(),
+        Some("planner.horizon,planner.plan_at,realization,method,trace_crlb_at_truth,trace_crlb_at_estimate")
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    // 3 realizations × (greedy at 2 plan_at values + dp at 4 points).
+    assert_eq!(rows.len(), 3 * (2 + 4), "{crlb}");
+    assert!(rows.iter().all(|r| (r[3] == "greedy") == r[0].is_empty()));
+    // Each point's runs are the runs of its config written by hand, without a sweep.
+    for (horizon, plan_at) in [(3, "truth"), (2, "estimate")] {
+        let here = dir.join(format!("by-hand-{horizon}-{plan_at}"));
+        std::fs::create_dir_all(&here).expect("dir");
+        let single = quick_config(&here, |c| {
+            base(c);
+            c.planner.horizon = horizon;
+            c.planner.plan_at = if plan_at == "truth" {
+                fimrh_core::config::PlanAt::Truth
+            } else {
+                fimrh_core::config::PlanAt::Estimate
+            };
+        });
+        let o = fimrh(&[
+            "experiment",
+            single.to_str().expect("utf-8"),
+            "--out",
+            here.join("out").to_str().expect("utf-8"),
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let by_hand = read(&here.join("out").join("crlb.csv"));
+        let want: Vec<&str> = by_hand.lines().skip(1).collect();
+        let got: Vec<String> = rows
+            .iter()
+            .filter(|r| r[1] == plan_at && (r[0] == horizon.to_string() || r[3] == "greedy"))
+            .map(|r| r[2..].join(","))
+            .collect();
+        assert_eq!(got, want, "horizon {horizon}, plan_at {plan_at}");
+    }
+    let report = read(&out.join("report.md"));
+    assert!(
+        report.starts_with("# fimrh experiment: a sweep of 4 points"),
+        "{report}"
+    );
+    assert!(report.contains("| p4 | 3 | truth |"), "{report}");
+    assert!(
+        report.contains(
+            "| dp, planner.plan_at = truth | planner.horizon = 3 | planner.horizon = 2 |"
+        ),
+        "{report}"
+    );
+    shards_merge_to_the_whole(&dir.join("shards"), config.to_str().expect("utf-8"), &out);
+
+    // A value that no config may have is refused at the start, naming the point and the key.
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        format!(
+            "{}\n[sweep]\n\"planner.horizon\" = [3, 99]\n",
+            read(Path::new("config/quick.toml"))
+        ),
+    )
+    .expect("write");
+    let o = fimrh(&[
+        "experiment",
+        bad.to_str().expect("utf-8"),
+        "--out",
+        dir.join("bad").to_str().expect("utf-8"),
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("point 2 of 2 (planner.horizon = 99)") && err.contains("planner.horizon:"),
+        "{err}"
+    );
+    assert!(!dir.join("bad").join("runs.csv").exists());
 }
 
 /// Run `config` as 3 shards (one thread each) into `dir`, merge them (named in another order),
@@ -189,7 +310,9 @@ fn mask_report(report: &str) -> String {
             timing_section = line.starts_with("## One-step planning time");
         }
         timing_column = line.starts_with('|')
-            && (timing_column || line.contains("| planning per step (ms, mean) |"));
+            && (timing_column
+                || line.contains("| planning per step (ms, mean) |")
+                || line.contains("| mean planning step (ms) |"));
         let masked = if line.starts_with("Wall time") {
             "Wall time …".to_string()
         } else if timing_section {

@@ -80,6 +80,7 @@ impl From<fimrh_lab::LabError> for CliError {
             // Partial folders that are not one whole sweep are the user's input.
             fimrh_lab::LabError::Merge(e) => CliError::User(e.into()),
             fimrh_lab::LabError::Out(e) => e.into(),
+            fimrh_lab::LabError::Config(e) => e.into(),
             e => CliError::Failed(e.into()),
         }
     }

@@ -67,6 +67,9 @@ pub enum LabError {
     /// The output folder cannot be used (the input's fault).
     #[error(transparent)]
     Out(#[from] fimrh_run::dir::OutError),
+    /// A point of the config's `[sweep]` is not a valid config (the input's fault).
+    #[error(transparent)]
+    Config(#[from] fimrh_core::config::ConfigError),
 }
 
 /// The files `fimrh experiment` writes for `config` (what a new experiment removes from its
@@ -86,6 +89,7 @@ pub fn output_files(config: &Config) -> Vec<String> {
         v.push("trajectories.csv".into());
     }
     let stems: Vec<String> = match &config.team_experiment {
+        None if config.sweep.is_some() => paper::GRID_FIGURES.map(String::from).to_vec(),
         None => [
             "trajectories",
             "costs",

@@ -1,6 +1,6 @@
 //! The method sweep's report and figures, written from the runs as the result files hold them.
 
-use super::rows::Run;
+use super::rows::{Run, SHOWN};
 use crate::compare::{self, Comparison, Measure, PerRealization};
 use crate::figures::{self, CostSeries, TrajectoryPanel};
 use crate::sweep::Wall;
@@ -53,7 +53,11 @@ pub(super) fn write_figures(
 ) -> Result<(), LabError> {
     let panels: Vec<TrajectoryPanel> = methods
         .iter()
-        .filter_map(|&m| of_method(runs, m).find_map(|r| r.trajectory.as_ref().map(|t| (m, t))))
+        .filter_map(|&m| {
+            of_method(runs, m)
+                .find(|r| r.realization == SHOWN)
+                .map(|r| (m, &r.trajectory))
+        })
         .map(|(m, t)| TrajectoryPanel {
             method: m.name().to_string(),
             path: t.path.clone(),
@@ -169,31 +173,49 @@ fn run_measures(r: &Run) -> [f64; 4] {
     ]
 }
 
+/// Each of [`MEASURES`] over `runs`, one value per realization.
+pub(super) fn measure_values<'a>(runs: impl Iterator<Item = &'a Run>) -> [PerRealization; 4] {
+    let mut v: [PerRealization; 4] = Default::default();
+    for r in runs {
+        for (k, x) in run_measures(r).into_iter().enumerate() {
+            v[k].push((r.realization, x));
+        }
+    }
+    v
+}
+
+/// The comparisons of arm `a` with arm `b` on every one of [`MEASURES`], pushed onto `family`.
+pub(super) fn compare_arms(
+    family: &mut Vec<Comparison>,
+    context: &str,
+    (a, a_values): (&str, &[PerRealization; 4]),
+    (b, b_values): (&str, &[PerRealization; 4]),
+) {
+    for (k, &measure) in MEASURES.iter().enumerate() {
+        family.push(Comparison::new(
+            context,
+            (a, &a_values[k]),
+            (b, &b_values[k]),
+            measure,
+        ));
+    }
+}
+
 /// Every pair of methods (the later in `methods` first) on every measure, adjusted together.
 fn comparisons(methods: &[Method], runs: &[Run]) -> Vec<Comparison> {
     let values: Vec<[PerRealization; 4]> = methods
         .iter()
-        .map(|&m| {
-            let mut v: [PerRealization; 4] = Default::default();
-            for r in of_method(runs, m) {
-                for (k, x) in run_measures(r).into_iter().enumerate() {
-                    v[k].push((r.realization, x));
-                }
-            }
-            v
-        })
+        .map(|&m| measure_values(of_method(runs, m)))
         .collect();
     let mut family = Vec::new();
     for i in 0..methods.len() {
         for j in 0..i {
-            for (k, &measure) in MEASURES.iter().enumerate() {
-                family.push(Comparison::new(
-                    "",
-                    (methods[i].name(), &values[i][k]),
-                    (methods[j].name(), &values[j][k]),
-                    measure,
-                ));
-            }
+            compare_arms(
+                &mut family,
+                "",
+                (methods[i].name(), &values[i]),
+                (methods[j].name(), &values[j]),
+            );
         }
     }
     compare::adjust(&mut family);

@@ -2,7 +2,7 @@
 //! figures are written from [`Run`]s, which hold exactly what these files hold, so a merge of
 //! partial folders (whose rows are read back) writes what one host writes.
 
-use crate::shard::MergeError;
+use crate::shard::{take_numbered, MergeError};
 use fimrh_core::closed_loop::SimResult;
 use fimrh_core::plan::Method;
 use fimrh_run::dir::{self, DirError, Fields, Record, Row};
@@ -17,15 +17,20 @@ pub(crate) const COSTS: &str = "costs.csv";
 pub(crate) const TIMING: &str = "timing.csv";
 /// `crlb.csv`: the final tr F⁻¹ of every run at the truth and at the estimate.
 pub(crate) const CRLB: &str = "crlb.csv";
-/// `trajectories.csv`: realization 0's flown paths and sensor positions, per method.
+/// `trajectories.csv`: every run's flown path and its true and final estimated sensor
+/// positions.
 pub(crate) const TRAJECTORIES: &str = "trajectories.csv";
 
 /// The realization whose trajectories the figure shows.
 pub(crate) const SHOWN: usize = 0;
 
-/// One finished run, as the result files hold it.
+/// One finished run, as the result files hold it. Every table leads with one column per swept
+/// key (none without a `[sweep]`), the run's value of it, or empty where its method does not
+/// use the key.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Run {
+    /// The text of each swept key's value ([`fimrh_core::config::SweepPoint::texts_for`]).
+    pub swept: Vec<String>,
     pub realization: usize,
     pub method: Method,
     /// Per sensor: the final location, γ and K errors (`runs.csv`).
@@ -40,8 +45,8 @@ pub(crate) struct Run {
     pub trace_crlb_at_truth: f64,
     /// tr F⁻¹ of the final information at the final estimate (`crlb.csv`).
     pub trace_crlb_at_estimate: f64,
-    /// For realization [`SHOWN`]: where it measured and the sensors (`trajectories.csv`).
-    pub trajectory: Option<Trajectory>,
+    /// Where it measured and the sensors (`trajectories.csv`).
+    pub trajectory: Trajectory,
 }
 
 /// A run's flown path with the true and the final estimated sensor positions.
@@ -56,9 +61,14 @@ pub(crate) struct Trajectory {
 }
 
 impl Run {
-    /// The run of `method` on `realization` that gave `r`.
-    pub(crate) fn of(realization: usize, method: Method, r: &SimResult) -> Self {
-        let trajectory = (realization == SHOWN).then(|| Trajectory {
+    /// The run of `method` on `realization` at the swept values `swept` that gave `r`.
+    pub(crate) fn of(
+        swept: Vec<String>,
+        realization: usize,
+        method: Method,
+        r: &SimResult,
+    ) -> Self {
+        let trajectory = Trajectory {
             path: r.trajectory.iter().map(|p| p.position.into()).collect(),
             truth: r.truth.iter().map(|s| s.params.position.into()).collect(),
             estimate: r
@@ -66,8 +76,9 @@ impl Run {
                 .iter()
                 .map(|e| e.position.into())
                 .collect(),
-        });
+        };
         Self {
+            swept,
             realization,
             method,
             errors: r.errors(),
@@ -289,146 +300,167 @@ impl Row for PointRow {
 /// The result tables [`write`] writes (a partial folder's manifest holds their digests).
 pub(crate) const TABLES: [&str; 5] = [RUNS, COSTS, TIMING, CRLB, TRAJECTORIES];
 
-/// Write the result files of `runs` into `out`.
-pub(crate) fn write(out: &Path, runs: &[Run]) -> Result<(), DirError> {
+/// Write the result files of `runs` into `out`, each table led by the columns `keys` (the
+/// swept keys, whose values each run's `swept` holds).
+pub(crate) fn write(out: &Path, keys: &[String], runs: &[Run]) -> Result<(), DirError> {
     let mut errors = Vec::new();
     let mut costs = Vec::new();
     let mut timing = Vec::new();
     let mut crlb = Vec::new();
     let mut points = Vec::new();
     for r in runs {
-        let (realization, method) = (r.realization, r.method);
+        let (swept, realization, method) = (&r.swept[..], r.realization, r.method);
         for (sensor, &e) in r.errors.iter().enumerate() {
-            errors.push(ErrorRow {
-                realization,
-                method,
-                sensor,
-                errors: e,
-            });
+            errors.push((
+                swept,
+                ErrorRow {
+                    realization,
+                    method,
+                    sensor,
+                    errors: e,
+                },
+            ));
         }
         for (step, &cost) in r.costs.iter().enumerate() {
-            costs.push(CostRow {
-                realization,
-                method,
-                step,
-                cost,
-            });
+            costs.push((
+                swept,
+                CostRow {
+                    realization,
+                    method,
+                    step,
+                    cost,
+                },
+            ));
         }
         for (step, &e) in r.estimate_seconds.iter().enumerate() {
-            timing.push(TimingRow {
+            timing.push((
+                swept,
+                TimingRow {
+                    realization,
+                    method,
+                    step,
+                    plan_seconds: r.plan_seconds.get(step).copied(),
+                    estimate_seconds: e,
+                },
+            ));
+        }
+        crlb.push((
+            swept,
+            CrlbRow {
                 realization,
                 method,
-                step,
-                plan_seconds: r.plan_seconds.get(step).copied(),
-                estimate_seconds: e,
-            });
-        }
-        crlb.push(CrlbRow {
-            realization,
-            method,
-            at_truth: r.trace_crlb_at_truth,
-            at_estimate: r.trace_crlb_at_estimate,
-        });
-        if let Some(t) = &r.trajectory {
-            for (point, list) in [
-                (Point::Path, &t.path),
-                (Point::Truth, &t.truth),
-                (Point::Estimate, &t.estimate),
-            ] {
-                for (index, &at) in list.iter().enumerate() {
-                    points.push(PointRow {
+                at_truth: r.trace_crlb_at_truth,
+                at_estimate: r.trace_crlb_at_estimate,
+            },
+        ));
+        let t = &r.trajectory;
+        for (point, list) in [
+            (Point::Path, &t.path),
+            (Point::Truth, &t.truth),
+            (Point::Estimate, &t.estimate),
+        ] {
+            for (index, &at) in list.iter().enumerate() {
+                points.push((
+                    swept,
+                    PointRow {
                         realization,
                         method,
                         point,
                         index,
                         at,
-                    });
-                }
+                    },
+                ));
             }
         }
     }
-    dir::write_table(out, RUNS, &errors)?;
-    dir::write_table(out, COSTS, &costs)?;
-    dir::write_table(out, TIMING, &timing)?;
-    dir::write_table(out, CRLB, &crlb)?;
-    dir::write_table(out, TRAJECTORIES, &points)?;
+    fn keyed<'a, R>(rows: &'a [(&'a [String], R)]) -> impl Iterator<Item = (&'a [String], &'a R)> {
+        rows.iter().map(|(k, r)| (*k, r))
+    }
+    dir::write_keyed_table(out, RUNS, keys, keyed(&errors))?;
+    dir::write_keyed_table(out, COSTS, keys, keyed(&costs))?;
+    dir::write_keyed_table(out, TIMING, keys, keyed(&timing))?;
+    dir::write_keyed_table(out, CRLB, keys, keyed(&crlb))?;
+    dir::write_keyed_table(out, TRAJECTORIES, keys, keyed(&points))?;
     Ok(())
 }
 
-type Key = (usize, Method);
+/// A run: its swept values, realization and method.
+pub(crate) type Key = (Vec<String>, usize, Method);
+
+/// How messages name the run `key`.
+pub(crate) fn run_name(keys: &[String], key: &Key) -> String {
+    let mut s = format!("realization {}, method {}", key.1, key.2);
+    for (k, v) in keys.iter().zip(&key.0) {
+        if !v.is_empty() {
+            s.push_str(&format!(", {k} = {v}"));
+        }
+    }
+    s
+}
 
 /// The rows of `file`, grouped by run; each group's rows in file order.
 fn grouped<R: Row>(
     folder: &Path,
     file: &str,
-    key: impl Fn(&R) -> Key,
+    keys: &[String],
+    key: impl Fn(&R) -> (usize, Method),
 ) -> Result<HashMap<Key, Vec<R>>, MergeError> {
-    let rows: Vec<R> = dir::read(folder, file).map_err(|source| MergeError::Rows {
-        dir: folder.to_path_buf(),
-        source,
-    })?;
+    let rows: Vec<(Vec<String>, R)> =
+        dir::read_keyed(folder, file, keys).map_err(|source| MergeError::Rows {
+            dir: folder.to_path_buf(),
+            source,
+        })?;
     let mut out: HashMap<Key, Vec<R>> = HashMap::new();
-    for r in rows {
-        out.entry(key(&r)).or_default().push(r);
+    for (swept, r) in rows {
+        let (realization, method) = key(&r);
+        out.entry((swept, realization, method)).or_default().push(r);
     }
     Ok(out)
 }
 
-/// Take the rows of run `key` from `groups`, checking that their `index` counts 0, 1, 2, …
-fn take<R>(
-    folder: &Path,
-    file: &str,
-    groups: &mut HashMap<Key, Vec<R>>,
-    key: Key,
-    index: impl Fn(&R) -> usize,
-) -> Result<Vec<R>, MergeError> {
-    let run = format!("realization {}, method {}", key.0, key.1);
-    crate::shard::take_numbered(folder, file, groups, &key, &run, index)
-}
-
-/// The runs of the result files in `folder`, in the order of `crlb.csv` (one row per run).
-pub(crate) fn read(folder: &Path) -> Result<Vec<Run>, MergeError> {
-    let finals: Vec<CrlbRow> = dir::read(folder, CRLB).map_err(|source| MergeError::Rows {
-        dir: folder.to_path_buf(),
-        source,
+/// The runs of the result files in `folder` (led by the columns `keys`), in the order of
+/// `crlb.csv` (one row per run).
+pub(crate) fn read(folder: &Path, keys: &[String]) -> Result<Vec<Run>, MergeError> {
+    let finals: Vec<(Vec<String>, CrlbRow)> =
+        dir::read_keyed(folder, CRLB, keys).map_err(|source| MergeError::Rows {
+            dir: folder.to_path_buf(),
+            source,
+        })?;
+    let mut errors = grouped(folder, RUNS, keys, |r: &ErrorRow| (r.realization, r.method))?;
+    let mut costs = grouped(folder, COSTS, keys, |r: &CostRow| (r.realization, r.method))?;
+    let mut timing = grouped(folder, TIMING, keys, |r: &TimingRow| {
+        (r.realization, r.method)
     })?;
-    let mut errors = grouped(folder, RUNS, |r: &ErrorRow| (r.realization, r.method))?;
-    let mut costs = grouped(folder, COSTS, |r: &CostRow| (r.realization, r.method))?;
-    let mut timing = grouped(folder, TIMING, |r: &TimingRow| (r.realization, r.method))?;
-    let mut points = grouped(folder, TRAJECTORIES, |r: &PointRow| {
+    let mut points = grouped(folder, TRAJECTORIES, keys, |r: &PointRow| {
         (r.realization, r.method)
     })?;
     let mut runs = Vec::with_capacity(finals.len());
-    for f in finals {
-        let key = (f.realization, f.method);
-        let errors = take(folder, RUNS, &mut errors, key, |r| r.sensor)?;
-        let costs = take(folder, COSTS, &mut costs, key, |r| r.step)?;
-        let timing = take(folder, TIMING, &mut timing, key, |r| r.step)?;
-        let mut trajectory = None;
-        if let Some(rows) = points.remove(&key) {
-            let mut t = Trajectory::default();
-            for p in rows {
-                let list = match p.point {
-                    Point::Path => &mut t.path,
-                    Point::Truth => &mut t.truth,
-                    Point::Estimate => &mut t.estimate,
-                };
-                if p.index != list.len() {
-                    return Err(MergeError::invalid(
-                        folder.join(TRAJECTORIES),
-                        format!(
-                            "the {} points of realization {}, method {} are not numbered 0, 1, 2, … in order",
-                            p.point.name(),
-                            key.0,
-                            key.1
-                        ),
-                    ));
-                }
-                list.push(p.at);
+    for (swept, f) in finals {
+        let key: Key = (swept, f.realization, f.method);
+        let run = run_name(keys, &key);
+        let errors = take_numbered(folder, RUNS, &mut errors, &key, &run, |r| r.sensor)?;
+        let costs = take_numbered(folder, COSTS, &mut costs, &key, &run, |r| r.step)?;
+        let timing = take_numbered(folder, TIMING, &mut timing, &key, &run, |r| r.step)?;
+        let mut trajectory = Trajectory::default();
+        for p in points.remove(&key).unwrap_or_default() {
+            let list = match p.point {
+                Point::Path => &mut trajectory.path,
+                Point::Truth => &mut trajectory.truth,
+                Point::Estimate => &mut trajectory.estimate,
+            };
+            if p.index != list.len() {
+                return Err(MergeError::invalid(
+                    folder.join(TRAJECTORIES),
+                    format!(
+                        "the {} points of {run} are not numbered 0, 1, 2, … in order",
+                        p.point.name(),
+                    ),
+                ));
             }
-            trajectory = Some(t);
+            list.push(p.at);
         }
         runs.push(Run {
+            swept: key.0,
             realization: f.realization,
             method: f.method,
             errors: errors.iter().map(|r| r.errors).collect(),
@@ -441,15 +473,18 @@ pub(crate) fn read(folder: &Path) -> Result<Vec<Run>, MergeError> {
         });
     }
     for (file, left) in [
-        (RUNS, errors.keys().next().copied()),
-        (COSTS, costs.keys().next().copied()),
-        (TIMING, timing.keys().next().copied()),
-        (TRAJECTORIES, points.keys().next().copied()),
+        (RUNS, errors.into_keys().next()),
+        (COSTS, costs.into_keys().next()),
+        (TIMING, timing.into_keys().next()),
+        (TRAJECTORIES, points.into_keys().next()),
     ] {
-        if let Some((r, m)) = left {
+        if let Some(key) = left {
             return Err(MergeError::invalid(
                 folder.join(file),
-                format!("holds rows of realization {r}, method {m}, a run {CRLB} does not list"),
+                format!(
+                    "holds rows of {}, a run {CRLB} does not list",
+                    run_name(keys, &key)
+                ),
             ));
         }
     }
@@ -463,6 +498,7 @@ mod tests {
     /// Two runs with numbers whose text is long, tiny, negative zero or infinite.
     pub(crate) fn runs() -> Vec<Run> {
         let a = Run {
+            swept: vec!["5".into(), "[2.0, 5.0]".into()],
             realization: 0,
             method: Method::Dp,
             errors: vec![(0.1 + 0.2, 1e-300, -0.0), (123.456789, 2.5, 1.0 / 3.0)],
@@ -471,16 +507,17 @@ mod tests {
             estimate_seconds: vec![0.1, 0.2, 0.30000000000000004],
             trace_crlb_at_truth: 17.0 / 3.0,
             trace_crlb_at_estimate: f64::INFINITY,
-            trajectory: Some(Trajectory {
+            trajectory: Trajectory {
                 path: vec![[100.0, -100.0, 50.0], [110.0, -100.0, 53.0]],
                 truth: vec![[1.5, 2.5, 3.5], [-0.1, 0.7, 9.9]],
                 estimate: vec![[1.0, 2.0, 3.0], [0.0, 0.0, 1.0 / 7.0]],
-            }),
+            },
         };
         let b = Run {
+            swept: vec![String::new(), "[2.0, 5.0]".into()],
             realization: 1,
             method: Method::Random,
-            trajectory: None,
+            trajectory: Trajectory::default(),
             errors: vec![(5.0, 6.0, 7.0), (8.0, 9.0, 10.0)],
             ..a.clone()
         };
@@ -490,16 +527,39 @@ mod tests {
     #[test]
     fn runs_read_back_are_the_runs_written() {
         let dir = std::env::temp_dir().join(format!("fimrh-lab-paper-rows-{}", std::process::id()));
+        let keys = ["planner.horizon".to_string(), "world.noise_var".to_string()];
         let written = runs();
-        write(&dir, &written).expect("write");
-        let read_back = read(&dir).expect("read");
+        write(&dir, &keys, &written).expect("write");
+        let read_back = read(&dir, &keys).expect("read");
         assert_eq!(read_back, written);
-        // A run whose rows are out of order is refused, naming the file.
         let text = std::fs::read_to_string(dir.join(COSTS)).expect("costs");
-        let swapped = text.replacen("0,dp,0,", "0,dp,9,", 1);
+        assert!(
+            text.starts_with("planner.horizon,world.noise_var,realization,method,step,cost\n5,\"[2.0, 5.0]\",0,dp,0,"),
+            "{text}"
+        );
+        // A run whose rows are out of order is refused, naming the file and the run.
+        let swapped = text.replacen(",0,dp,0,", ",0,dp,9,", 1);
         std::fs::write(dir.join(COSTS), swapped).expect("write costs");
-        let e = read(&dir).expect_err("out of order");
-        assert!(e.to_string().contains("costs.csv"), "{e}");
+        let e = read(&dir, &keys).expect_err("out of order");
+        assert!(
+            e.to_string().contains("costs.csv") && e.to_string().contains("planner.horizon = 5"),
+            "{e}"
+        );
+        // Without a sweep, the tables are the paper's.
+        let plain: Vec<Run> = runs()
+            .into_iter()
+            .map(|r| Run {
+                swept: Vec::new(),
+                ..r
+            })
+            .collect();
+        write(&dir, &[], &plain).expect("write");
+        let text = std::fs::read_to_string(dir.join(COSTS)).expect("costs");
+        assert!(
+            text.starts_with("realization,method,step,cost\n0,dp,0,"),
+            "{text}"
+        );
+        assert_eq!(read(&dir, &[]).expect("read"), plain);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

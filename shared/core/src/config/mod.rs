@@ -19,11 +19,11 @@ mod sweep;
 pub use effort::{Effort, PLAN_LEAVES_WARNING};
 pub use envelope::EnvelopeConfig;
 pub use pool::{parse_endpoint, PoolConfig, DEFAULT_LISTEN};
-pub use sweep::{value_text, SweepPoint, MAX_POINTS, MAX_RUNS};
 pub use runtime::{
     NoWorkers, PipelineCpu, RoleHost, RuntimeConfig, Wait, MAX_TIMEOUT_S, MAX_WORKERS,
     MAX_WORKER_THREADS,
 };
+pub use sweep::{value_text, SweepPoint, MAX_POINTS, MAX_RUNS};
 
 /// The paper's §V setup, embedded so that `fimrh` runs with no config file.
 pub const PAPER_TOML: &str = include_str!("../../paper.toml");

@@ -22,12 +22,24 @@ pub const MAX_RUNS: usize = 10_000_000;
 
 /// Keys a sweep may not set: the experiment's own axes and what it does not use.
 const FIXED: [(&str, &str); 8] = [
-    ("seed", "every point shares the seed, so that points are compared on the same worlds"),
-    ("realizations", "the realizations are crossed with every point already"),
-    ("planner.methods", "the methods are crossed with every point already"),
+    (
+        "seed",
+        "every point shares the seed, so that points are compared on the same worlds",
+    ),
+    (
+        "realizations",
+        "the realizations are crossed with every point already",
+    ),
+    (
+        "planner.methods",
+        "the methods are crossed with every point already",
+    ),
     ("planner.method", "the experiment runs planner.methods"),
     ("sweep", "a sweep cannot sweep itself"),
-    ("team_experiment", "the team experiment does not take a [sweep] yet"),
+    (
+        "team_experiment",
+        "the team experiment does not take a [sweep] yet",
+    ),
     ("runtime", "the experiment runs in one process"),
     ("pool", "the experiment runs in one process"),
 ];
@@ -176,7 +188,9 @@ impl Config {
                 .ok_or_else(|| {
                     invalid(
                         "sweep",
-                        format!("has more than {MAX_POINTS} points (the product of its lists' lengths)"),
+                        format!(
+                            "has more than {MAX_POINTS} points (the product of its lists' lengths)"
+                        ),
                     )
                 })?;
             axes.push((key, values));
@@ -355,7 +369,11 @@ mod tests {
         assert_eq!(unused, 10 + 6 + 3 + 2 + 1);
         // Not vacuous: the keys each planner does use change its flight.
         for (method, key, values) in [
-            (Method::Greedy, "planner.plan_at", "[\"estimate\", \"truth\"]"),
+            (
+                Method::Greedy,
+                "planner.plan_at",
+                "[\"estimate\", \"truth\"]",
+            ),
             (Method::Prune, "planner.beam", "[1, 24]"),
             (Method::Dp, "planner.horizon", "[1, 3]"),
             (Method::DpS, "planner.beta", "[1.02, 3.0]"),
@@ -407,13 +425,19 @@ mod tests {
         let m = msg("\"planner..horizon\" = [3]");
         assert!(m.contains("empty part"), "{m}");
         // Legal alone, too many together.
-        let many = (0..101).map(|i| i.to_string()).collect::<Vec<_>>().join(", ");
+        let many = (0..101)
+            .map(|i| i.to_string())
+            .collect::<Vec<_>>()
+            .join(", ");
         let m = msg(&format!(
             "\"planner.beam\" = [{many}]\n\"estimator.starts\" = [{many}]"
         ));
         assert!(m.contains("more than 10000 points"), "{m}");
         // dp_s's penalty is checked at every point where dp_s runs.
         let m = msg("\"planner.beta\" = [1.5, 1e30]");
-        assert!(m.contains("point 2 of 2") && m.contains("planner.beta"), "{m}");
+        assert!(
+            m.contains("point 2 of 2") && m.contains("planner.beta"),
+            "{m}"
+        );
     }
 }

@@ -38,7 +38,7 @@ mod table;
 pub use load::load;
 pub use rows::{EstimateRow, EstimatorRow, EventRow, PlannerRow, ResourceRow, TruthRow, WorldRow};
 pub use summary::{write_sim, Summary};
-pub use table::{header, parse, read, table, Fields, Record, Row};
+pub use table::{header, parse, parse_keyed, read, read_keyed, table, Fields, Record, Row};
 
 use std::fs::File;
 use std::io::Write as _;
@@ -331,6 +331,25 @@ pub fn write_table<'a, R: Row + 'a>(
         let mut w = table::TableWriter::new::<R>(File::create(tmp)?)?;
         for r in rows {
             w.row(r)?;
+        }
+        w.into_inner()?.sync_all()
+    })
+}
+
+/// [`write_table`] of a table led by the columns `keys` (names chosen at run time, such as a
+/// sweep's keys): each row with the values of those columns. With no keys it writes what
+/// [`write_table`] writes.
+pub fn write_keyed_table<'a, R: Row + 'a>(
+    dir: &Path,
+    name: &str,
+    keys: &[String],
+    rows: impl IntoIterator<Item = (&'a [String], &'a R)>,
+) -> Result<(), DirError> {
+    write_atomic_with(dir, name, |tmp| {
+        let mut w = table::TableWriter::keyed::<R>(File::create(tmp)?, keys)?;
+        // The CSV writer refuses a row with another number of key values than `keys`.
+        for (k, r) in rows {
+            w.keyed_row(k, r)?;
         }
         w.into_inner()?.sync_all()
     })

@@ -61,8 +61,21 @@ pub(super) struct TableWriter<W: io::Write> {
 impl<W: io::Write> TableWriter<W> {
     /// A writer of `R`'s table into `w`; the header is written (into the CSV writer's buffer).
     pub(super) fn new<R: Row>(w: W) -> io::Result<Self> {
+        Self::keyed::<R>(w, &[])
+    }
+
+    /// A writer of `R`'s table led by the columns `keys` (names chosen at run time, such as a
+    /// sweep's keys); the header is written (into the CSV writer's buffer).
+    pub(super) fn keyed<R: Row>(w: W, keys: &[String]) -> io::Result<Self> {
         let mut csv = writer(w);
-        csv.write_record(R::COLUMNS)?;
+        let mut head = csv::StringRecord::new();
+        for k in keys {
+            head.push_field(k);
+        }
+        for c in R::COLUMNS {
+            head.push_field(c);
+        }
+        csv.write_record(&head)?;
         Ok(Self {
             csv,
             record: csv::StringRecord::new(),
@@ -72,7 +85,16 @@ impl<W: io::Write> TableWriter<W> {
 
     /// Write one row (into the CSV writer's buffer).
     pub(super) fn row<R: Row>(&mut self, row: &R) -> io::Result<()> {
+        self.keyed_row(&[], row)
+    }
+
+    /// Write one row led by the values of the writer's key columns (into the CSV writer's
+    /// buffer).
+    pub(super) fn keyed_row<R: Row>(&mut self, keys: &[String], row: &R) -> io::Result<()> {
         self.record.clear();
+        for k in keys {
+            self.record.push_field(k);
+        }
         row.write(&mut Fields {
             record: &mut self.record,
             text: &mut self.text,
@@ -195,6 +217,19 @@ impl Record<'_> {
 /// with more or fewer fields than the header, or a bad number is an error naming the file and
 /// the line (and the column). Blank lines are skipped.
 pub fn parse<R: Row>(file: &str, text: &str) -> Result<Vec<R>, DirError> {
+    Ok(parse_keyed(file, text, &[])?
+        .into_iter()
+        .map(|(_, r)| r)
+        .collect())
+}
+
+/// [`parse`] of a table led by the columns `keys` (found by name, as every column is): each
+/// row with the text of its key columns.
+pub fn parse_keyed<R: Row>(
+    file: &str,
+    text: &str,
+    keys: &[String],
+) -> Result<Vec<(Vec<String>, R)>, DirError> {
     let bad = |line: usize, what: String| DirError::Parse {
         file: file.to_string(),
         line,
@@ -236,6 +271,14 @@ pub fn parse<R: Row>(file: &str, text: &str) -> Result<Vec<R>, DirError> {
             None => Err(bad(1, format!("the header has no column `{c}`"))),
         })
         .collect::<Result<_, _>>()?;
+    let key_index: Vec<usize> = keys
+        .iter()
+        .map(|c| {
+            head.iter()
+                .position(|h| h == c)
+                .ok_or_else(|| bad(1, format!("the header has no column `{c}`")))
+        })
+        .collect::<Result<_, _>>()?;
     let mut rows = Vec::new();
     for record in records {
         let record = match record {
@@ -263,16 +306,26 @@ pub fn parse<R: Row>(file: &str, text: &str) -> Result<Vec<R>, DirError> {
             index: &index,
             columns: R::COLUMNS,
         };
-        rows.push(R::read(&r)?);
+        let key_values = key_index.iter().map(|&i| record[i].to_string()).collect();
+        rows.push((key_values, R::read(&r)?));
     }
     Ok(rows)
 }
 
 /// Read the table `name` in `dir`.
 pub fn read<R: Row>(dir: &Path, name: &str) -> Result<Vec<R>, DirError> {
+    read_keyed(dir, name, &[]).map(|rows| rows.into_iter().map(|(_, r)| r).collect())
+}
+
+/// Read the table `name` in `dir`, led by the columns `keys` ([`parse_keyed`]).
+pub fn read_keyed<R: Row>(
+    dir: &Path,
+    name: &str,
+    keys: &[String],
+) -> Result<Vec<(Vec<String>, R)>, DirError> {
     let path = dir.join(name);
     let text = std::fs::read_to_string(&path).map_err(|source| DirError::Io { path, source })?;
-    parse(name, &text)
+    parse_keyed(name, &text, keys)
 }
 
 #[cfg(test)]
@@ -318,6 +371,48 @@ mod tests {
                 m: r.get(2)?,
             })
         }
+    }
+
+    #[test]
+    fn keyed_rows_lead_with_their_keys_and_read_back() {
+        let dir = std::env::temp_dir().join(format!("fimrh-keyed-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let keys = ["planner.horizon".to_string(), "world.noise_var".to_string()];
+        let a = ["3".to_string(), "[2.0, 5.0]".to_string()];
+        let b = ["5".to_string(), String::new()];
+        let rows = [
+            (&a[..], &Two { a: 1, b: Some(0.5) }),
+            (&b[..], &Two { a: 2, b: None }),
+        ];
+        super::super::write_keyed_table(&dir, "k.csv", &keys, rows).expect("write");
+        let text = std::fs::read_to_string(dir.join("k.csv")).expect("read");
+        assert_eq!(
+            text,
+            "planner.horizon,world.noise_var,a,b\n3,\"[2.0, 5.0]\",1,0.5\n5,,2,\n"
+        );
+        let back: Vec<(Vec<String>, Two)> = read_keyed(&dir, "k.csv", &keys).expect("read");
+        assert_eq!(back[0], (a.to_vec(), Two { a: 1, b: Some(0.5) }));
+        assert_eq!(back[1], (b.to_vec(), Two { a: 2, b: None }));
+        // Read without the keys, it is the plain table; asked for a key it lacks, refused.
+        let plain: Vec<Two> = read(&dir, "k.csv").expect("plain");
+        assert_eq!(plain.len(), 2);
+        let e = read_keyed::<Two>(&dir, "k.csv", &["planner.beam".to_string()])
+            .expect_err("no such column");
+        assert!(e.to_string().contains("no column `planner.beam`"), "{e}");
+        // Without keys it writes what write_table writes.
+        super::super::write_keyed_table::<Two>(
+            &dir,
+            "k.csv",
+            &[],
+            [(&[][..], &Two { a: 1, b: None })],
+        )
+        .expect("write");
+        super::super::write_table(&dir, "t.csv", [&Two { a: 1, b: None }]).expect("write");
+        assert_eq!(
+            std::fs::read(dir.join("k.csv")).expect("k"),
+            std::fs::read(dir.join("t.csv")).expect("t")
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
