@@ -74,7 +74,7 @@ fn quick_experiment_writes_everything_and_rh_beats_random() {
     let report = read(&out.join("report.md"));
     assert!(report.contains("| dp |") && report.contains("relative to dp"));
     assert!(
-        report.contains("| final tr(F⁻¹) at the truth | final tr(F⁻¹) at the estimate |"),
+        report.contains("| final tr(F⁻¹) at the truth (with the prior) | final tr(F⁻¹) at the estimate (with the prior) | Cramér–Rao bound at the truth (without the prior) |"),
         "{report}"
     );
     assert!(!report.contains("lower than `random` ("), "{report}");
@@ -118,8 +118,9 @@ fn a_sweep_runs_every_point_once_per_method_and_shards_merge_to_the_whole() {
     ]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     for f in [
-        "location_error.png",
-        "trace_crlb_at_truth.svg",
+        "location_error_greedy.png",
+        "location_error_dp.svg",
+        "trace_crlb_at_truth_dp.png",
         "trajectories.csv",
     ] {
         assert!(out.join(f).exists(), "{f}");
@@ -129,7 +130,7 @@ fn a_sweep_runs_every_point_once_per_method_and_shards_merge_to_the_whole() {
     let mut lines = crlb.lines();
     assert_eq!(
         lines.next(),
-        Some("planner.horizon,planner.plan_at,realization,method,trace_crlb_at_truth,trace_crlb_at_estimate")
+        Some("planner.horizon,planner.plan_at,realization,method,trace_crlb_at_truth,trace_crlb_at_estimate,trace_crlb_at_truth_without_prior")
     );
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     // 3 realizations × (greedy at 2 plan_at values + dp at 4 points).

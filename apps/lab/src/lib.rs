@@ -89,7 +89,7 @@ pub fn output_files(config: &Config) -> Vec<String> {
         v.push("trajectories.csv".into());
     }
     let stems: Vec<String> = match &config.team_experiment {
-        None if config.sweep.is_some() => paper::GRID_FIGURES.map(String::from).to_vec(),
+        None if config.sweep.is_some() => paper::grid_figures(&config.planner.methods),
         None => [
             "trajectories",
             "costs",

@@ -81,6 +81,21 @@ impl SimResult {
         self.estimates.last().map_or(&[], |v| v.as_slice())
     }
 
+    /// tr F⁻¹ at the truth of the information of the measurements alone, without the prior:
+    /// the Cramér–Rao bound of an unbiased estimator from these measurements (+∞ where the
+    /// information is singular).
+    pub fn trace_crlb_at_truth_without_prior(&self) -> f64 {
+        let positions: Vec<_> = self.trajectory.iter().map(|p| p.position).collect();
+        let params: Vec<_> = self.truth.iter().map(|s| s.params).collect();
+        let noise: Vec<f64> = self.truth.iter().map(|s| s.noise_var).collect();
+        fisher::a_optimal(&fisher::accumulated_information(
+            None,
+            &crate::estimate::Positions::from(positions.as_slice()),
+            &params,
+            &noise,
+        ))
+    }
+
     /// Per sensor: (‖ŝ − s‖, |γ̂ − γ|, |K̂ − K|) of the final estimate.
     pub fn errors(&self) -> Vec<(f64, f64, f64)> {
         self.truth

@@ -11,22 +11,49 @@ use crate::LabError;
 use fimrh_core::config::{value_text, Config, SweepPoint};
 use fimrh_core::plan::Method;
 use fimrh_core::stats::{mean, median};
+use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// The figures of a sweep's report, one box per point and method.
-pub(crate) const GRID_FIGURES: [&str; 2] = ["location_error", "trace_crlb_at_truth"];
+/// The measures of a sweep's figures: a stem and a title each.
+const GRID_MEASURES: [(&str, &str); 2] = [
+    (
+        "location_error",
+        "Median location error over a run's sensors",
+    ),
+    (
+        "trace_crlb_at_truth",
+        "Final tr F⁻¹ at the truth (with the prior)",
+    ),
+];
 
-/// The runs of `method` at `point` (a method's run stands for every point that differs from
-/// it only in keys the method does not use).
-fn at<'a>(
-    runs: &'a [Run],
-    point: &SweepPoint,
-    method: Method,
-) -> impl Iterator<Item = &'a Run> + 'a {
-    let swept = point.texts_for(method);
-    runs.iter()
-        .filter(move |r| r.method == method && r.swept == swept)
+/// The figures of a sweep's report: per measure and method, one box per point.
+pub(crate) fn grid_figures(methods: &[Method]) -> Vec<String> {
+    GRID_MEASURES
+        .iter()
+        .flat_map(|(stem, _)| methods.iter().map(move |m| format!("{stem}_{m}")))
+        .collect()
+}
+
+/// The runs of the sweep by what they stand for: their swept values and method.
+struct Arms<'a>(HashMap<(Vec<String>, Method), Vec<&'a Run>>);
+
+impl<'a> Arms<'a> {
+    fn of(runs: &'a [Run]) -> Self {
+        let mut map: HashMap<(Vec<String>, Method), Vec<&Run>> = HashMap::new();
+        for r in runs {
+            map.entry((r.swept.clone(), r.method)).or_default().push(r);
+        }
+        Self(map)
+    }
+
+    /// The runs of `method` at `point` (a method's run stands for every point that differs
+    /// from it only in keys the method does not use).
+    fn at(&self, point: &SweepPoint, method: Method) -> &[&'a Run] {
+        self.0
+            .get(&(point.texts_for(method), method))
+            .map_or(&[], Vec::as_slice)
+    }
 }
 
 /// `p3`: how tables and figures name point `i` (0-based).
@@ -34,57 +61,52 @@ fn name(i: usize) -> String {
     format!("p{}", i + 1)
 }
 
-/// The box plots: the median location error over a run's sensors and its final tr F⁻¹ at the
-/// truth, one box per point and method.
+/// The box plots: per method, the median location error over a run's sensors and its final
+/// tr F⁻¹ at the truth, one box per distinct run of the method over the points (labelled with
+/// the points it stands for, `p1=p2` where the method does not use the key between them).
 pub(super) fn write_figures(
     out: &Path,
     points: &[SweepPoint],
     methods: &[Method],
     runs: &[Run],
 ) -> Result<(), LabError> {
-    let boxes = |pick: fn(&Run) -> f64| -> Vec<(String, Vec<f64>)> {
-        points
-            .iter()
-            .enumerate()
-            .flat_map(|(i, p)| {
-                methods.iter().map(move |&m| {
-                    (
-                        format!("{} {m}", name(i)),
-                        at(runs, p, m).map(pick).collect(),
-                    )
-                })
-            })
-            .collect()
-    };
+    let arms = Arms::of(runs);
     let location = |r: &Run| median(&r.errors.iter().map(|e| e.0).collect::<Vec<_>>());
-    for (stem, title, unit, values, log) in [
-        (
-            GRID_FIGURES[0],
-            "Median location error over a run's sensors",
-            "m",
-            boxes(location),
-            true,
-        ),
-        (
-            GRID_FIGURES[1],
-            "Final tr F⁻¹ at the truth (with the prior)",
-            "",
-            boxes(|r| r.trace_crlb_at_truth),
-            true,
-        ),
-    ] {
-        figures::boxplots(out, stem, title, unit, &values, log).map_err(figure(stem))?;
+    let picks: [fn(&Run) -> f64; 2] = [location, |r| r.trace_crlb_at_truth];
+    for &m in methods {
+        // The method's distinct runs' points, each with the names of the points it stands for.
+        let mut own: Vec<(Vec<String>, &SweepPoint, Vec<String>)> = Vec::new();
+        for (i, p) in points.iter().enumerate() {
+            let t = p.texts_for(m);
+            match own.iter_mut().find(|o| o.0 == t) {
+                Some(o) => o.2.push(name(i)),
+                None => own.push((t, p, vec![name(i)])),
+            }
+        }
+        for ((stem, title), pick) in GRID_MEASURES.iter().zip(picks) {
+            let boxes: Vec<(String, Vec<f64>)> = own
+                .iter()
+                .map(|(_, p, names)| {
+                    let values = arms.at(p, m).iter().map(|r| pick(r)).collect();
+                    (names.join("="), values)
+                })
+                .collect();
+            let unit = if *stem == "location_error" { "m" } else { "" };
+            let stem = format!("{stem}_{m}");
+            figures::boxplots(out, &stem, &format!("{title}: {m}"), unit, &boxes, true)
+                .map_err(figure(&stem))?;
+        }
     }
     Ok(())
 }
 
 /// Every pair of methods at every point, on every measure.
-fn methods_at_points(points: &[SweepPoint], methods: &[Method], runs: &[Run]) -> Vec<Comparison> {
+fn methods_at_points(points: &[SweepPoint], methods: &[Method], arms: &Arms) -> Vec<Comparison> {
     let mut family = Vec::new();
     for (p, point) in points.iter().enumerate() {
         let values: Vec<_> = methods
             .iter()
-            .map(|&m| measure_values(at(runs, point, m)))
+            .map(|&m| measure_values(arms.at(point, m).iter().copied()))
             .collect();
         for i in 0..methods.len() {
             for j in 0..i {
@@ -102,51 +124,73 @@ fn methods_at_points(points: &[SweepPoint], methods: &[Method], runs: &[Run]) ->
 }
 
 /// For every method, every two of its distinct runs' points that differ in one key only: the
-/// later value against the earlier, the other keys (those the method uses) held.
-fn one_key_changed(points: &[SweepPoint], methods: &[Method], runs: &[Run]) -> Vec<Comparison> {
+/// later value (in the key's list) against the earlier, the other keys (those the method uses)
+/// held as written beside them.
+fn one_key_changed(points: &[SweepPoint], methods: &[Method], arms: &Arms) -> Vec<Comparison> {
     let mut family = Vec::new();
-    for &m in methods {
-        // The method's distinct points, each by its first occurrence.
-        let mut own: Vec<&SweepPoint> = Vec::new();
-        for p in points {
-            if !own.iter().any(|q| q.texts_for(m) == p.texts_for(m)) {
-                own.push(p);
+    let Some(first) = points.first() else {
+        return family;
+    };
+    // Each key's values as the tables write them, in the order of its list.
+    let mut lists: Vec<Vec<String>> = vec![Vec::new(); first.values.len()];
+    for p in points {
+        for (list, (_, v)) in lists.iter_mut().zip(&p.values) {
+            let t = value_text(v);
+            if !list.contains(&t) {
+                list.push(t);
             }
         }
-        for j in 0..own.len() {
-            for i in 0..j {
-                let (a, b) = (own[j], own[i]);
-                let (ta, tb) = (a.texts_for(m), b.texts_for(m));
-                let differ: Vec<usize> = (0..ta.len()).filter(|&k| ta[k] != tb[k]).collect();
-                let [k] = differ[..] else {
+    }
+    for &m in methods {
+        // The method's distinct points, each by its first occurrence.
+        let mut own: Vec<(Vec<String>, &SweepPoint)> = Vec::new();
+        let mut seen: HashMap<Vec<String>, usize> = HashMap::new();
+        for p in points {
+            let t = p.texts_for(m);
+            if !seen.contains_key(&t) {
+                seen.insert(t.clone(), own.len());
+                own.push((t, p));
+            }
+        }
+        for (ta, a) in &own {
+            for (k, list) in lists.iter().enumerate() {
+                if ta[k].is_empty() {
                     continue;
-                };
-                let key = &a.values[k].0;
-                let held: Vec<String> = a
-                    .values
-                    .iter()
-                    .zip(&ta)
-                    .enumerate()
-                    .filter(|(n, (_, t))| *n != k && !t.is_empty())
-                    .map(|(_, ((key, v), _))| format!("{key} = {}", value_text(v)))
-                    .collect();
-                let context = if held.is_empty() {
-                    m.name().to_string()
-                } else {
-                    format!("{m}, {}", held.join(", "))
-                };
-                compare_arms(
-                    &mut family,
-                    &context,
-                    (
-                        &format!("{key} = {}", ta[k]),
-                        &measure_values(at(runs, a, m)),
-                    ),
-                    (
-                        &format!("{key} = {}", tb[k]),
-                        &measure_values(at(runs, b, m)),
-                    ),
-                );
+                }
+                let later = list.iter().position(|v| *v == ta[k]).unwrap_or(0);
+                for earlier in &list[..later] {
+                    let mut tb = ta.clone();
+                    tb[k] = earlier.clone();
+                    let Some(&ib) = seen.get(&tb) else {
+                        continue;
+                    };
+                    let key = &a.values[k].0;
+                    let held: Vec<String> = a
+                        .values
+                        .iter()
+                        .zip(ta)
+                        .enumerate()
+                        .filter(|(n, (_, t))| *n != k && !t.is_empty())
+                        .map(|(_, ((key, v), _))| format!("{key} = {}", value_text(v)))
+                        .collect();
+                    let context = if held.is_empty() {
+                        m.name().to_string()
+                    } else {
+                        format!("{m}, {}", held.join(", "))
+                    };
+                    compare_arms(
+                        &mut family,
+                        &context,
+                        (
+                            &format!("{key} = {}", ta[k]),
+                            &measure_values(arms.at(a, m).iter().copied()),
+                        ),
+                        (
+                            &format!("{key} = {earlier}"),
+                            &measure_values(arms.at(own[ib].1, m).iter().copied()),
+                        ),
+                    );
+                }
             }
         }
     }
@@ -207,8 +251,9 @@ pub(super) fn report(
         runs.len()
     );
     let _ = writeln!(s, "{}\n", wall.sentence());
-    let within = methods_at_points(points, methods, runs);
-    let across = one_key_changed(points, methods, runs);
+    let arms = Arms::of(runs);
+    let within = methods_at_points(points, methods, &arms);
+    let across = one_key_changed(points, methods, &arms);
     let _ = writeln!(s, "## Methods at each point\n");
     let _ = writeln!(
         s,
@@ -217,6 +262,7 @@ pub(super) fn report(
             within.len(),
             "At every point each pair of methods A, B is compared on the same realizations (the same sensors, start and noise stream). A realization gives one value per method and measure: the median over its sensors of the final location error, γ error and K error, and its final tr F⁻¹ at the truth (with the prior). The points are named in the table of points below."
         )
+        .replace(" in this report are adjusted", " of this section are adjusted")
     );
     findings(&mut s, &within, "One method only: nothing to compare.");
     let _ = writeln!(s, "\n## One key changed\n");
@@ -248,7 +294,7 @@ pub(super) fn report(
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
     for (i, p) in points.iter().enumerate() {
         for &m in methods {
-            let mine: Vec<&Run> = at(runs, p, m).collect();
+            let mine = arms.at(p, m);
             let all = |pick: fn(&(f64, f64, f64)) -> f64| -> Vec<f64> {
                 mine.iter()
                     .flat_map(|r| r.errors.iter().map(pick))
@@ -291,17 +337,12 @@ pub(super) fn report(
     let _ = writeln!(s, "\n## Figures\n");
     let _ = writeln!(
         s,
-        "Each box is one method at one point (`p3 dp`: `dp` at point p3), over the realizations: the box spans the quartiles with a line at the median, the whiskers reach the most extreme values within 1.5 interquartile ranges, and the circles are the values beyond.\n"
+        "Per method, one box per point over the realizations (`p1=p2`: one run of the method stands for both points, which differ only in a key it does not use): the box spans the quartiles with a line at the median, the whiskers reach the most extreme values within 1.5 interquartile ranges, and the circles are the values beyond.\n"
     );
-    let _ = writeln!(
-        s,
-        "![Median location error per run]({}.png)\n",
-        GRID_FIGURES[0]
-    );
-    let _ = writeln!(
-        s,
-        "![Final tr F⁻¹ at the truth (with the prior)]({}.png)",
-        GRID_FIGURES[1]
-    );
+    for (stem, title) in GRID_MEASURES {
+        for &m in methods {
+            let _ = writeln!(s, "![{title}: {m}]({stem}_{m}.png)\n");
+        }
+    }
     s
 }

@@ -7,7 +7,7 @@ mod grid_report;
 mod report;
 mod rows;
 
-pub(crate) use grid_report::GRID_FIGURES;
+pub(crate) use grid_report::grid_figures;
 pub(crate) use report::{figure, stats3};
 
 use crate::shard::{self, MergeError, Shard, ShardSet};

@@ -222,7 +222,8 @@ fn comparisons(methods: &[Method], runs: &[Run]) -> Vec<Comparison> {
     family
 }
 
-/// The report's section of paired tests between methods.
+/// The report's section of paired tests between methods: what they found, then how they were
+/// made, then every test.
 fn paired_tests(s: &mut String, methods: &[Method], runs: &[Run]) {
     let family = comparisons(methods, runs);
     let _ = writeln!(s, "\n## Paired tests between methods\n");
@@ -230,19 +231,18 @@ fn paired_tests(s: &mut String, methods: &[Method], runs: &[Run]) {
         let _ = writeln!(s, "(One method only: nothing to compare.)");
         return;
     }
-    let _ = writeln!(
-        s,
-        "{}\n",
-        compare::method_words(
-            family.len(),
-            "Every pair of methods A, B is compared on the same realizations (the same sensors, start and noise stream). A realization gives one value per method and measure: the median over its sensors of the final location error, γ error and K error, and its final tr F⁻¹ at the truth."
-        )
-    );
     let refs: Vec<&Comparison> = family.iter().collect();
-    compare::write_table(s, &refs, None);
-    let _ = writeln!(s);
     let most = family.iter().map(|c| c.pairs).max().unwrap_or(0);
     compare::write_findings(s, &refs, family.len(), most);
+    let _ = writeln!(
+        s,
+        "\n{}\n",
+        compare::method_words(
+            family.len(),
+            "Every pair of methods A, B is compared on the same realizations (the same sensors, start and noise stream). A realization gives one value per method and measure: the median over its sensors of the final location error, γ error and K error, and its final tr F⁻¹ at the truth (with the prior)."
+        )
+    );
+    compare::write_table(s, &refs, None);
 }
 
 /// report.md.
@@ -269,13 +269,29 @@ pub(super) fn report(config: &Config, methods: &[Method], runs: &[Run], wall: &W
     let _ = writeln!(s, "{}\n", wall.sentence());
     let _ = writeln!(
         s,
-        "## Final estimation error per sensor (median [first quartile, third quartile])\n"
+        "Each realization draws a world from the seed (the sensors' positions, γ, K and noise variances, uniformly in the config's ranges), and every method flies it from the same start with the same noise stream, re-estimating every sensor by maximum likelihood after each measurement and planning at {} on {}. The errors are the final estimate's against the truth. tr F⁻¹ is the trace of the inverse Fisher information of all sensors, with the prior: the information starts at the uniform prior's, as the estimator's does; beside it is the Cramér–Rao bound of the measurements alone (without the prior, ∞ where their information is singular).",
+        match p.plan_at {
+            fimrh_core::config::PlanAt::Estimate => "the current estimate",
+            fimrh_core::config::PlanAt::Truth => "the true parameters (an oracle arm)",
+        },
+        match p.belief {
+            fimrh_core::config::Belief::Point => "that point".to_string(),
+            fimrh_core::config::Belief::Samples => format!(
+                "{} draws per sensor from the estimate's uncertainty",
+                p.belief_samples
+            ),
+        }
+    );
+    paired_tests(&mut s, methods, runs);
+    let _ = writeln!(
+        s,
+        "\n## Final estimation error per sensor (median [first quartile, third quartile])\n"
     );
     let _ = writeln!(
         s,
-        "| method | location error (m) | γ error | K error (dB) | final tr(F⁻¹) at the truth | final tr(F⁻¹) at the estimate |"
+        "| method | location error (m) | γ error | K error (dB) | final tr(F⁻¹) at the truth (with the prior) | final tr(F⁻¹) at the estimate (with the prior) | Cramér–Rao bound at the truth (without the prior) |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
     for &m in methods {
         let Errors {
             location: l,
@@ -285,15 +301,19 @@ pub(super) fn report(config: &Config, methods: &[Method], runs: &[Run], wall: &W
         let at = |pick: fn(&Run) -> f64| -> Vec<f64> { of_method(runs, m).map(pick).collect() };
         let _ = writeln!(
             s,
-            "| {m} | {} | {} | {} | {} | {} |",
+            "| {m} | {} | {} | {} | {} | {} | {} |",
             stats3(&l),
             stats3(&g),
             stats3(&k),
             stats3(&at(|r| r.trace_crlb_at_truth)),
-            stats3(&at(|r| r.trace_crlb_at_estimate))
+            stats3(&at(|r| r.trace_crlb_at_estimate)),
+            stats3(
+                &of_method(runs, m)
+                    .filter_map(|r| r.trace_crlb_without_prior)
+                    .collect::<Vec<_>>()
+            )
         );
     }
-    paired_tests(&mut s, methods, runs);
     let _ = writeln!(s, "\n## One-step planning time relative to `dp`\n");
     let step_times = |m: Method| -> Vec<Vec<f64>> {
         of_method(runs, m).map(|r| r.plan_seconds.clone()).collect()
@@ -345,15 +365,24 @@ pub(super) fn report(config: &Config, methods: &[Method], runs: &[Run], wall: &W
             );
         }
     }
-    let _ = writeln!(s, "\n## Figures\n");
-    for f in [
-        "trajectories",
-        "costs",
-        "location_error",
-        "gamma_error",
-        "k_error",
-    ] {
-        let _ = writeln!(s, "- `{f}.svg` / `{f}.png`");
+    if !dp_means.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nThe order of the methods can be compared with the paper's Table I; the ratios need not agree: the paper's `dp` evaluates all 24^T move sequences one by one, while fimrh's shares the sums down the search tree and prunes with exact bounds, so its `dp` costs a small fraction of theirs and the cheap methods' ratios fall towards 0 (docs/performance.md)."
+        );
     }
+    let _ = writeln!(s, "\n## Figures\n");
+    let _ = writeln!(
+        s,
+        "![Flights of realization {SHOWN}](trajectories.png)\n\nRealization {SHOWN}'s flights, one panel per method: the measurement positions in order, with their projections on the floor and two walls, the true sensors (filled) and the final estimates (open).\n"
+    );
+    let _ = writeln!(
+        s,
+        "![tr F⁻¹ at the estimate per step](costs.png)\n\ntr F⁻¹ at the estimate (with the prior) after each step: per method the median over the realizations, and shaded between the first and third quartiles.\n"
+    );
+    let _ = writeln!(
+        s,
+        "![Location error](location_error.png)\n\n![γ error](gamma_error.png)\n\n![K error](k_error.png)\n\nThe final errors of every sensor of every realization, per method: the box spans the quartiles with a line at the median, the whiskers reach the most extreme values within 1.5 interquartile ranges, and the circles are the values beyond."
+    );
     s
 }

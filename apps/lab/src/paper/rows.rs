@@ -15,7 +15,8 @@ pub(crate) const RUNS: &str = "runs.csv";
 pub(crate) const COSTS: &str = "costs.csv";
 /// `timing.csv`: the planning and estimation seconds of every step of every run.
 pub(crate) const TIMING: &str = "timing.csv";
-/// `crlb.csv`: the final tr F⁻¹ of every run at the truth and at the estimate.
+/// `crlb.csv`: the final tr F⁻¹ of every run at the truth and at the estimate (with the prior),
+/// and at the truth without it.
 pub(crate) const CRLB: &str = "crlb.csv";
 /// `trajectories.csv`: every run's flown path and its true and final estimated sensor
 /// positions.
@@ -45,6 +46,10 @@ pub(crate) struct Run {
     pub trace_crlb_at_truth: f64,
     /// tr F⁻¹ of the final information at the final estimate (`crlb.csv`).
     pub trace_crlb_at_estimate: f64,
+    /// tr F⁻¹ at the truth of the measurements' information alone, without the prior: the
+    /// Cramér–Rao bound (+∞ where singular; `crlb.csv`; `None` in a folder written before the
+    /// column was).
+    pub trace_crlb_without_prior: Option<f64>,
     /// Where it measured and the sensors (`trajectories.csv`).
     pub trajectory: Trajectory,
 }
@@ -87,6 +92,7 @@ impl Run {
             estimate_seconds: r.estimate_seconds.clone(),
             trace_crlb_at_truth: r.trace_crlb_at_truth,
             trace_crlb_at_estimate: r.trace_crlb_at_estimate,
+            trace_crlb_without_prior: Some(r.trace_crlb_at_truth_without_prior()),
             trajectory,
         }
     }
@@ -203,13 +209,15 @@ impl Row for TimingRow {
     }
 }
 
-/// A row of `crlb.csv`: `realization,method,trace_crlb_at_truth,trace_crlb_at_estimate`.
+/// A row of `crlb.csv`: `realization,method,trace_crlb_at_truth,trace_crlb_at_estimate,
+/// trace_crlb_at_truth_without_prior` (the first two with the prior).
 #[derive(Debug, Clone, Copy)]
 struct CrlbRow {
     realization: usize,
     method: Method,
     at_truth: f64,
     at_estimate: f64,
+    without_prior: Option<f64>,
 }
 
 impl Row for CrlbRow {
@@ -218,13 +226,16 @@ impl Row for CrlbRow {
         "method",
         "trace_crlb_at_truth",
         "trace_crlb_at_estimate",
+        "trace_crlb_at_truth_without_prior",
     ];
+    const OPTIONAL: &'static [&'static str] = &["trace_crlb_at_truth_without_prior"];
 
     fn write(&self, f: &mut Fields<'_>) {
         f.push(self.realization)
             .push(self.method)
             .push(self.at_truth)
-            .push(self.at_estimate);
+            .push(self.at_estimate)
+            .opt(self.without_prior);
     }
 
     fn read(r: &Record<'_>) -> Result<Self, DirError> {
@@ -233,6 +244,7 @@ impl Row for CrlbRow {
             method: method(r, 1)?,
             at_truth: r.get(2)?,
             at_estimate: r.get(3)?,
+            without_prior: r.opt(4)?,
         })
     }
 }
@@ -351,6 +363,7 @@ pub(crate) fn write(out: &Path, keys: &[String], runs: &[Run]) -> Result<(), Dir
                 method,
                 at_truth: r.trace_crlb_at_truth,
                 at_estimate: r.trace_crlb_at_estimate,
+                without_prior: r.trace_crlb_without_prior,
             },
         ));
         let t = &r.trajectory;
@@ -469,6 +482,7 @@ pub(crate) fn read(folder: &Path, keys: &[String]) -> Result<Vec<Run>, MergeErro
             estimate_seconds: timing.iter().map(|r| r.estimate_seconds).collect(),
             trace_crlb_at_truth: f.at_truth,
             trace_crlb_at_estimate: f.at_estimate,
+            trace_crlb_without_prior: f.without_prior,
             trajectory,
         });
     }
@@ -507,6 +521,7 @@ mod tests {
             estimate_seconds: vec![0.1, 0.2, 0.30000000000000004],
             trace_crlb_at_truth: 17.0 / 3.0,
             trace_crlb_at_estimate: f64::INFINITY,
+            trace_crlb_without_prior: Some(1e-300),
             trajectory: Trajectory {
                 path: vec![[100.0, -100.0, 50.0], [110.0, -100.0, 53.0]],
                 truth: vec![[1.5, 2.5, 3.5], [-0.1, 0.7, 9.9]],

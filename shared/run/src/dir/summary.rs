@@ -8,8 +8,6 @@ use super::{
 };
 use fimrh_core::closed_loop::SimResult;
 use fimrh_core::config::{Config, RoleHost};
-use fimrh_core::estimate::Positions;
-use fimrh_core::fisher;
 use fimrh_core::stats::median;
 use fimrh_ipc::{Measurement, MAX_SENSORS};
 use serde::{Deserialize, Serialize};
@@ -110,20 +108,6 @@ pub struct Search {
     pub subtrees_pruned: u64,
 }
 
-/// tr F⁻¹ at the truth of the information of `r`'s measurements alone (+∞ where it is
-/// singular).
-fn crlb_without_prior(r: &SimResult) -> f64 {
-    let positions: Vec<_> = r.trajectory.iter().map(|p| p.position).collect();
-    let params: Vec<_> = r.truth.iter().map(|s| s.params).collect();
-    let noise: Vec<f64> = r.truth.iter().map(|s| s.noise_var).collect();
-    fisher::a_optimal(&fisher::accumulated_information(
-        None,
-        &Positions::from(positions.as_slice()),
-        &params,
-        &noise,
-    ))
-}
-
 impl Summary {
     /// The summary of run `r` of realization `realization` of `config`. A run whose truth is
     /// unknown (`r.truth` empty: an external world) gets the final estimate instead of errors.
@@ -160,7 +144,7 @@ impl Summary {
             trace_crlb_at_estimate: r.trace_crlb_at_estimate,
             trace_crlb_at_truth: known.then_some(r.trace_crlb_at_truth),
             trace_crlb_at_truth_without_prior: known
-                .then(|| crlb_without_prior(r))
+                .then(|| r.trace_crlb_at_truth_without_prior())
                 .filter(|v| v.is_finite()),
             note: (!known).then(|| {
                 "the world was external, so the truth is unknown: the errors and tr F⁻¹ at the \
