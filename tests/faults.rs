@@ -50,9 +50,12 @@ fn start_run(cfg: &Path, out: &Path, extra: &[&str], own_group: bool) -> Child {
 
 /// Steps the world has logged so far (complete lines of the measurement log, one agent).
 fn logged_steps(out: &Path) -> usize {
+    // A folder that held `fimrh sim`'s output has its measurements.csv until the run's claim
+    // removes it: only the log of a run counts.
     std::fs::read_to_string(out.join("measurements.csv"))
-        .map(|t| t.lines().skip(2).count())
-        .unwrap_or(0)
+        .ok()
+        .filter(|t| !t.starts_with("# fimrh measurement log, run sim\n"))
+        .map_or(0, |t| t.lines().skip(2).count())
 }
 
 fn wait_for_steps(out: &Path, n: usize) {
