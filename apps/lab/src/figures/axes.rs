@@ -157,6 +157,19 @@ pub(super) fn log_tick(v: &f64) -> String {
     }
 }
 
+/// The tick labels of a log axis over `range`, all in one form: plain numbers where every tick
+/// is in [0.01, 10⁴), else every tick as a power of ten (`5e3`, `1e4`, `2e4`).
+pub(super) fn log_ticks_over(range: &Range<f64>) -> impl Fn(&f64) -> String {
+    let plain = range.start >= 1e-2 && range.end < 1e4;
+    move |v: &f64| {
+        if plain {
+            log_tick(v)
+        } else {
+            format!("{v:.0e}")
+        }
+    }
+}
+
 /// Tick label of a linear axis, without trailing zeros or rounding noise.
 pub(super) fn tick(v: &f64) -> String {
     format!("{}", (v * 1e6).round() / 1e6)

@@ -136,7 +136,8 @@ impl Figure for BoxFigure<'_> {
         let values = self.per_method.iter().flat_map(|(_, v)| v.iter().copied());
         if self.use_log() {
             let yr = log_range(extent(values), 0.05);
-            self.draw_with(root, log_axis(yr), &log_tick)
+            let ticks = log_ticks_over(&yr);
+            self.draw_with(root, log_axis(yr), &ticks)
         } else {
             self.draw_with(root, linear_range(extent(values), 0.05), &tick)
         }

@@ -104,7 +104,12 @@ impl Figure for CostFigure<'_> {
             .unwrap_or(0);
         let xr = linear_range(Some([0.0, steps.saturating_sub(1) as f64]), 0.01);
         let yr = log_range(extent(self.points().map(|(_, y)| y)), 0.03);
+        let ticks = log_ticks_over(&yr);
         let mut chart = ChartBuilder::on(root)
+            .caption(
+                "tr(F⁻¹) at the estimate: median over realizations, first to third quartile shaded",
+                (FONT, LABEL_PX),
+            )
             .margin(20)
             .margin_right(40)
             .x_label_area_size(80)
@@ -118,7 +123,7 @@ impl Figure for CostFigure<'_> {
             .axis_desc_style((FONT, LABEL_PX))
             .label_style((FONT, TICK_PX))
             .x_label_formatter(&tick)
-            .y_label_formatter(&log_tick)
+            .y_label_formatter(&ticks)
             .light_line_style(BLACK.mix(0.04))
             .bold_line_style(BLACK.mix(0.12))
             .draw()?;
@@ -127,7 +132,7 @@ impl Figure for CostFigure<'_> {
             chart.draw_series(
                 band_polygons(&s.q1, &s.q3)
                     .into_iter()
-                    .map(|poly| Polygon::new(poly, color.mix(0.18).filled())),
+                    .map(|poly| Polygon::new(poly, color.mix(0.10).filled())),
             )?;
         }
         for (s, &color) in self.series.iter().zip(PALETTE.iter().cycle()) {

@@ -202,3 +202,19 @@ fn ranges_are_padded_and_finite() {
     let r = log_range(Some([10.0, 10.0]), 0.0);
     assert!(r.start < 10.0 && r.end > 10.0 && r.end / r.start >= 3.9);
 }
+
+#[test]
+fn a_log_axis_writes_every_tick_in_one_form() {
+    use super::axes::log_ticks_over;
+    // An axis that reaches 10⁴ writes all its ticks as powers of ten, not "5000" beside "1e4".
+    let wide = log_ticks_over(&(1000.0..30000.0));
+    let labels: Vec<String> = [1000.0, 5000.0, 10000.0, 20000.0]
+        .iter()
+        .map(|v| wide(v))
+        .collect();
+    assert_eq!(labels, ["1e3", "5e3", "1e4", "2e4"]);
+    // One inside [0.01, 10⁴) writes plain numbers.
+    let narrow = log_ticks_over(&(2.0..5000.0));
+    let labels: Vec<String> = [2.0, 50.0, 0.5e4].iter().map(|v| narrow(v)).collect();
+    assert_eq!(labels, ["2", "50", "5000"]);
+}

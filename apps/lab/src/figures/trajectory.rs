@@ -56,7 +56,8 @@ impl Figure for TrajectoryFigure<'_> {
             return draw_note(root, "no trajectories");
         }
         let (legend, grid) = root.split_vertically(LEGEND_STRIP_PX);
-        draw_trajectory_legend(&legend)?;
+        let truth = self.panels.iter().any(|p| !p.truth.is_empty());
+        draw_trajectory_legend(&legend, truth)?;
         let ranges = self.ranges();
         let areas = grid.split_evenly((self.rows(), self.columns()));
         for (panel, area) in self.panels.iter().zip(&areas) {
@@ -81,16 +82,18 @@ pub(super) fn projection_style() -> ShapeStyle {
 /// Draws one legend entry's symbol centred at `(x, y)`.
 pub(super) type LegendSymbol<DB> = fn(&DrawingArea<DB, Shift>, (i32, i32)) -> Result<()>;
 
-/// Draws the legend of the trajectory figure, centred in `area`.
+/// Draws the legend of the trajectory figure, centred in `area`; the true sensors' entry only
+/// where `truth` (a fit of a recorded flight knows no truth).
 pub(super) fn draw_trajectory_legend<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
+    truth: bool,
 ) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
     const SYMBOL_PX: i32 = 40;
     const GAP_PX: i32 = 50;
-    let entries: [(&str, LegendSymbol<DB>); 4] = [
+    let all: [(&str, LegendSymbol<DB>); 4] = [
         ("flown path", |a, (x, y)| {
             let line = PathElement::new([(x - 18, y), (x + 18, y)], PATH_COLOR.stroke_width(2));
             a.draw(&line)?;
@@ -113,6 +116,10 @@ where
             Ok(())
         }),
     ];
+    let entries: Vec<(&str, LegendSymbol<DB>)> = all
+        .into_iter()
+        .filter(|(text, _)| truth || *text != "true sensor")
+        .collect();
     let font =
         TextStyle::from((FONT, TRAJ_TITLE_PX).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
     let widths = entries
