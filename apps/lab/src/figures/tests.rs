@@ -210,11 +210,11 @@ fn a_log_axis_writes_every_tick_in_one_form() {
     let wide = log_ticks_over(&(1000.0..30000.0));
     let labels: Vec<String> = [1000.0, 5000.0, 10000.0, 20000.0]
         .iter()
-        .map(|v| wide(v))
+        .map(&wide)
         .collect();
     assert_eq!(labels, ["1e3", "5e3", "1e4", "2e4"]);
     // One inside [0.01, 10⁴) writes plain numbers.
     let narrow = log_ticks_over(&(2.0..5000.0));
-    let labels: Vec<String> = [2.0, 50.0, 0.5e4].iter().map(|v| narrow(v)).collect();
+    let labels: Vec<String> = [2.0, 50.0, 0.5e4].iter().map(&narrow).collect();
     assert_eq!(labels, ["2", "50", "5000"]);
 }
