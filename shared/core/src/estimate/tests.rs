@@ -33,6 +33,19 @@ fn truth() -> NodeParams {
 }
 
 /// Measurement positions spread over the region at varying altitude.
+/// A node drawn inside the paper's ranges (γ, K, then x, y, z, in that order from `rng`).
+fn random_node(rng: &mut ChaCha8Rng) -> NodeParams {
+    NodeParams {
+        gamma: rng.random_range(5.0..10.0),
+        k: rng.random_range(-30.0..-10.0),
+        position: Vector3::new(
+            rng.random_range(-90.0..90.0),
+            rng.random_range(-90.0..90.0),
+            rng.random_range(0.0..10.0),
+        ),
+    }
+}
+
 fn positions(n: usize, rng: &mut ChaCha8Rng) -> Vec<Vector3<f64>> {
     (0..n)
         .map(|_| {
@@ -259,15 +272,7 @@ fn fits_of_ambiguous_flights_reach_the_reference_optimum() {
     let mut misses = Vec::new();
     for trial in 0..24u64 {
         let mut rng = ChaCha8Rng::seed_from_u64(500 + trial);
-        let truth = NodeParams {
-            gamma: rng.random_range(5.0..10.0),
-            k: rng.random_range(-30.0..-10.0),
-            position: Vector3::new(
-                rng.random_range(-90.0..90.0),
-                rng.random_range(-90.0..90.0),
-                rng.random_range(0.0..10.0),
-            ),
-        };
+        let truth = random_node(&mut rng);
         // 8 to 15 measurements at 11–20 m along a line through the region: the fit cannot tell
         // the node from its mirror image across the line, except through the noise.
         let n = rng.random_range(8..16);
@@ -423,17 +428,7 @@ fn kept_scan_sums_give_the_fits_of_fresh_ones() {
     for objective in [Objective::Mle, Objective::Map] {
         let mut rng = ChaCha8Rng::seed_from_u64(2828);
         let noise_var: Vec<f64> = (0..3).map(|_| rng.random_range(0.5..6.0)).collect();
-        let truths: Vec<NodeParams> = (0..3)
-            .map(|_| NodeParams {
-                gamma: rng.random_range(5.0..10.0),
-                k: rng.random_range(-30.0..-10.0),
-                position: Vector3::new(
-                    rng.random_range(-90.0..90.0),
-                    rng.random_range(-90.0..90.0),
-                    rng.random_range(0.0..10.0),
-                ),
-            })
-            .collect();
+        let truths: Vec<NodeParams> = (0..3).map(|_| random_node(&mut rng)).collect();
         let settings = EstimatorSettings {
             objective,
             ..settings()
