@@ -2,7 +2,7 @@
 //! point of the grid, and each key's effect on each method with the other keys held, written
 //! from the runs as the result files hold them.
 
-use super::report::{compare_arms, figure, measure_values, stats3};
+use super::report::{compare_arms, figure, measure_values, result_cells};
 use super::rows::Run;
 use crate::compare::{self, Comparison};
 use crate::figures;
@@ -295,26 +295,15 @@ pub(super) fn report(
     for (i, p) in points.iter().enumerate() {
         for &m in methods {
             let mine = arms.at(p, m);
-            let all = |pick: fn(&(f64, f64, f64)) -> f64| -> Vec<f64> {
-                mine.iter()
-                    .flat_map(|r| r.errors.iter().map(pick))
-                    .collect()
-            };
-            let each =
-                |pick: fn(&Run) -> f64| -> Vec<f64> { mine.iter().map(|r| pick(r)).collect() };
             let plan: Vec<f64> = mine
                 .iter()
                 .flat_map(|r| r.plan_seconds.iter().copied())
                 .collect();
             let _ = writeln!(
                 s,
-                "| {} | {m} | {} | {} | {} | {} | {} | {:.3} |",
+                "| {} | {m} | {} | {:.3} |",
                 name(i),
-                stats3(&all(|e| e.0)),
-                stats3(&all(|e| e.1)),
-                stats3(&all(|e| e.2)),
-                stats3(&each(|r| r.trace_crlb_at_truth)),
-                stats3(&each(|r| r.trace_crlb_at_estimate)),
+                result_cells(mine),
                 mean(&plan) * 1e3
             );
         }

@@ -136,6 +136,25 @@ pub(crate) fn stats3(v: &[f64]) -> String {
     )
 }
 
+/// The table cells of `runs`' final results, each `median [first quartile, third quartile]`:
+/// the location, γ and K errors of every sensor, and tr F⁻¹ at the truth and at the estimate.
+pub(super) fn result_cells(runs: &[&Run]) -> String {
+    let all = |pick: fn(&(f64, f64, f64)) -> f64| -> Vec<f64> {
+        runs.iter()
+            .flat_map(|r| r.errors.iter().map(pick))
+            .collect()
+    };
+    let each = |pick: fn(&Run) -> f64| -> Vec<f64> { runs.iter().map(|r| pick(r)).collect() };
+    [
+        stats3(&all(|e| e.0)),
+        stats3(&all(|e| e.1)),
+        stats3(&all(|e| e.2)),
+        stats3(&each(|r| r.trace_crlb_at_truth)),
+        stats3(&each(|r| r.trace_crlb_at_estimate)),
+    ]
+    .join(" | ")
+}
+
 /// The measures the paired tests compare, one value per run.
 const MEASURES: [Measure; 4] = [
     Measure {
@@ -293,25 +312,16 @@ pub(super) fn report(config: &Config, methods: &[Method], runs: &[Run], wall: &W
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|");
     for &m in methods {
-        let Errors {
-            location: l,
-            gamma: g,
-            k,
-        } = errors(runs, m);
-        let at = |pick: fn(&Run) -> f64| -> Vec<f64> { of_method(runs, m).map(pick).collect() };
+        let mine: Vec<&Run> = of_method(runs, m).collect();
+        let without_prior: Vec<f64> = mine
+            .iter()
+            .filter_map(|r| r.trace_crlb_without_prior)
+            .collect();
         let _ = writeln!(
             s,
-            "| {m} | {} | {} | {} | {} | {} | {} |",
-            stats3(&l),
-            stats3(&g),
-            stats3(&k),
-            stats3(&at(|r| r.trace_crlb_at_truth)),
-            stats3(&at(|r| r.trace_crlb_at_estimate)),
-            stats3(
-                &of_method(runs, m)
-                    .filter_map(|r| r.trace_crlb_without_prior)
-                    .collect::<Vec<_>>()
-            )
+            "| {m} | {} | {} |",
+            result_cells(&mine),
+            stats3(&without_prior)
         );
     }
     let _ = writeln!(s, "\n## One-step planning time relative to `dp`\n");
