@@ -53,23 +53,27 @@ impl Grid {
     fn of(config: &Config) -> Result<Self, LabError> {
         let points = config.sweep_points()?;
         let keys = points[0].values.iter().map(|(k, _)| k.clone()).collect();
-        let mut cells = Vec::new();
-        for realization in 0..config.realizations {
-            let mut seen = HashSet::new();
-            for (point, p) in points.iter().enumerate() {
-                for &method in &config.planner.methods {
-                    let swept = p.texts_for(method);
-                    if seen.insert((swept.clone(), method)) {
-                        cells.push(Cell {
-                            point,
-                            swept,
-                            realization,
-                            method,
-                        });
-                    }
+        // Each method's distinct runs over the points, in point order, found once.
+        let mut seen = HashSet::new();
+        let mut runs = Vec::new();
+        for (point, p) in points.iter().enumerate() {
+            for &method in &config.planner.methods {
+                let swept = p.texts_for(method);
+                if seen.insert((swept.clone(), method)) {
+                    runs.push((point, swept, method));
                 }
             }
         }
+        let cells = (0..config.realizations)
+            .flat_map(|realization| {
+                runs.iter().map(move |(point, swept, method)| Cell {
+                    point: *point,
+                    swept: swept.clone(),
+                    realization,
+                    method: *method,
+                })
+            })
+            .collect();
         Ok(Self {
             points,
             keys,
