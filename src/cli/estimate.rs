@@ -4,7 +4,7 @@ use super::args::load_config;
 use super::error::{user, CliError};
 use clap::Args;
 use fimrh_core::config::limits;
-use fimrh_lab::flight::{self, FlightError};
+use fimrh_lab::flight::{self, EstimateError, FlightError};
 use fimrh_run::dir;
 use std::path::{Path, PathBuf};
 
@@ -37,10 +37,12 @@ impl EstimateArgs {
             .map(|v| limits::NOISE_VAR.check(v))
             .transpose()
             .map_err(|e| user(format!("--noise-var: {e}")))?;
-        // Every flight error is the file's (unreadable, malformed): the user's input.
-        let f = flight::read_flight(&self.measurements, sensors)
-            .map_err(|e: FlightError| CliError::User(e.into()))?;
-        let noise_var = match (given, &f.noise_var) {
+        // Every flight error is the file's (unreadable, malformed): the user's input. Every
+        // line is checked before anything is written; the fit then reads the file again, one
+        // step at a time.
+        let flight_error = |e: FlightError| CliError::User(e.into());
+        let checked = flight::check(&self.measurements, sensors).map_err(flight_error)?;
+        let noise_var = match (given, checked.noise_var) {
             (Some(_), Some(_)) => {
                 return Err(user(format!(
                     "{} has a noise_var column; --noise-var would contradict it: give one",
@@ -48,7 +50,7 @@ impl EstimateArgs {
                 )))
             }
             (Some(v), None) => vec![v; sensors],
-            (None, Some(v)) => v.clone(),
+            (None, Some(v)) => v,
             (None, None) => {
                 return Err(user(format!(
                     "{} has no noise_var column: give each sensor's noise variance with \
@@ -60,8 +62,13 @@ impl EstimateArgs {
         // As sim, run and experiment do: checked, locked and emptied of an earlier run's files
         // before the fit, never removing this fit's own inputs.
         let _claim = self.claim()?;
-        let fit = flight::fit(&config, &f, noise_var);
-        flight::write(&config, &f, &fit, &self.out)?;
+        let mut reader =
+            flight::FlightReader::open(&self.measurements, sensors).map_err(flight_error)?;
+        let fit = flight::estimate(&config, &mut reader, checked.steps, noise_var, &self.out)
+            .map_err(|e| match e {
+                EstimateError::Flight(e) => flight_error(e),
+                EstimateError::Write(e) => e.into(),
+            })?;
         let mut table = String::from("sensor,gamma,k,x,y,z,sd_gamma,sd_k,sd_x,sd_y,sd_z\n");
         for r in &fit.last {
             let p = &r.params;
@@ -81,9 +88,9 @@ impl EstimateArgs {
             .map_err(|e| CliError::Failed(anyhow::anyhow!("cannot write the estimate: {e}")))?;
         fimrh_run::say!(
             "{} steps, {} measurements; final tr(F⁻¹) at the estimate {:.4}; wrote {}",
-            f.steps.len(),
-            f.steps.iter().map(Vec::len).sum::<usize>(),
-            flight::final_trace(&fit),
+            fit.steps,
+            fit.samples,
+            fit.final_trace,
             self.out.display()
         );
         Ok(())

@@ -102,17 +102,17 @@ pub struct Flight {
     pub noise_var: Option<Vec<f64>>,
 }
 
-/// Read and check a flight file of `sensors` sensors.
-pub fn read_flight(path: &Path, sensors: usize) -> Result<Flight, FlightError> {
-    let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| FlightError::Read {
-        path: name.clone(),
-        source,
-    })?;
-    parse_flight(&name, &text, sensors)
+/// One step of a flight: its time and its samples, in agent order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    /// When.
+    pub time: f64,
+    /// Each agent's sample.
+    pub samples: Vec<Sample>,
 }
 
 /// One row, as read.
+#[derive(Debug)]
 struct RowIn {
     line: usize,
     time: f64,
@@ -123,48 +123,165 @@ struct RowIn {
     noise_var: Option<f64>,
 }
 
-/// [`read_flight`] of the text of file `name`.
-pub fn parse_flight(name: &str, text: &str, sensors: usize) -> Result<Flight, FlightError> {
-    let bad = |line: usize, what: String| FlightError::Line {
-        path: name.to_string(),
-        line,
-        what,
-    };
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.trim()))
-        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-    let Some((head_no, head)) = lines.next() else {
-        return Err(FlightError::File {
-            path: name.to_string(),
-            what: format!(
-                "no header line (expected the columns {})",
-                REQUIRED.join(",")
-            ),
-        });
-    };
-    let columns: Vec<&str> = head.split(',').map(str::trim).collect();
-    let find = |c: &str| columns.iter().position(|h| *h == c);
-    let mut index = [0usize; 7];
-    for (slot, c) in index.iter_mut().zip(REQUIRED) {
-        *slot = find(c).ok_or_else(|| {
-            bad(
-                head_no,
-                format!(
-                    "the header has no `{c}` column (it needs {}, and may have noise_var)",
+/// A flight file read one step at a time, in one pass: what it holds at once is one line and
+/// one step, whatever the file's length. Every row is checked as it is read; an error names the
+/// line.
+#[derive(Debug)]
+pub struct FlightReader<R> {
+    name: String,
+    input: R,
+    /// The line being read and its number.
+    text: String,
+    line: usize,
+    sensors: usize,
+    columns: Vec<String>,
+    /// Where each of [`REQUIRED`] is among the columns.
+    index: [usize; 7],
+    noise_col: Option<usize>,
+    /// Each sensor's noise variance and the line that first gave it.
+    noise: Vec<Option<(f64, usize)>>,
+    /// The step being put together: its time and agents.
+    time: Option<f64>,
+    current: Pending,
+    /// The first row of the next step, read while ending this one.
+    held: Option<RowIn>,
+    /// A step read ahead ([`FlightReader::noise_var`]).
+    ready: Option<Step>,
+    steps: usize,
+}
+
+impl FlightReader<std::io::BufReader<std::fs::File>> {
+    /// Open the flight file at `path` of `sensors` sensors and read its header.
+    pub fn open(path: &Path, sensors: usize) -> Result<Self, FlightError> {
+        let name = path.display().to_string();
+        let file = std::fs::File::open(path).map_err(|source| FlightError::Read {
+            path: name.clone(),
+            source,
+        })?;
+        Self::new(&name, std::io::BufReader::new(file), sensors)
+    }
+}
+
+impl<R: std::io::BufRead> FlightReader<R> {
+    /// A reader of the flight in `input` (file `name`, for messages) of `sensors` sensors; the
+    /// header is read here.
+    pub fn new(name: &str, input: R, sensors: usize) -> Result<Self, FlightError> {
+        let mut r = Self {
+            name: name.to_string(),
+            input,
+            text: String::new(),
+            line: 0,
+            sensors,
+            columns: Vec::new(),
+            index: [0; 7],
+            noise_col: None,
+            noise: vec![None; sensors],
+            time: None,
+            current: Pending::new(),
+            held: None,
+            ready: None,
+            steps: 0,
+        };
+        if !r.next_line()? {
+            return Err(FlightError::File {
+                path: r.name,
+                what: format!(
+                    "no header line (expected the columns {})",
                     REQUIRED.join(",")
                 ),
-            )
-        })?;
+            });
+        }
+        r.columns = r.text.split(',').map(|c| c.trim().to_string()).collect();
+        for (slot, c) in r.index.iter_mut().zip(REQUIRED) {
+            *slot = r
+                .columns
+                .iter()
+                .position(|h| h == c)
+                .ok_or_else(|| FlightError::Line {
+                    path: r.name.clone(),
+                    line: r.line,
+                    what: format!(
+                        "the header has no `{c}` column (it needs {}, and may have noise_var)",
+                        REQUIRED.join(",")
+                    ),
+                })?;
+        }
+        r.noise_col = r.columns.iter().position(|h| h == "noise_var");
+        Ok(r)
     }
-    let noise_col = find("noise_var");
-    let mut rows = Vec::new();
-    for (no, line) in lines {
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+
+    /// Whether the file has a noise_var column.
+    pub fn has_noise_column(&self) -> bool {
+        self.noise_col.is_some()
+    }
+
+    /// The noise variance of every sensor from the noise_var column (`None` without one). It is
+    /// known after the first step, which holds a row of every sensor: the step is read ahead
+    /// here if need be, and [`FlightReader::next_step`] still gives it.
+    pub fn noise_var(&mut self) -> Result<Option<Vec<f64>>, FlightError> {
+        if self.noise_col.is_none() {
+            return Ok(None);
+        }
+        if self.steps == 0 && self.ready.is_none() {
+            self.ready = self.read_step()?;
+        }
+        Ok(self.noise.iter().map(|n| n.map(|(v, _)| v)).collect())
+    }
+
+    /// The next step; `None` after the last. A file without measurements is an error.
+    pub fn next_step(&mut self) -> Result<Option<Step>, FlightError> {
+        match self.ready.take() {
+            Some(s) => Ok(Some(s)),
+            None => self.read_step(),
+        }
+    }
+
+    fn bad(&self, line: usize, what: String) -> FlightError {
+        FlightError::Line {
+            path: self.name.clone(),
+            line,
+            what,
+        }
+    }
+
+    /// Read the next line that is neither empty nor a comment into `text` (trimmed; a byte
+    /// order mark before the first line skipped); false at the end of the file.
+    fn next_line(&mut self) -> Result<bool, FlightError> {
+        loop {
+            self.text.clear();
+            let n = self
+                .input
+                .read_line(&mut self.text)
+                .map_err(|source| FlightError::Read {
+                    path: self.name.clone(),
+                    source,
+                })?;
+            if n == 0 {
+                return Ok(false);
+            }
+            self.line += 1;
+            let mut t = self.text.trim();
+            if self.line == 1 {
+                t = t.strip_prefix('\u{feff}').unwrap_or(t).trim_start();
+            }
+            if !t.is_empty() && !t.starts_with('#') {
+                let t = t.to_string();
+                self.text = t;
+                return Ok(true);
+            }
+        }
+    }
+
+    /// The next row; `None` at the end of the file.
+    fn read_row(&mut self) -> Result<Option<RowIn>, FlightError> {
+        if !self.next_line()? {
+            return Ok(None);
+        }
+        let no = self.line;
+        let fields: Vec<&str> = self.text.split(',').map(str::trim).collect();
+        let columns = &self.columns;
         if fields.len() != columns.len() {
-            return Err(bad(
+            return Err(self.bad(
                 no,
                 format!(
                     "{} fields, but the header names {} columns",
@@ -174,12 +291,12 @@ pub fn parse_flight(name: &str, text: &str, sensors: usize) -> Result<Flight, Fl
             ));
         }
         let num = |i: usize| -> Result<f64, FlightError> {
-            let c = columns[i];
+            let c = &columns[i];
             let v: f64 = fields[i]
                 .parse()
-                .map_err(|_| bad(no, format!("{c} `{}` is not a number", quote(fields[i]))))?;
+                .map_err(|_| self.bad(no, format!("{c} `{}` is not a number", quote(fields[i]))))?;
             if !v.is_finite() {
-                return Err(bad(no, format!("{c} is {v}, not a finite number")));
+                return Err(self.bad(no, format!("{c} is {v}, not a finite number")));
             }
             Ok(v)
         };
@@ -188,33 +305,37 @@ pub fn parse_flight(name: &str, text: &str, sensors: usize) -> Result<Flight, Fl
             let v = num(i)?;
             limit
                 .check(v)
-                .map_err(|e| bad(no, format!("{}: {e}", columns[i])))
+                .map_err(|e| self.bad(no, format!("{}: {e}", columns[i])))
         };
         let int = |i: usize| -> Result<usize, FlightError> {
-            let c = columns[i];
             fields[i].parse().map_err(|_| {
-                bad(
+                self.bad(
                     no,
-                    format!("{c} `{}` is not a non-negative integer", quote(fields[i])),
+                    format!(
+                        "{} `{}` is not a non-negative integer",
+                        columns[i],
+                        quote(fields[i])
+                    ),
                 )
             })
         };
+        let index = self.index;
         let sensor = int(index[5])?;
-        if sensor >= sensors {
-            return Err(bad(
+        if sensor >= self.sensors {
+            return Err(self.bad(
                 no,
                 format!(
-                    "unknown sensor {sensor}: the config has world.sensors = {sensors} \
-                     (sensors 0..{})",
-                    sensors.saturating_sub(1)
+                    "unknown sensor {sensor}: the config has world.sensors = {} (sensors 0..{})",
+                    self.sensors,
+                    self.sensors.saturating_sub(1)
                 ),
             ));
         }
-        let noise_var = match noise_col {
+        let noise_var = match self.noise_col {
             Some(i) => Some(within(i, limits::NOISE_VAR)?),
             None => None,
         };
-        rows.push(RowIn {
+        Ok(Some(RowIn {
             line: no,
             time: num(index[0])?,
             agent: int(index[1])?,
@@ -226,79 +347,67 @@ pub fn parse_flight(name: &str, text: &str, sensors: usize) -> Result<Flight, Fl
             sensor,
             rss: within(index[6], limits::RSS)?,
             noise_var,
-        });
+        }))
     }
-    if rows.is_empty() {
-        return Err(FlightError::File {
-            path: name.to_string(),
-            what: "no measurements after the header".into(),
-        });
-    }
-    let mut noise: Vec<Option<(f64, usize)>> = vec![None; sensors];
-    let mut flight = Flight {
-        times: Vec::new(),
-        steps: Vec::new(),
-        noise_var: None,
-    };
-    let mut current = Pending::new();
-    let close = |current: &mut Pending, flight: &mut Flight| -> Result<(), FlightError> {
-        let mut step = Vec::with_capacity(current.len());
-        for (agent, (line, position, values)) in std::mem::take(current) {
-            let rss: Option<Vec<f64>> = values.iter().copied().collect();
-            let Some(rss) = rss else {
-                let missing = values.iter().position(Option::is_none).unwrap_or(0);
-                return Err(bad(
-                    line,
-                    format!(
-                        "agent {agent} at time {} has no row for sensor {missing} (every agent \
-                         of a step needs one row per sensor)",
-                        flight.times.last().copied().unwrap_or(f64::NAN)
-                    ),
-                ));
+
+    /// Read rows up to the end of the next step.
+    fn read_step(&mut self) -> Result<Option<Step>, FlightError> {
+        loop {
+            let row = match self.held.take() {
+                Some(r) => Some(r),
+                None => self.read_row()?,
             };
-            step.push(Sample {
-                agent,
-                position: Vector3::from(position),
-                rss,
-            });
-        }
-        flight.steps.push(step);
-        Ok(())
-    };
-    for r in &rows {
-        match flight.times.last() {
-            Some(&t) if r.time < t => {
-                return Err(bad(
-                    r.line,
-                    format!(
-                        "steps out of order: time {} comes after time {t} (rows must be sorted \
-                         by time)",
-                        r.time
-                    ),
-                ))
-            }
-            Some(&t) if r.time == t => {}
-            _ => {
-                if !flight.times.is_empty() {
-                    close(&mut current, &mut flight)?;
+            let Some(row) = row else {
+                return match self.time.take() {
+                    Some(t) => self.close(t).map(Some),
+                    None if self.steps == 0 => Err(FlightError::File {
+                        path: self.name.clone(),
+                        what: "no measurements after the header".into(),
+                    }),
+                    None => Ok(None),
+                };
+            };
+            match self.time {
+                Some(t) if row.time < t => {
+                    return Err(self.bad(
+                        row.line,
+                        format!(
+                            "steps out of order: time {} comes after time {t} (rows must be \
+                             sorted by time)",
+                            row.time
+                        ),
+                    ))
                 }
-                flight.times.push(r.time);
+                Some(t) if row.time > t => {
+                    self.held = Some(row);
+                    self.time = None;
+                    return self.close(t).map(Some);
+                }
+                Some(_) => {}
+                None => self.time = Some(row.time),
             }
+            self.add(row)?;
         }
-        let entry = current
+    }
+
+    /// Put `r` into the step being read.
+    fn add(&mut self, r: RowIn) -> Result<(), FlightError> {
+        let entry = self
+            .current
             .entry(r.agent)
-            .or_insert_with(|| (r.line, r.position, vec![None; sensors]));
+            .or_insert_with(|| (r.line, r.position, vec![None; self.sensors]));
         if entry.1 != r.position {
-            return Err(bad(
+            let (at, first) = (entry.0, entry.1);
+            return Err(self.bad(
                 r.line,
                 format!(
-                    "agent {} at time {} is at {:?} here but at {:?} on line {}",
-                    r.agent, r.time, r.position, entry.1, entry.0
+                    "agent {} at time {} is at {:?} here but at {first:?} on line {at}",
+                    r.agent, r.time, r.position
                 ),
             ));
         }
         if entry.2[r.sensor].replace(r.rss).is_some() {
-            return Err(bad(
+            return Err(self.bad(
                 r.line,
                 format!(
                     "a second row for agent {}, sensor {} at time {}",
@@ -307,10 +416,10 @@ pub fn parse_flight(name: &str, text: &str, sensors: usize) -> Result<Flight, Fl
             ));
         }
         if let Some(v) = r.noise_var {
-            match noise[r.sensor] {
-                None => noise[r.sensor] = Some((v, r.line)),
+            match self.noise[r.sensor] {
+                None => self.noise[r.sensor] = Some((v, r.line)),
                 Some((w, at)) if w != v => {
-                    return Err(bad(
+                    return Err(self.bad(
                         r.line,
                         format!(
                             "noise_var {v} of sensor {} differs from {w} on line {at} (it is the \
@@ -322,11 +431,82 @@ pub fn parse_flight(name: &str, text: &str, sensors: usize) -> Result<Flight, Fl
                 Some(_) => {}
             }
         }
+        Ok(())
     }
-    close(&mut current, &mut flight)?;
-    if noise_col.is_some() {
-        flight.noise_var = noise.iter().map(|n| n.map(|(v, _)| v)).collect();
+
+    /// End the step of time `time`: every agent must have a row for every sensor.
+    fn close(&mut self, time: f64) -> Result<Step, FlightError> {
+        let mut samples = Vec::with_capacity(self.current.len());
+        for (agent, (line, position, values)) in std::mem::take(&mut self.current) {
+            let rss: Option<Vec<f64>> = values.iter().copied().collect();
+            let Some(rss) = rss else {
+                let missing = values.iter().position(Option::is_none).unwrap_or(0);
+                return Err(self.bad(
+                    line,
+                    format!(
+                        "agent {agent} at time {time} has no row for sensor {missing} (every \
+                         agent of a step needs one row per sensor)"
+                    ),
+                ));
+            };
+            samples.push(Sample {
+                agent,
+                position: Vector3::from(position),
+                rss,
+            });
+        }
+        self.steps += 1;
+        Ok(Step { time, samples })
     }
+}
+
+/// Read and check a whole flight file of `sensors` sensors ([`FlightReader`] holds one step at a
+/// time instead).
+pub fn read_flight(path: &Path, sensors: usize) -> Result<Flight, FlightError> {
+    collect(FlightReader::open(path, sensors)?)
+}
+
+/// [`read_flight`] of the text of file `name`.
+pub fn parse_flight(name: &str, text: &str, sensors: usize) -> Result<Flight, FlightError> {
+    collect(FlightReader::new(name, text.as_bytes(), sensors)?)
+}
+
+/// What [`check`] found in a flight file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Checked {
+    /// Steps in the file.
+    pub steps: usize,
+    /// The noise variance of every sensor, if the file has the column.
+    pub noise_var: Option<Vec<f64>>,
+}
+
+/// Read every line of the flight file at `path` of `sensors` sensors and check it, holding one
+/// step at a time: a file that [`estimate`] would stop on is refused here, before anything is
+/// written.
+pub fn check(path: &Path, sensors: usize) -> Result<Checked, FlightError> {
+    let mut reader = FlightReader::open(path, sensors)?;
+    let mut steps = 0;
+    while reader.next_step()?.is_some() {
+        steps += 1;
+    }
+    Ok(Checked {
+        steps,
+        noise_var: reader.noise_var()?,
+    })
+}
+
+/// Every step of `reader`.
+fn collect<R: std::io::BufRead>(mut reader: FlightReader<R>) -> Result<Flight, FlightError> {
+    let mut flight = Flight {
+        times: Vec::new(),
+        steps: Vec::new(),
+        noise_var: None,
+    };
+    while let Some(step) = reader.next_step()? {
+        flight.times.push(step.time);
+        flight.steps.push(step.samples);
+    }
+    flight.noise_var = reader.noise_var()?;
     Ok(flight)
 }
 
@@ -412,33 +592,62 @@ fn crlb_sd(block: &Block) -> [f64; 5] {
     }
 }
 
+/// The closed loop's estimator fed a flight's steps one at a time: the estimate after each, and
+/// tr F⁻¹ at it.
+struct Replay {
+    role: EstimatorRole,
+    costs: Vec<f64>,
+    last: Option<(Vec<NodeParams>, Vec<Block>)>,
+}
+
+impl Replay {
+    fn new(config: &Config, noise_var: Vec<f64>) -> Self {
+        Self {
+            role: EstimatorRole::new(config, noise_var),
+            costs: Vec::new(),
+            last: None,
+        }
+    }
+
+    /// Take in one step's samples and re-estimate; the estimate after it.
+    fn step(&mut self, samples: &[Sample]) -> &[NodeParams] {
+        let e = self
+            .role
+            .step(samples.iter().map(|s| (s.position, s.rss.as_slice())));
+        self.costs.push(e.cost);
+        &self.last.insert((e.params, e.information)).0
+    }
+
+    /// The costs after every step and the final rows.
+    fn finish(self) -> (Vec<f64>, Vec<FinalRow>) {
+        let last = self
+            .last
+            .map(|(est, information)| {
+                est.iter()
+                    .zip(&information)
+                    .enumerate()
+                    .map(|(sensor, (&params, f))| FinalRow {
+                        sensor,
+                        params,
+                        sd: crlb_sd(f),
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        (self.costs, last)
+    }
+}
+
 /// Fit `config`'s model to `flight` with these noise variances, step by step as the closed
 /// loop's estimator does.
 pub fn fit(config: &Config, flight: &Flight, noise_var: Vec<f64>) -> Fit {
-    let mut role = EstimatorRole::new(config, noise_var);
-    let mut estimates = Vec::with_capacity(flight.steps.len());
-    let mut costs = Vec::with_capacity(flight.steps.len());
-    let mut information = Vec::new();
-    for step in &flight.steps {
-        let e = role.step(step.iter().map(|s| (s.position, s.rss.as_slice())));
-        costs.push(e.cost);
-        estimates.push(e.params);
-        information = e.information;
-    }
-    let last = estimates
-        .last()
-        .map(|est| {
-            est.iter()
-                .zip(&information)
-                .enumerate()
-                .map(|(sensor, (&params, f))| FinalRow {
-                    sensor,
-                    params,
-                    sd: crlb_sd(f),
-                })
-                .collect()
-        })
-        .unwrap_or_default();
+    let mut replay = Replay::new(config, noise_var);
+    let estimates = flight
+        .steps
+        .iter()
+        .map(|samples| replay.step(samples).to_vec())
+        .collect();
+    let (costs, last) = replay.finish();
     Fit {
         estimates,
         costs,
@@ -446,24 +655,141 @@ pub fn fit(config: &Config, flight: &Flight, noise_var: Vec<f64>) -> Fit {
     }
 }
 
-/// Write the fit into `out`: estimates.csv, final.csv, trajectory.csv (the flight's positions),
-/// and the figures (the flight with the final estimate; tr F⁻¹ per step).
-pub fn write(config: &Config, flight: &Flight, fit: &Fit, out: &Path) -> Result<(), LabError> {
-    dir::write_table(out, dir::ESTIMATES, &EstimateRow::of(&fit.estimates))?;
-    dir::write_table(out, FINAL, &fit.last)?;
-    let trajectory: Vec<TrajectoryPoint> = flight
-        .steps
-        .iter()
-        .enumerate()
-        .flat_map(|(step, samples)| {
-            samples.iter().map(move |s| TrajectoryPoint {
+/// A fit that could not end: a line of the flight, or a file it writes.
+#[derive(Debug, thiserror::Error)]
+pub enum EstimateError {
+    /// The flight file (the user's input).
+    #[error(transparent)]
+    Flight(#[from] FlightError),
+    /// Writing the output.
+    #[error(transparent)]
+    Write(#[from] LabError),
+}
+
+impl From<dir::DirError> for EstimateError {
+    fn from(e: dir::DirError) -> Self {
+        Self::Write(e.into())
+    }
+}
+
+/// What [`estimate`] fitted.
+#[derive(Debug, Clone)]
+pub struct Estimated {
+    /// Steps read.
+    pub steps: usize,
+    /// Samples read (one agent's measurement of every sensor).
+    pub samples: usize,
+    /// tr F⁻¹ at the final estimate.
+    pub final_trace: f64,
+    /// The final rows.
+    pub last: Vec<FinalRow>,
+}
+
+/// A progress bar over the `len` steps of a flight, drawn (on a terminal) once the fit has run a
+/// second.
+struct Progress {
+    bar: indicatif::ProgressBar,
+    start: std::time::Instant,
+    shown: bool,
+}
+
+impl Progress {
+    fn new(len: u64) -> Self {
+        let bar = indicatif::ProgressBar::with_draw_target(
+            Some(len),
+            indicatif::ProgressDrawTarget::hidden(),
+        );
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] step {pos}/{len} of the flight, eta {eta}",
+        ) {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        Self {
+            bar,
+            start: std::time::Instant::now(),
+            shown: false,
+        }
+    }
+
+    fn update(&mut self, steps: usize) {
+        if !self.shown && self.start.elapsed() >= std::time::Duration::from_secs(1) {
+            self.bar
+                .set_draw_target(indicatif::ProgressDrawTarget::stderr());
+            self.shown = true;
+        }
+        self.bar.set_position(steps as u64);
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+/// Fit `config`'s model to the flight that `reader` reads (`len` steps: [`check`]), with these
+/// noise variances, step by step as the closed loop's estimator does, in one pass: each step's
+/// estimates and positions go to estimates.csv and trajectory.csv as they come, then final.csv
+/// and the figures (the flight with the final estimate; tr F⁻¹ per step) are written into
+/// `out`. What it holds is the estimator's measurements, one step of the file, and a position
+/// and a cost per step for the figures. A bad line ends it with no table written.
+pub fn estimate<R: std::io::BufRead>(
+    config: &Config,
+    reader: &mut FlightReader<R>,
+    len: usize,
+    noise_var: Vec<f64>,
+    out: &Path,
+) -> Result<Estimated, EstimateError> {
+    let mut replay = Replay::new(config, noise_var);
+    let mut estimates = dir::StreamedTable::<EstimateRow>::create(out, dir::ESTIMATES)?;
+    let mut trajectory = dir::StreamedTable::<TrajectoryPoint>::create(out, dir::TRAJECTORY)?;
+    let mut path = Vec::new();
+    let mut samples = 0;
+    let mut progress = Progress::new(len as u64);
+    let mut step = 0;
+    while let Some(s) = reader.next_step()? {
+        for (sensor, &params) in replay.step(&s.samples).iter().enumerate() {
+            estimates.push(&EstimateRow {
                 step,
-                agent: s.agent,
-                position: s.position,
-            })
-        })
-        .collect();
-    dir::write_table(out, dir::TRAJECTORY, &trajectory)?;
+                sensor,
+                params,
+            })?;
+        }
+        for x in &s.samples {
+            trajectory.push(&TrajectoryPoint {
+                step,
+                agent: x.agent,
+                position: x.position,
+            })?;
+            path.push([x.position.x, x.position.y, x.position.z]);
+        }
+        samples += s.samples.len();
+        step += 1;
+        progress.update(step);
+    }
+    drop(progress);
+    let (costs, last) = replay.finish();
+    estimates.finish()?;
+    trajectory.finish()?;
+    dir::write_table(out, FINAL, &last)?;
+    figures_of(config, path, &last, &costs, out)?;
+    Ok(Estimated {
+        steps: step,
+        samples,
+        final_trace: costs.last().copied().unwrap_or(f64::NAN),
+        last,
+    })
+}
+
+/// The figures of a fit: the flight (`path`: every sample's position) with the final estimate,
+/// and tr F⁻¹ at the estimate after each step.
+fn figures_of(
+    config: &Config,
+    path: Vec<[f64; 3]>,
+    last: &[FinalRow],
+    costs: &[f64],
+    out: &Path,
+) -> Result<(), LabError> {
     let ranges = config.ranges();
     let region = [
         [ranges[2].0, ranges[2].1],
@@ -472,13 +798,9 @@ pub fn write(config: &Config, flight: &Flight, fit: &Fit, out: &Path) -> Result<
     ];
     let panel = TrajectoryPanel {
         method: "recorded flight".into(),
-        path: trajectory
-            .iter()
-            .map(|p| [p.position.x, p.position.y, p.position.z])
-            .collect(),
+        path,
         truth: Vec::new(),
-        estimate: fit
-            .last
+        estimate: last
             .iter()
             .map(|r| {
                 [
@@ -496,17 +818,12 @@ pub fn write(config: &Config, flight: &Flight, fit: &Fit, out: &Path) -> Result<
     figures::trajectories(out, FIGURE, &[panel], region).map_err(|e| figure(FIGURE, e))?;
     let series = CostSeries {
         method: "tr F⁻¹ at the estimate".into(),
-        median: fit.costs.clone(),
-        q1: fit.costs.clone(),
-        q3: fit.costs.clone(),
+        median: costs.to_vec(),
+        q1: costs.to_vec(),
+        q3: costs.to_vec(),
     };
     figures::cost_curves(out, COST_FIGURE, &[series]).map_err(|e| figure(COST_FIGURE, e))?;
     Ok(())
-}
-
-/// The final trace of the fit (tr F⁻¹ at the final estimate).
-pub fn final_trace(fit: &Fit) -> f64 {
-    fit.costs.last().copied().unwrap_or(f64::NAN)
 }
 
 #[cfg(test)]

@@ -570,11 +570,15 @@ fn objective_body(pos: &Positions, rss: &[f64], noise_var: f64, theta: &Vector5<
 
 /// The sums of [`Sums`] that do not involve the derivatives in s (Σ L, Σ L², Σ r⁰, Σ L r⁰,
 /// Σ (r⁰)² and the count; the others are 0): all that the objective at the best γ and K for
-/// the position of θ needs, at about a quarter of [`sums`]' arithmetic.
+/// the position of θ needs, at about a quarter of [`sums`]' arithmetic. The estimator keeps these
+/// sums at its scan points from step to step ([`super::scan`]); the direct evaluation is their
+/// yardstick in the tests.
+#[cfg(test)]
 pub fn linear_sums(pos: &Positions, rss: &[f64], theta: &Vector5<f64>) -> Sums {
     linear_sums_with(Isa::detect(), pos, rss, theta)
 }
 
+#[cfg(test)]
 /// [`linear_sums`] with the instructions of `isa` (the same bits; see [`crate::isa`]).
 #[allow(unsafe_code)]
 pub fn linear_sums_with(isa: Isa, pos: &Positions, rss: &[f64], theta: &Vector5<f64>) -> Sums {
@@ -586,6 +590,7 @@ pub fn linear_sums_with(isa: Isa, pos: &Positions, rss: &[f64], theta: &Vector5<
     linear_sums_portable(pos, rss, theta)
 }
 
+#[cfg(test)]
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(unsafe_code)]
@@ -593,11 +598,13 @@ unsafe fn linear_sums_avx2(pos: &Positions, rss: &[f64], theta: &Vector5<f64>) -
     linear_sums_body(pos, rss, theta)
 }
 
+#[cfg(test)]
 #[inline(never)]
 fn linear_sums_portable(pos: &Positions, rss: &[f64], theta: &Vector5<f64>) -> Sums {
     linear_sums_body(pos, rss, theta)
 }
 
+#[cfg(test)]
 #[inline(always)]
 fn linear_sums_body(pos: &Positions, rss: &[f64], theta: &Vector5<f64>) -> Sums {
     let (gamma, k) = (V::splat(theta[0]), V::splat(theta[1]));

@@ -89,18 +89,28 @@ fn damped_step(
     }
 }
 
-/// The convergence test of the bounded problem at θ: the Gauss–Newton step on the free
-/// parameters, δ = −H_FF⁻¹ g_F (g_F the projected gradient), would lower the objective by
-/// ½ g_Fᵀ H_FF⁻¹ g_F ≤ [`DECREMENT_TOLERANCE`] · (1 + f), and move no parameter by more than
-/// [`STEP_TOLERANCE`] of its range once clamped into the box.
-pub(super) fn converged(problem: &Problem, theta: &Vector5<f64>, lin: &Linearisation) -> bool {
+/// The Gauss–Newton step on the free parameters at θ, δ = −H_FF⁻¹ g_F (g_F the projected
+/// gradient), and what it would gain on the model, ½ g_Fᵀ H_FF⁻¹ g_F; `None` where H_FF is
+/// not positive definite.
+fn gauss_newton(
+    problem: &Problem,
+    theta: &Vector5<f64>,
+    lin: &Linearisation,
+) -> Option<(Vector5<f64>, f64)> {
     let free = free_set(problem, theta, &lin.gradient);
     let (a, b) = restricted(lin, &free, 0.0);
-    let Some(chol) = a.cholesky() else {
+    let step = a.cholesky()?.solve(&b);
+    Some((step, 0.5 * b.dot(&step)))
+}
+
+/// The convergence test of the bounded problem at θ: the Gauss–Newton step on the free
+/// parameters ([`gauss_newton`]) would lower the objective by at most
+/// [`DECREMENT_TOLERANCE`] · (1 + f), and move no parameter by more than [`STEP_TOLERANCE`] of
+/// its range once clamped into the box.
+pub(super) fn converged(problem: &Problem, theta: &Vector5<f64>, lin: &Linearisation) -> bool {
+    let Some((step, decrement)) = gauss_newton(problem, theta, lin) else {
         return false;
     };
-    let step = chol.solve(&b);
-    let decrement = 0.5 * b.dot(&step);
     // A NaN decrement fails the test too.
     let small = decrement <= DECREMENT_TOLERANCE * (1.0 + lin.objective);
     if !small {
@@ -114,11 +124,79 @@ pub(super) fn converged(problem: &Problem, theta: &Vector5<f64>, lin: &Linearisa
     })
 }
 
+/// The lowest end point a fit has found so far: a later descent of the same fit matters only if
+/// it can end below it ([`hopeless`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Bar {
+    /// θ there.
+    pub theta: Vector5<f64>,
+    /// The objective there.
+    pub objective: f64,
+}
+
+/// How many times the Gauss–Newton model's gain a descent is credited with before it is judged
+/// unable to pass the bar ([`hopeless`]): near a minimum the model's gain is the gain; farther
+/// out the factor stands for what the model misses.
+const REACH: f64 = 100.0;
+
+/// How far from 1 the ratio of a step's actual to predicted decrease may be for the model that
+/// took it to be trusted with [`hopeless`].
+const TRUSTED: f64 = 0.25;
+
+/// A Gauss–Newton step that takes the position at least this much closer to the bar's (in
+/// fractions of the box's width in x, y and z) heads into the bar's own basin ([`hopeless`]).
+const CONTRACTION: f64 = 0.1;
+
+/// Within this fraction of the box's width in x, y and z of the bar's position, a point is in
+/// the bar's own basin ([`hopeless`]).
+const SAME_BASIN: f64 = 1e-3;
+
+/// Whether the descent at θ cannot end below `bar`, so that going on would not change the fit:
+/// either [`REACH`] times the Gauss–Newton model's gain from θ leaves the objective above the
+/// bar, or, from no lower than the bar, the model's step heads into the bar's basin: it lands
+/// within [`SAME_BASIN`] of the bar's position, or [`CONTRACTION`] times as far from it as θ
+/// is (distances in fractions of the box's width), so that the model at θ itself says that the
+/// bar is the minimum it leads to. A point whose model has no step (H not positive definite) is
+/// never judged.
+fn hopeless(problem: &Problem, theta: &Vector5<f64>, lin: &Linearisation, bar: &Bar) -> bool {
+    let Some((step, decrement)) = gauss_newton(problem, theta, lin) else {
+        return false;
+    };
+    if !(decrement.is_finite() && lin.objective.is_finite()) {
+        return false;
+    }
+    let margin = 1e-9 * (1.0 + bar.objective.abs());
+    if lin.objective - REACH * decrement > bar.objective + margin {
+        return true;
+    }
+    if lin.objective < bar.objective {
+        return false;
+    }
+    let b = problem.bounds;
+    // The largest distance from the bar's position over x, y and z, each in its box width.
+    let from_bar = |t: &Vector5<f64>| {
+        (2..PARAMS)
+            .filter(|&a| b.hi[a] > b.lo[a])
+            .map(|a| (t[a] - bar.theta[a]).abs() / (b.hi[a] - b.lo[a]))
+            .fold(0.0, f64::max)
+    };
+    let landing = from_bar(&b.clamp(&(theta + step)));
+    landing <= SAME_BASIN || landing <= CONTRACTION * from_bar(theta)
+}
+
 /// Box-constrained Levenberg–Marquardt from `theta0`, with the linear parameters projected
 /// out: every point it evaluates, the start included, takes the best γ and K in the box for its
 /// position ([`Problem::project`]), so the steps need not follow the long γ–K valleys of
 /// distance-only data.
-pub(crate) fn levenberg_marquardt(problem: &Problem, theta0: &Vector5<f64>) -> Descent {
+///
+/// With a `bar` (the lowest end point of the fit's earlier descents), the descent is abandoned
+/// ([`Status::Abandoned`]) at the first iterate from which it cannot end below the bar
+/// ([`hopeless`]); its end point is then no candidate.
+pub(crate) fn levenberg_marquardt(
+    problem: &Problem,
+    theta0: &Vector5<f64>,
+    bar: Option<&Bar>,
+) -> Descent {
     let bounds = problem.bounds;
     let (mut theta, mut lin) = problem.project(&bounds.clamp(theta0));
     let mut evaluations = 1;
@@ -126,6 +204,9 @@ pub(crate) fn levenberg_marquardt(problem: &Problem, theta0: &Vector5<f64>) -> D
     // the decrease, and grows ever faster after failed steps.
     let mut mu = 1e-3;
     let mut nu = 2.0;
+    // Whether the last step's decrease was as the model predicted (ρ within TRUSTED of 1): only
+    // then does the model judge the descent against a bar.
+    let mut trusted = false;
     let end = |theta, lin: &Linearisation, evaluations, status| Descent {
         theta,
         objective: lin.objective,
@@ -135,6 +216,9 @@ pub(crate) fn levenberg_marquardt(problem: &Problem, theta0: &Vector5<f64>) -> D
     for _ in 0..MAX_ITERATIONS {
         if converged(problem, &theta, &lin) {
             return end(theta, &lin, evaluations, Status::Converged);
+        }
+        if trusted && bar.is_some_and(|bar| hopeless(problem, &theta, &lin, bar)) {
+            return end(theta, &lin, evaluations, Status::Abandoned);
         }
         let free = free_set(problem, &theta, &lin.gradient);
         loop {
@@ -159,6 +243,7 @@ pub(crate) fn levenberg_marquardt(problem: &Problem, theta0: &Vector5<f64>) -> D
                 let damping = a - restricted(&lin, &moved, 0.0).0;
                 let predicted = 0.5 * (b.dot(&step) + step.dot(&(damping * step)));
                 let rho = (lin.objective - t.objective) / predicted.max(f64::MIN_POSITIVE);
+                trusted = (rho - 1.0).abs() <= TRUSTED;
                 mu *= (1.0 - (2.0 * rho - 1.0).powi(3)).max(1.0 / 3.0);
                 mu = mu.max(1e-12);
                 nu = 2.0;

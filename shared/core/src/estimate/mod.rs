@@ -21,6 +21,14 @@
 //! the scan costs the same at the ten-thousandth measurement as at the tenth. The lowest
 //! objective wins, the earlier start on a tie; the winner is then polished: descended again from
 //! half a grid cell to each side in x and y, since one cell can hold two basins.
+//!
+//! What a step costs is then the descents, each evaluation a pass over the node's measurements.
+//! So that a long mission's step costs what it must: every LM descent after the first is
+//! abandoned as soon as its own Gauss–Newton model (trusted once a step has decreased the
+//! objective as the model predicted) says that it cannot end below the best point found so far,
+//! or that it is heading into that point's basin ([`lm`]'s `hopeless`); and a winner that the
+//! warm start's descent reached near the last estimate is polished again only once the node's
+//! measurements have grown by [`POLISH_GROWTH`] (a new winner always is).
 
 mod cg;
 mod kernel;
@@ -200,7 +208,9 @@ impl Problem<'_> {
     }
 
     /// The objective at the best γ and K in the box for the position s of θ, and that point:
-    /// [`Problem::project`]'s objective and point, from the cheaper [`kernel::linear_sums`].
+    /// [`Problem::project`]'s objective and point, from the cheaper [`kernel::linear_sums`]
+    /// (the tests' yardstick of the scan's running sums).
+    #[cfg(test)]
     pub fn projected_objective(&self, theta: &Vector5<f64>) -> (Vector5<f64>, f64) {
         self.projected_from(&kernel::linear_sums(self.positions, self.rss, theta))
     }
@@ -304,6 +314,9 @@ pub enum Status {
     Stalled,
     /// [`MAX_ITERATIONS`] iterations ran out before the test passed.
     Capped,
+    /// Stopped because it could not end below a point that an earlier descent of the same fit
+    /// had reached (see [`fit_node`]); never the status of a fit.
+    Abandoned,
 }
 
 /// How one descent from one start ended.
@@ -341,6 +354,8 @@ pub struct NodeFit {
     pub start: usize,
     /// How the winning start's descent ended.
     pub status: Status,
+    /// Whether the polishing descents ran ([`fit_node`]).
+    pub polished: bool,
 }
 
 /// Increments of the 5-D Kronecker sequence (Roberts' R₅): α_i = φ⁻ⁱ, φ the positive root of
@@ -385,21 +400,15 @@ fn scan_direct(problem: &Problem) -> Vec<(f64, Vector5<f64>)> {
         .collect()
 }
 
-/// Up to `count` starts from a scan of the box ([`scan::ScanSums::cells`]: the objective with
-/// the best γ and K at every grid point): the points no neighbour beats (the local minima of
-/// the grid, ties to the earlier point), best first. A grid with fewer local minima gives fewer
-/// starts. Each start is the point [`Problem::projected_objective`] gives for its cell, taken
-/// again directly from the measurements (O(measurements) for each of at most `count`), so that
-/// it is bit for bit the point of a direct scan and the descents do not depend on the rounding
-/// of the running sums.
-fn scan_starts(problem: &Problem, cells: &[f64], count: usize) -> Vec<Vector5<f64>> {
-    scan_minima(cells, count)
+/// Up to `count` starts from a scan of the box (`cells`: [`scan::ScanSums::cells`], the
+/// objective with the best γ and K at every grid point, and that point): the points no
+/// neighbour beats (the local minima of the grid, ties to the earlier point), best first. A grid
+/// with fewer local minima gives fewer starts.
+fn scan_starts(cells: &[(f64, Vector5<f64>)], count: usize) -> Vec<Vector5<f64>> {
+    let values: Vec<f64> = cells.iter().map(|c| c.0).collect();
+    scan_minima(&values, count)
         .into_iter()
-        .map(|c| {
-            problem
-                .projected_objective(&scan::cell_point(problem.bounds, c))
-                .0
-        })
+        .map(|c| cells[c].1)
         .collect()
 }
 
@@ -469,11 +478,14 @@ pub fn fit_node(
         warm,
         settings,
         scan.as_ref().map(|s| (s, 0)),
+        true,
     )
 }
 
 /// [`fit_node`] with the start scan's sums of the node (`scan`: the sums and the node's index
 /// in them), which hold exactly these measurements; `None` only for a single start.
+/// `polish_due`: polish even a winner that the warm start's descent reached within half a scan
+/// cell of `warm` (a new winner is always polished).
 fn fit_node_scanned(
     positions: &Positions,
     rss: &[f64],
@@ -481,6 +493,7 @@ fn fit_node_scanned(
     warm: &NodeParams,
     settings: &EstimatorSettings,
     scan: Option<(&scan::ScanSums, usize)>,
+    polish_due: bool,
 ) -> NodeFit {
     let b = &settings.bounds;
     let prior = (settings.objective == Objective::Map).then(|| Prior::of_box(b));
@@ -494,26 +507,32 @@ fn fit_node_scanned(
     let warm_v = b.clamp(&warm.to_vector());
     let starts = settings.starts.max(1);
     let scanned = match scan {
-        Some((sums, j)) if starts > 1 => {
-            let cells: Vec<f64> = sums.cells(j, &problem).iter().map(|c| c.0).collect();
-            scan_starts(&problem, &cells, starts - 1)
-        }
+        Some((sums, j)) if starts > 1 => scan_starts(&sums.cells(j, &problem), starts - 1),
         _ => Vec::new(),
     };
     // One descent from `theta0`, start number `start`: it replaces `best` if it ends lower.
-    // Returns the residual evaluations it spent.
+    // Returns the residual evaluations it spent. The LM descents after the first are abandoned
+    // where they cannot end below `best`.
     let descend = |theta0: &Vector5<f64>, start: usize, best: &mut Option<NodeFit>| {
         let d = match settings.solver {
-            Solver::Lm => levenberg_marquardt(&problem, theta0),
+            Solver::Lm => {
+                let bar = best.map(|f| lm::Bar {
+                    theta: f.params.to_vector(),
+                    objective: f.objective,
+                });
+                levenberg_marquardt(&problem, theta0, bar.as_ref())
+            }
             Solver::Cg => conjugate_gradients(&problem, theta0),
         };
-        if d.objective.is_finite() && best.is_none_or(|f| d.objective < f.objective) {
+        let candidate = d.status != Status::Abandoned && d.objective.is_finite();
+        if candidate && best.is_none_or(|f| d.objective < f.objective) {
             *best = Some(NodeFit {
                 params: NodeParams::from_vector(&d.theta),
                 objective: d.objective,
                 evaluations: 0,
                 start,
                 status: d.status,
+                polished: false,
             });
         }
         d.evaluations
@@ -529,15 +548,23 @@ fn fit_node_scanned(
         evaluations += descend(&theta0, s, &mut best);
     }
     // Polish: a scan cell can hold two basins, so the winner is descended again from half a
-    // cell to each side in x and y; a better end point replaces it.
-    if let Some(winner) = best.filter(|_| starts > 1) {
+    // cell to each side in x and y; a better end point replaces it. A winner that the warm
+    // start's descent reached within half a cell of the last estimate is polished only when
+    // `polish_due`.
+    let half_cell = |axis: usize| 0.5 * (b.hi[axis] - b.lo[axis]) / (SCAN_CELLS_XY - 1) as f64;
+    let polish = best.filter(|w| {
+        let moved =
+            |axis: usize| (w.params.to_vector()[axis] - warm_v[axis]).abs() > half_cell(axis);
+        starts > 1 && (polish_due || w.start != 0 || moved(2) || moved(3))
+    });
+    if let Some(winner) = polish {
         let centre = winner.params.to_vector();
         for (k, (axis, sign)) in [(2, -1.0), (2, 1.0), (3, -1.0), (3, 1.0)]
             .into_iter()
             .enumerate()
         {
             let mut theta0 = centre;
-            theta0[axis] += sign * 0.5 * (b.hi[axis] - b.lo[axis]) / (SCAN_CELLS_XY - 1) as f64;
+            theta0[axis] += sign * half_cell(axis);
             evaluations += descend(&b.clamp(&theta0), starts + k, &mut best);
         }
     }
@@ -547,8 +574,10 @@ fn fit_node_scanned(
         evaluations: 0,
         start: 0,
         status: Status::Stalled,
+        polished: false,
     });
     fit.evaluations = evaluations;
+    fit.polished = polish.is_some();
     fit
 }
 
@@ -566,9 +595,16 @@ pub struct Estimator {
     /// one start).
     scan: Option<scan::ScanSums>,
     estimate: Vec<NodeParams>,
+    /// The number of measurements at each node's last polish ([`POLISH_GROWTH`]).
+    polished_at: Vec<usize>,
     evaluations: usize,
     capped: usize,
 }
+
+/// A node's fit is polished ([`fit_node`]) whenever its winner is new, and otherwise once its
+/// measurements have grown by this fraction since its last polish (at every update while they
+/// number under 1 / this): what one more measurement can change of a basin shrinks as they grow.
+pub const POLISH_GROWTH: f64 = 0.01;
 
 impl Estimator {
     /// A fresh estimator for nodes with these noise variances; the estimate starts at the box
@@ -584,6 +620,7 @@ impl Estimator {
             rss: vec![Vec::new(); m],
             scan: (settings.starts > 1).then(|| scan::ScanSums::new(&settings.bounds, m)),
             estimate: vec![centre; m],
+            polished_at: vec![0; m],
             evaluations: 0,
             capped: 0,
         }
@@ -603,16 +640,19 @@ impl Estimator {
     }
 
     /// Re-estimate every node from all measurements, warm-started at the last estimate. The
-    /// start scan adds only the measurements since the last update to its sums.
+    /// start scan adds only the measurements since the last update to its sums; the polish
+    /// runs as [`POLISH_GROWTH`] says.
     pub fn update(&mut self) {
         use rayon::prelude::*;
         if let Some(scan) = &mut self.scan {
             scan.absorb(&self.positions, &self.rss);
         }
         let scan = self.scan.as_ref();
+        let n = self.positions.len();
         let fits: Vec<NodeFit> = (0..self.estimate.len())
             .into_par_iter()
             .map(|j| {
+                let due = n as f64 >= self.polished_at[j] as f64 * (1.0 + POLISH_GROWTH);
                 fit_node_scanned(
                     &self.positions,
                     &self.rss[j],
@@ -620,11 +660,20 @@ impl Estimator {
                     &self.estimate[j],
                     &self.settings,
                     scan.map(|s| (s, j)),
+                    due,
                 )
             })
             .collect();
-        for (e, f) in self.estimate.iter_mut().zip(&fits) {
+        for ((e, p), f) in self
+            .estimate
+            .iter_mut()
+            .zip(&mut self.polished_at)
+            .zip(&fits)
+        {
             *e = f.params;
+            if f.polished {
+                *p = n;
+            }
         }
         self.evaluations = fits.iter().map(|f| f.evaluations).sum();
         self.capped = fits.iter().filter(|f| f.status == Status::Capped).count();

@@ -11,9 +11,13 @@
 //!
 //! runs config/quick.toml with each seed and each of its methods (`FIMRH_SURVEY_OBJECTIVE=map`:
 //! with the MAP objective, against the reference with the same prior; `FIMRH_SURVEY_STARTS=N`:
-//! with `estimator.starts = N`; `FIMRH_SURVEY_DEBUG=1`: print both points of every miss, and
-//! whether the reference's own descent from the estimator's point stays there, i.e. whether it
-//! is a local minimum).
+//! with `estimator.starts = N`; `FIMRH_SURVEY_STEPS=N`: missions of N steps instead of 30, for
+//! the estimator's long-mission shortcuts (the abandoned descents, the polish at
+//! [`super::POLISH_GROWTH`]); `FIMRH_SURVEY_METHODS=greedy,random`: only these methods;
+//! `FIMRH_SURVEY_DEBUG=1`: print both points of every miss, and whether the reference's own
+//! descent from the estimator's point stays there, i.e. whether it is a local minimum).
+//!
+//! `long_missions_end_at_global_optima` checks 1,000-step missions of a few seeds.
 
 use super::reference::Problem;
 use crate::closed_loop::simulate;
@@ -100,7 +104,30 @@ fn quick(seed: u64) -> Config {
     if let Ok(n) = std::env::var("FIMRH_SURVEY_STARTS") {
         c.estimator.starts = n.parse().expect("FIMRH_SURVEY_STARTS");
     }
+    if let Ok(n) = std::env::var("FIMRH_SURVEY_STEPS") {
+        c.steps = n.parse().expect("FIMRH_SURVEY_STEPS");
+    }
+    if let Ok(m) = std::env::var("FIMRH_SURVEY_METHODS") {
+        c.planner.methods = m
+            .split(',')
+            .map(|name| Method::from_name(name.trim()).expect("FIMRH_SURVEY_METHODS"))
+            .collect();
+    }
     c
+}
+
+/// The long missions: 1,000 steps of greedy and random flights (the estimator's step there
+/// skips most of what a short mission's does), every final fit at the reference's optimum.
+#[test]
+fn long_missions_end_at_global_optima() {
+    for (seed, method) in [(111, Method::Greedy), (112, Method::Random)] {
+        let mut config = quick(seed);
+        config.steps = 1_000;
+        for g in final_gaps(&config, method) {
+            assert!(g.stationary, "{g:?}: the reference did not converge");
+            assert!(g.relative <= 1e-6, "{g:?}");
+        }
+    }
 }
 
 #[test]

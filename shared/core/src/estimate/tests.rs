@@ -399,12 +399,18 @@ fn scan_from_running_sums_matches_the_direct_scan() {
                     scan_minima(&direct_values, 7),
                     "trial {trial}: the scan's minima"
                 );
-                let starts = scan_starts(&problem, &values, 7);
+                let starts = scan_starts(&cells, 7);
                 let want: Vec<Vector5<f64>> = scan_minima(&direct_values, 7)
                     .into_iter()
                     .map(|c| direct[c].1)
                     .collect();
-                assert_eq!(starts, want, "trial {trial}: the starts");
+                assert_eq!(starts.len(), want.len(), "trial {trial}: the starts");
+                for (s, w) in starts.iter().zip(&want) {
+                    assert!(
+                        (0..PARAMS).all(|a| close(s[a], w[a])),
+                        "trial {trial}: start {s:?} against {w:?}"
+                    );
+                }
             }
             for (_, t) in &direct {
                 edges[0] += usize::from(t[0] == b.lo[0]);

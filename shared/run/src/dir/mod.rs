@@ -355,6 +355,66 @@ pub fn write_keyed_table<'a, R: Row + 'a>(
     })
 }
 
+/// A table written row by row (as a stream of rows comes, without holding them) to a
+/// temporary name in its folder and renamed to its own name by [`StreamedTable::finish`], so
+/// that the file is either absent, the old one, or the whole new table, as with
+/// [`write_table`]. Dropped unfinished, it removes the temporary file.
+#[derive(Debug)]
+pub struct StreamedTable<R: Row> {
+    path: PathBuf,
+    tmp: PathBuf,
+    file: Option<table::TableWriter<File>>,
+    rows: PhantomData<R>,
+}
+
+impl<R: Row> StreamedTable<R> {
+    /// Start `dir/name` (its header); creates `dir`.
+    pub fn create(dir: &Path, name: &str) -> Result<Self, DirError> {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let tmp = dir.join(format!(".{name}.{}.tmp.csv", std::process::id()));
+        let file = File::create(&tmp)
+            .and_then(table::TableWriter::new::<R>)
+            .map_err(io(&tmp))?;
+        Ok(Self {
+            path: dir.join(name),
+            tmp,
+            file: Some(file),
+            rows: PhantomData,
+        })
+    }
+
+    /// Append a row (buffered).
+    pub fn push(&mut self, row: &R) -> Result<(), DirError> {
+        match &mut self.file {
+            Some(f) => f.row(row).map_err(io(&self.path)),
+            None => Ok(()),
+        }
+    }
+
+    /// Flush, sync and rename the table to its name.
+    pub fn finish(mut self) -> Result<(), DirError> {
+        let Some(f) = self.file.take() else {
+            return Ok(());
+        };
+        let done = f
+            .into_inner()
+            .and_then(|f| f.sync_all())
+            .and_then(|()| std::fs::rename(&self.tmp, &self.path));
+        if done.is_err() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        done.map_err(io(&self.path))
+    }
+}
+
+impl<R: Row> Drop for StreamedTable<R> {
+    fn drop(&mut self) {
+        if self.file.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
 /// A table that grows while the run goes on: the header at creation, then one flushed line per
 /// row. Writing is best effort: the run's results do not depend on these files, so the first
 /// failure is reported once and the file is given up.
@@ -400,6 +460,43 @@ mod tests {
 
     /// The folder of the small tmpfs [`claim_on_a_small_tmpfs`] runs on.
     const SMALL_TMPFS: &str = "FIMRH_TEST_SMALL_TMPFS";
+
+    /// A streamed table is the table [`write_table`] writes of the same rows; one dropped
+    /// unfinished leaves neither the table nor its temporary file.
+    #[test]
+    fn a_streamed_table_is_the_whole_table_or_nothing() {
+        use fimrh_core::model::NodeParams;
+        let d = scratch("streamed");
+        let rows: Vec<EstimateRow> = (0..40)
+            .map(|i| EstimateRow {
+                step: i / 4,
+                sensor: i % 4,
+                params: NodeParams {
+                    gamma: 5.0 + i as f64 / 7.0,
+                    k: -20.0 - i as f64 / 3.0,
+                    position: fimrh_core::nalgebra::Vector3::new(i as f64, -0.1, 1e-9),
+                },
+            })
+            .collect();
+        write_table(&d, "whole.csv", &rows).expect("whole");
+        let mut t = StreamedTable::<EstimateRow>::create(&d, "streamed.csv").expect("create");
+        for r in &rows {
+            t.push(r).expect("push");
+        }
+        t.finish().expect("finish");
+        let read = |n: &str| std::fs::read_to_string(d.join(n)).expect(n);
+        assert_eq!(read("streamed.csv"), read("whole.csv"));
+        let mut t = StreamedTable::<EstimateRow>::create(&d, "dropped.csv").expect("create");
+        t.push(&rows[0]).expect("push");
+        drop(t);
+        let mut names: Vec<String> = std::fs::read_dir(&d)
+            .expect("dir")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["streamed.csv", "whole.csv"]);
+        let _ = std::fs::remove_dir_all(&d);
+    }
 
     fn scratch(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("fimrh-run-dir-{}-{name}", std::process::id()));
