@@ -8,9 +8,13 @@
 //!   (docs/performance.md, the estimator): config/quick.toml's 5 sensors and default estimator
 //!   (8 starts, the prior), one agent walking at random over the region, on one thread; the
 //!   estimator has fitted after the last but one measurement, so the timed update adds one
-//!   measurement and refits, as a step of the closed loop does.
+//!   measurement and refits, as a step of the closed loop does. Past 100 measurements that is
+//!   mostly a light step (the warm start's descent alone, `estimate::SEARCH_GROWTH`).
+//! - `search_m5_s8/{1000,10000}`: the same walk last fitted at the 500th measurement before, so
+//!   that the timed update is a full search (every start and the polish), as one step in about
+//!   a hundred is at 10,000 measurements.
 //!
-//! `cargo bench --bench estimator -- step_m5` runs the second group alone.
+//! `cargo bench --bench estimator -- _m5_s8` runs the last two groups alone.
 
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
 use fimrh_core::config::Config;
@@ -50,9 +54,10 @@ fn bench_estimate(c: &mut Criterion) {
 }
 
 /// An estimator of config/quick.toml holding `n` measurements of one agent's random walk
-/// (moves drawn from a seeded stream, kept inside the region at 20–80 m), fitted after the
-/// first n − 1 (and after every 500th before that, so the warm start is a mission's).
-fn walk_case(n: usize) -> Estimator {
+/// (moves drawn from a seeded stream, kept inside the region at 20–80 m), fitted after every
+/// 500th before the n-th (so the warm start is a mission's) and, if `last`, after the first
+/// n − 1.
+fn walk_case(n: usize, last: bool) -> Estimator {
     let config = Config::from_toml(QUICK_TOML).expect("quick.toml");
     let mut world = World::new(&config, 0);
     let noise: Vec<f64> = world.sensors().iter().map(|s| s.noise_var).collect();
@@ -62,7 +67,7 @@ fn walk_case(n: usize) -> Estimator {
     for i in 0..n {
         let y = world.measure(0);
         est.add(world.agents()[0], &y);
-        if i + 2 == n || i % 500 == 499 {
+        if (last && i + 2 == n) || (i + 1 < n && i % 500 == 499) {
             est.update();
         }
         loop {
@@ -86,7 +91,23 @@ fn bench_step(c: &mut Criterion) {
     group.sample_size(20);
     for n in [100, 1_000, 10_000] {
         // Fitted at n − 1 measurements; the timed update takes in the n-th and refits.
-        let full = walk_case(n);
+        let full = walk_case(n, true);
+        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter_batched(
+                || full.clone(),
+                |mut e| {
+                    pool.install(|| e.update());
+                    e
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    group.finish();
+    let mut group = c.benchmark_group("search_m5_s8");
+    group.sample_size(20);
+    for n in [1_000, 10_000] {
+        let full = walk_case(n, false);
         group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
             b.iter_batched(
                 || full.clone(),

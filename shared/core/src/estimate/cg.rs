@@ -89,6 +89,7 @@ pub(crate) fn conjugate_gradients(problem: &Problem, theta0: &Vector5<f64>) -> D
                 objective,
                 evaluations,
                 status,
+                abandoned: None,
             }
         }
         // A line search that cannot make progress ends the fit where it started.
@@ -99,6 +100,7 @@ pub(crate) fn conjugate_gradients(problem: &Problem, theta0: &Vector5<f64>) -> D
                 objective,
                 evaluations: 1,
                 status: Status::Stalled,
+                abandoned: None,
             }
         }
     }

@@ -151,26 +151,41 @@ const CONTRACTION: f64 = 0.1;
 /// the bar's own basin ([`hopeless`]).
 const SAME_BASIN: f64 = 1e-3;
 
+/// Why a descent was abandoned ([`hopeless`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Abandon {
+    /// It would end no lower than this, which is above the bar.
+    Above(f64),
+    /// It heads into the bar's own basin.
+    Joins,
+}
+
 /// Whether the descent at θ cannot end below `bar`, so that going on would not change the fit:
 /// either [`REACH`] times the Gauss–Newton model's gain from θ leaves the objective above the
-/// bar, or, from no lower than the bar, the model's step heads into the bar's basin: it lands
-/// within [`SAME_BASIN`] of the bar's position, or [`CONTRACTION`] times as far from it as θ
-/// is (distances in fractions of the box's width), so that the model at θ itself says that the
+/// bar ([`Abandon::Above`] that value), or, once the model is `trusted` and from no lower than
+/// the bar, the model's step heads into the bar's basin ([`Abandon::Joins`]): it lands within
+/// [`SAME_BASIN`] of the bar's position, or [`CONTRACTION`] times as far from it as θ is
+/// (distances in fractions of the box's width), so that the model at θ itself says that the
 /// bar is the minimum it leads to. A point whose model has no step (H not positive definite) is
 /// never judged.
-fn hopeless(problem: &Problem, theta: &Vector5<f64>, lin: &Linearisation, bar: &Bar) -> bool {
-    let Some((step, decrement)) = gauss_newton(problem, theta, lin) else {
-        return false;
-    };
+fn hopeless(
+    problem: &Problem,
+    theta: &Vector5<f64>,
+    lin: &Linearisation,
+    bar: &Bar,
+    trusted: bool,
+) -> Option<Abandon> {
+    let (step, decrement) = gauss_newton(problem, theta, lin)?;
     if !(decrement.is_finite() && lin.objective.is_finite()) {
-        return false;
+        return None;
     }
     let margin = 1e-9 * (1.0 + bar.objective.abs());
-    if lin.objective - REACH * decrement > bar.objective + margin {
-        return true;
+    let reach = lin.objective - REACH * decrement;
+    if reach > bar.objective + margin {
+        return Some(Abandon::Above(reach));
     }
-    if lin.objective < bar.objective {
-        return false;
+    if !trusted || lin.objective < bar.objective {
+        return None;
     }
     let b = problem.bounds;
     // The largest distance from the bar's position over x, y and z, each in its box width.
@@ -181,7 +196,14 @@ fn hopeless(problem: &Problem, theta: &Vector5<f64>, lin: &Linearisation, bar: &
             .fold(0.0, f64::max)
     };
     let landing = from_bar(&b.clamp(&(theta + step)));
-    landing <= SAME_BASIN || landing <= CONTRACTION * from_bar(theta)
+    (landing <= SAME_BASIN || landing <= CONTRACTION * from_bar(theta)).then_some(Abandon::Joins)
+}
+
+/// Whether `a` and `b` are at one point of the box: within [`SAME_BASIN`] of each other's
+/// position.
+pub(crate) fn same_point(problem: &Problem, a: &Vector5<f64>, b: &Vector5<f64>) -> bool {
+    let w = problem.bounds;
+    (2..PARAMS).all(|i| (a[i] - b[i]).abs() <= SAME_BASIN * (w.hi[i] - w.lo[i]))
 }
 
 /// Box-constrained Levenberg–Marquardt from `theta0`, with the linear parameters projected
@@ -212,13 +234,17 @@ pub(crate) fn levenberg_marquardt(
         objective: lin.objective,
         evaluations,
         status,
+        abandoned: None,
     };
     for _ in 0..MAX_ITERATIONS {
         if converged(problem, &theta, &lin) {
             return end(theta, &lin, evaluations, Status::Converged);
         }
-        if trusted && bar.is_some_and(|bar| hopeless(problem, &theta, &lin, bar)) {
-            return end(theta, &lin, evaluations, Status::Abandoned);
+        if let Some(why) = bar.and_then(|bar| hopeless(problem, &theta, &lin, bar, trusted)) {
+            return Descent {
+                abandoned: Some(why),
+                ..end(theta, &lin, evaluations, Status::Abandoned)
+            };
         }
         let free = free_set(problem, &theta, &lin.gradient);
         loop {

@@ -24,11 +24,12 @@
 //!
 //! What a step costs is then the descents, each evaluation a pass over the node's measurements.
 //! So that a long mission's step costs what it must: every LM descent after the first is
-//! abandoned as soon as its own Gauss–Newton model (trusted once a step has decreased the
-//! objective as the model predicted) says that it cannot end below the best point found so far,
-//! or that it is heading into that point's basin ([`lm`]'s `hopeless`); and a winner that the
-//! warm start's descent reached near the last estimate is polished again only once the node's
-//! measurements have grown by [`POLISH_GROWTH`] (a new winner always is).
+//! abandoned as soon as its own Gauss–Newton model says that it cannot end below the best point
+//! found so far, or (once a step has decreased the objective as the model predicted) that it is
+//! heading into that point's basin ([`lm`]'s `hopeless`); and since the objective only grows as
+//! measurements come, a step whose warm-started descent ends below every other basin that the
+//! last full search saw ([`Floor`]) stops there, a full search running again at the latest when
+//! the measurements have grown by [`SEARCH_GROWTH`].
 
 mod cg;
 mod kernel;
@@ -326,6 +327,8 @@ pub(crate) struct Descent {
     pub objective: f64,
     pub evaluations: usize,
     pub status: Status,
+    /// Why it was abandoned ([`Status::Abandoned`]).
+    pub abandoned: Option<lm::Abandon>,
 }
 
 /// Estimator settings.
@@ -354,8 +357,9 @@ pub struct NodeFit {
     pub start: usize,
     /// How the winning start's descent ended.
     pub status: Status,
-    /// Whether the polishing descents ran ([`fit_node`]).
-    pub polished: bool,
+    /// The floor of the fit's full search ([`Floor`]); `None` where the fit stopped at the warm
+    /// start's descent.
+    pub floor: Option<f64>,
 }
 
 /// Increments of the 5-D Kronecker sequence (Roberts' R₅): α_i = φ⁻ⁱ, φ the positive root of
@@ -478,14 +482,28 @@ pub fn fit_node(
         warm,
         settings,
         scan.as_ref().map(|s| (s, 0)),
-        true,
+        None,
     )
+}
+
+/// What a fit's full search showed of the basins other than its winner's: none of them ends
+/// below `floor` (the lowest end point, or bound on one, of the descents that went elsewhere;
+/// +∞ where all went to the winner). The objective only grows as measurements come (every term
+/// is a square; the prior stays), so while a later warm-started fit ends below the floor of the
+/// last full search, no basin that search saw can have overtaken it ([`Estimator::update`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Floor {
+    /// The number of measurements at the full search.
+    measurements: usize,
+    /// The lowest that any other basin seen could end.
+    floor: f64,
 }
 
 /// [`fit_node`] with the start scan's sums of the node (`scan`: the sums and the node's index
 /// in them), which hold exactly these measurements; `None` only for a single start.
-/// `polish_due`: polish even a winner that the warm start's descent reached within half a scan
-/// cell of `warm` (a new winner is always polished).
+/// `light`: the floor of the node's last full search, if the fit may stop at the warm start's
+/// descent: it does where that descent ends below the floor and within half a scan cell of
+/// `warm` ([`Floor`]); otherwise it searches from every start and polishes.
 fn fit_node_scanned(
     positions: &Positions,
     rss: &[f64],
@@ -493,7 +511,7 @@ fn fit_node_scanned(
     warm: &NodeParams,
     settings: &EstimatorSettings,
     scan: Option<(&scan::ScanSums, usize)>,
-    polish_due: bool,
+    light: Option<f64>,
 ) -> NodeFit {
     let b = &settings.bounds;
     let prior = (settings.objective == Objective::Map).then(|| Prior::of_box(b));
@@ -506,18 +524,17 @@ fn fit_node_scanned(
     };
     let warm_v = b.clamp(&warm.to_vector());
     let starts = settings.starts.max(1);
-    let scanned = match scan {
-        Some((sums, j)) if starts > 1 => scan_starts(&sums.cells(j, &problem), starts - 1),
-        _ => Vec::new(),
-    };
-    // One descent from `theta0`, start number `start`: it replaces `best` if it ends lower.
-    // Returns the residual evaluations it spent. The LM descents after the first are abandoned
-    // where they cannot end below `best`.
-    let descend = |theta0: &Vector5<f64>, start: usize, best: &mut Option<NodeFit>| {
+    // Every descent, with its start number.
+    let mut descents: Vec<(usize, Descent)> = Vec::new();
+    // The lowest end point so far: (start, descent).
+    let mut best: Option<(usize, Descent)> = None;
+    // One descent from `theta0`, start number `start`: it replaces `best` if it ends lower. The
+    // LM descents after the first are abandoned where they cannot end below `best`.
+    let mut descend = |theta0: &Vector5<f64>, start: usize, best: &mut Option<(usize, Descent)>| {
         let d = match settings.solver {
             Solver::Lm => {
-                let bar = best.map(|f| lm::Bar {
-                    theta: f.params.to_vector(),
+                let bar = best.map(|(_, f)| lm::Bar {
+                    theta: f.theta,
                     objective: f.objective,
                 });
                 levenberg_marquardt(&problem, theta0, bar.as_ref())
@@ -525,60 +542,80 @@ fn fit_node_scanned(
             Solver::Cg => conjugate_gradients(&problem, theta0),
         };
         let candidate = d.status != Status::Abandoned && d.objective.is_finite();
-        if candidate && best.is_none_or(|f| d.objective < f.objective) {
-            *best = Some(NodeFit {
-                params: NodeParams::from_vector(&d.theta),
-                objective: d.objective,
-                evaluations: 0,
-                start,
-                status: d.status,
-                polished: false,
-            });
+        if candidate && best.is_none_or(|(_, f)| d.objective < f.objective) {
+            *best = Some((start, d));
         }
-        d.evaluations
+        descents.push((start, d));
     };
-    let mut best: Option<NodeFit> = None;
-    // The scan counts one evaluation a point, as when it evaluated each from the measurements.
-    let mut evaluations = if starts > 1 { SCAN_CELLS } else { 0 };
-    for s in 0..starts {
-        let theta0 = match s.checked_sub(1).and_then(|i| scanned.get(i)) {
-            Some(t) => *t,
-            None => start_point(b, &warm_v, s),
-        };
-        evaluations += descend(&theta0, s, &mut best);
-    }
-    // Polish: a scan cell can hold two basins, so the winner is descended again from half a
-    // cell to each side in x and y; a better end point replaces it. A winner that the warm
-    // start's descent reached within half a cell of the last estimate is polished only when
-    // `polish_due`.
+    descend(&warm_v, 0, &mut best);
     let half_cell = |axis: usize| 0.5 * (b.hi[axis] - b.lo[axis]) / (SCAN_CELLS_XY - 1) as f64;
-    let polish = best.filter(|w| {
-        let moved =
-            |axis: usize| (w.params.to_vector()[axis] - warm_v[axis]).abs() > half_cell(axis);
-        starts > 1 && (polish_due || w.start != 0 || moved(2) || moved(3))
-    });
-    if let Some(winner) = polish {
-        let centre = winner.params.to_vector();
-        for (k, (axis, sign)) in [(2, -1.0), (2, 1.0), (3, -1.0), (3, 1.0)]
-            .into_iter()
-            .enumerate()
-        {
-            let mut theta0 = centre;
-            theta0[axis] += sign * half_cell(axis);
-            evaluations += descend(&b.clamp(&theta0), starts + k, &mut best);
+    let near_warm = |t: &Vector5<f64>| (2..4).all(|a| (t[a] - warm_v[a]).abs() <= half_cell(a));
+    let stop = match (light, best) {
+        (Some(floor), Some((_, w))) => starts > 1 && w.objective < floor && near_warm(&w.theta),
+        _ => false,
+    };
+    let mut searched = false;
+    if !stop && starts > 1 {
+        searched = true;
+        let scanned = match scan {
+            Some((sums, j)) => scan_starts(&sums.cells(j, &problem), starts - 1),
+            None => Vec::new(),
+        };
+        for s in 1..starts {
+            let theta0 = match scanned.get(s - 1) {
+                Some(t) => *t,
+                None => start_point(b, &warm_v, s),
+            };
+            descend(&theta0, s, &mut best);
+        }
+        // Polish: a scan cell can hold two basins, so the winner is descended again from half
+        // a cell to each side in x and y; a better end point replaces it.
+        if let Some((_, winner)) = best {
+            for (k, (axis, sign)) in [(2, -1.0), (2, 1.0), (3, -1.0), (3, 1.0)]
+                .into_iter()
+                .enumerate()
+            {
+                let mut theta0 = winner.theta;
+                theta0[axis] += sign * half_cell(axis);
+                descend(&b.clamp(&theta0), starts + k, &mut best);
+            }
         }
     }
-    let mut fit = best.unwrap_or(NodeFit {
-        params: NodeParams::from_vector(&warm_v),
-        objective: problem.objective(&warm_v),
-        evaluations: 0,
-        start: 0,
-        status: Status::Stalled,
-        polished: false,
+    // The scan counts one evaluation a point, as when it evaluated each from the measurements.
+    let evaluations = descents.iter().map(|(_, d)| d.evaluations).sum::<usize>()
+        + if searched { SCAN_CELLS } else { 0 };
+    let floor = searched.then(|| match best {
+        Some((w, winner)) => descents
+            .iter()
+            .filter(|(s, d)| *s != w && !lm::same_point(&problem, &d.theta, &winner.theta))
+            .map(|(_, d)| match (d.status, d.abandoned) {
+                (Status::Converged, _) => d.objective,
+                (_, Some(lm::Abandon::Above(v))) => v,
+                // Into the basin of an earlier end point, which is in the list itself.
+                (_, Some(lm::Abandon::Joins)) => f64::INFINITY,
+                _ => f64::NEG_INFINITY,
+            })
+            .fold(f64::INFINITY, f64::min),
+        None => f64::NEG_INFINITY,
     });
-    fit.evaluations = evaluations;
-    fit.polished = polish.is_some();
-    fit
+    match best {
+        Some((start, d)) => NodeFit {
+            params: NodeParams::from_vector(&d.theta),
+            objective: d.objective,
+            evaluations,
+            start,
+            status: d.status,
+            floor,
+        },
+        None => NodeFit {
+            params: NodeParams::from_vector(&warm_v),
+            objective: problem.objective(&warm_v),
+            evaluations,
+            start: 0,
+            status: Status::Stalled,
+            floor,
+        },
+    }
 }
 
 /// The whole-network estimator: every measurement so far, the start scan's running sums, the
@@ -595,16 +632,18 @@ pub struct Estimator {
     /// one start).
     scan: Option<scan::ScanSums>,
     estimate: Vec<NodeParams>,
-    /// The number of measurements at each node's last polish ([`POLISH_GROWTH`]).
-    polished_at: Vec<usize>,
+    /// Each node's last full search ([`SEARCH_GROWTH`]).
+    searched: Vec<Option<Floor>>,
     evaluations: usize,
     capped: usize,
 }
 
-/// A node's fit is polished ([`fit_node`]) whenever its winner is new, and otherwise once its
-/// measurements have grown by this fraction since its last polish (at every update while they
-/// number under 1 / this): what one more measurement can change of a basin shrinks as they grow.
-pub const POLISH_GROWTH: f64 = 0.01;
+/// A node's fit searches from every start and polishes ([`fit_node`]) at least once its
+/// measurements have grown by this fraction since its last full search (so at every update
+/// while they number under 1 / this). In between, a fit stops at the warm start's descent where
+/// that ends below the last search's [`Floor`] and within half a scan cell of the last
+/// estimate: a basin not seen by the last search is looked for again no later than this.
+pub const SEARCH_GROWTH: f64 = 0.01;
 
 impl Estimator {
     /// A fresh estimator for nodes with these noise variances; the estimate starts at the box
@@ -620,7 +659,7 @@ impl Estimator {
             rss: vec![Vec::new(); m],
             scan: (settings.starts > 1).then(|| scan::ScanSums::new(&settings.bounds, m)),
             estimate: vec![centre; m],
-            polished_at: vec![0; m],
+            searched: vec![None; m],
             evaluations: 0,
             capped: 0,
         }
@@ -640,8 +679,8 @@ impl Estimator {
     }
 
     /// Re-estimate every node from all measurements, warm-started at the last estimate. The
-    /// start scan adds only the measurements since the last update to its sums; the polish
-    /// runs as [`POLISH_GROWTH`] says.
+    /// start scan adds only the measurements since the last update to its sums; the full
+    /// search runs as [`SEARCH_GROWTH`] says.
     pub fn update(&mut self) {
         use rayon::prelude::*;
         if let Some(scan) = &mut self.scan {
@@ -652,7 +691,9 @@ impl Estimator {
         let fits: Vec<NodeFit> = (0..self.estimate.len())
             .into_par_iter()
             .map(|j| {
-                let due = n as f64 >= self.polished_at[j] as f64 * (1.0 + POLISH_GROWTH);
+                let light = self.searched[j]
+                    .filter(|f| (n as f64) < f.measurements as f64 * (1.0 + SEARCH_GROWTH))
+                    .map(|f| f.floor);
                 fit_node_scanned(
                     &self.positions,
                     &self.rss[j],
@@ -660,19 +701,17 @@ impl Estimator {
                     &self.estimate[j],
                     &self.settings,
                     scan.map(|s| (s, j)),
-                    due,
+                    light,
                 )
             })
             .collect();
-        for ((e, p), f) in self
-            .estimate
-            .iter_mut()
-            .zip(&mut self.polished_at)
-            .zip(&fits)
-        {
+        for ((e, searched), f) in self.estimate.iter_mut().zip(&mut self.searched).zip(&fits) {
             *e = f.params;
-            if f.polished {
-                *p = n;
+            if let Some(floor) = f.floor {
+                *searched = Some(Floor {
+                    measurements: n,
+                    floor,
+                });
             }
         }
         self.evaluations = fits.iter().map(|f| f.evaluations).sum();
