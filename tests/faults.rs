@@ -301,6 +301,44 @@ fn without_workers_the_coordinator_searches_itself_or_stops() {
     );
 }
 
+/// A worker waits as long as its coordinator lives: a run that deals it no job for longer than
+/// `runtime.timeout_s` (greedy plans in the coordinator) keeps its workers; they used to give up
+/// after the timeout and be restarted, over and over.
+#[test]
+fn idle_workers_wait_for_a_living_coordinator() {
+    let _lock = runtime_lock();
+    let dir = scratch("fault-idle-workers");
+    let cfg = quick_config(&dir, |c| {
+        c.steps = 5_000;
+        c.realizations = 1;
+        c.planner.method = fimrh_core::plan::Method::Greedy;
+        c.runtime.timeout_s = 1.0;
+    });
+    let out = dir.join("out");
+    let start = std::time::Instant::now();
+    let o = fimrh(&[
+        "run",
+        cfg.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--workers",
+        "2",
+    ]);
+    let took = start.elapsed();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        took.as_secs_f64() > 2.0,
+        "the premise: the run outlasts the timeout twice ({took:?})"
+    );
+    assert!(!err.contains("died"), "{err}");
+    let starts = events(&out)
+        .iter()
+        .filter(|e| e.event.contains("restarted"))
+        .count();
+    assert_eq!(starts, 0, "no worker restarted: {err}");
+}
+
 /// The estimator killed mid-run is restarted, rebuilds its state from the measurement log,
 /// and the run ends with the estimates of an unfaulted run.
 #[test]

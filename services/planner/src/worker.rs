@@ -60,6 +60,13 @@ pub fn run(
             Ok(()) => {}
             Err(IpcError::Timeout { .. }) => {
                 if idle.exhausted() {
+                    // Idle is normal while the coordinator lives: between searches that take
+                    // long to come (a long estimator step), or in a run whose planner deals no
+                    // jobs (greedy, random). A worker that outlives it has nothing to wait for.
+                    if !fimrh_ipc::live_nodes_named(node::COORDINATOR).is_empty() {
+                        idle.reset();
+                        continue;
+                    }
                     return Err(IpcError::Timeout {
                         service: jobs.name().to_string(),
                         timeout: ctx.timeout(),

@@ -4,8 +4,9 @@
 //! - `n30`: one re-estimation of all M = 5 sensors from 30 measurements of the paper's scenario,
 //!   8 starts per sensor, warm-started at the estimate after 29, as the closed loop does at its
 //!   last step;
-//! - `n6000`: the soak's last step (config/soak.toml: 3 agents × 2,000 steps, one start), warm
-//!   started at the estimate after 1,999 steps. The agents walk at random over the region
+//! - `n6000`: the soak's last step (config/soak.toml: 3 agents × 2,000 steps) with one start,
+//!   so no scan: the cost of the sums over 6,000 measurements; warm started at the estimate
+//!   after 1,999 steps. The agents walk at random over the region
 //!   (moves drawn from a seeded stream, kept inside 200 m × 200 m at 20–80 m), so the data
 //!   spread as a planner's would without running one.
 
@@ -46,7 +47,8 @@ fn n30() -> Estimator {
 }
 
 fn n6000() -> Estimator {
-    let config = Config::from_toml(SOAK_TOML).expect("soak.toml");
+    let mut config = Config::from_toml(SOAK_TOML).expect("soak.toml");
+    config.estimator.starts = 1;
     let mut world = World::new(&config, 0);
     let noise: Vec<f64> = world.sensors().iter().map(|s| s.noise_var).collect();
     let mut est = Estimator::new(settings::estimator_settings(&config), noise, true);

@@ -124,86 +124,47 @@ pub(super) fn converged(problem: &Problem, theta: &Vector5<f64>, lin: &Linearisa
     })
 }
 
-/// The lowest end point a fit has found so far: a later descent of the same fit matters only if
-/// it can end below it ([`hopeless`]).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Bar {
-    /// θ there.
-    pub theta: Vector5<f64>,
-    /// The objective there.
-    pub objective: f64,
-}
-
 /// How many times the Gauss–Newton model's gain a descent is credited with before it is judged
 /// unable to pass the bar ([`hopeless`]): near a minimum the model's gain is the gain; farther
 /// out the factor stands for what the model misses.
 const REACH: f64 = 100.0;
 
-/// How far from 1 the ratio of a step's actual to predicted decrease may be for the model that
-/// took it to be trusted with [`hopeless`].
-const TRUSTED: f64 = 0.25;
+/// Within this fraction of the box's width in x, y and z of each other, two end points are one
+/// ([`same_point`]).
+const SAME_POINT: f64 = 1e-3;
 
-/// A Gauss–Newton step that takes the position at least this much closer to the bar's (in
-/// fractions of the box's width in x, y and z) heads into the bar's own basin ([`hopeless`]).
-const CONTRACTION: f64 = 0.1;
-
-/// Within this fraction of the box's width in x, y and z of the bar's position, a point is in
-/// the bar's own basin ([`hopeless`]).
-const SAME_BASIN: f64 = 1e-3;
-
-/// Why a descent was abandoned ([`hopeless`]).
+/// Why a descent was abandoned ([`hopeless`]): it would end no lower than this, which is above
+/// the bar.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) enum Abandon {
-    /// It would end no lower than this, which is above the bar.
-    Above(f64),
-    /// It heads into the bar's own basin.
-    Joins,
-}
+pub(crate) struct Abandon(pub f64);
 
-/// Whether the descent at θ cannot end below `bar`, so that going on would not change the fit:
-/// either [`REACH`] times the Gauss–Newton model's gain from θ leaves the objective above the
-/// bar ([`Abandon::Above`] that value), or, once the model is `trusted` and from no lower than
-/// the bar, the model's step heads into the bar's basin ([`Abandon::Joins`]): it lands within
-/// [`SAME_BASIN`] of the bar's position, or [`CONTRACTION`] times as far from it as θ is
-/// (distances in fractions of the box's width), so that the model at θ itself says that the
-/// bar is the minimum it leads to. A point whose model has no step (H not positive definite) is
-/// never judged.
+/// Whether the descent at θ cannot end below `bar` (the objective at the lowest end point that
+/// the fit has found so far), so that going on would not change the fit:
+/// [`REACH`] times the Gauss–Newton model's gain from θ leaves the objective above the bar
+/// (that value, then). A point whose model has no step (H not positive definite) is never
+/// judged. (A second test, that the model's step lands in the bar's own basin, cost a final fit
+/// its optimum on the survey, where few measurements leave the objective flat, and was
+/// dropped.)
 fn hopeless(
     problem: &Problem,
     theta: &Vector5<f64>,
     lin: &Linearisation,
-    bar: &Bar,
-    trusted: bool,
+    bar: f64,
 ) -> Option<Abandon> {
-    let (step, decrement) = gauss_newton(problem, theta, lin)?;
+    let (_, decrement) = gauss_newton(problem, theta, lin)?;
     if !(decrement.is_finite() && lin.objective.is_finite()) {
         return None;
     }
-    let margin = 1e-9 * (1.0 + bar.objective.abs());
+    let margin = 1e-9 * (1.0 + bar.abs());
     let reach = lin.objective - REACH * decrement;
-    if reach > bar.objective + margin {
-        return Some(Abandon::Above(reach));
-    }
-    if !trusted || lin.objective < bar.objective {
-        return None;
-    }
-    let b = problem.bounds;
-    // The largest distance from the bar's position over x, y and z, each in its box width.
-    let from_bar = |t: &Vector5<f64>| {
-        (2..PARAMS)
-            .filter(|&a| b.hi[a] > b.lo[a])
-            .map(|a| (t[a] - bar.theta[a]).abs() / (b.hi[a] - b.lo[a]))
-            .fold(0.0, f64::max)
-    };
-    let landing = from_bar(&b.clamp(&(theta + step)));
-    (landing <= SAME_BASIN || landing <= CONTRACTION * from_bar(theta)).then_some(Abandon::Joins)
+    (reach > bar + margin).then_some(Abandon(reach))
 }
 
-/// Whether `a` and `b` are at one point of the box: within [`SAME_BASIN`] of each other's
+/// Whether `a` and `b` are at one point of the box: within [`SAME_POINT`] of each other's
 /// position.
 pub(crate) fn same_point(problem: &Problem, a: &Vector5<f64>, b: &Vector5<f64>) -> bool {
     let w = problem.bounds;
-    (2..PARAMS).all(|i| (a[i] - b[i]).abs() <= SAME_BASIN * (w.hi[i] - w.lo[i]))
+    (2..PARAMS).all(|i| (a[i] - b[i]).abs() <= SAME_POINT * (w.hi[i] - w.lo[i]))
 }
 
 /// Box-constrained Levenberg–Marquardt from `theta0`, with the linear parameters projected
@@ -217,7 +178,7 @@ pub(crate) fn same_point(problem: &Problem, a: &Vector5<f64>, b: &Vector5<f64>) 
 pub(crate) fn levenberg_marquardt(
     problem: &Problem,
     theta0: &Vector5<f64>,
-    bar: Option<&Bar>,
+    bar: Option<f64>,
 ) -> Descent {
     let bounds = problem.bounds;
     let (mut theta, mut lin) = problem.project(&bounds.clamp(theta0));
@@ -226,9 +187,6 @@ pub(crate) fn levenberg_marquardt(
     // the decrease, and grows ever faster after failed steps.
     let mut mu = 1e-3;
     let mut nu = 2.0;
-    // Whether the last step's decrease was as the model predicted (ρ within TRUSTED of 1): only
-    // then does the model judge the descent against a bar.
-    let mut trusted = false;
     let end = |theta, lin: &Linearisation, evaluations, status| Descent {
         theta,
         objective: lin.objective,
@@ -240,7 +198,7 @@ pub(crate) fn levenberg_marquardt(
         if converged(problem, &theta, &lin) {
             return end(theta, &lin, evaluations, Status::Converged);
         }
-        if let Some(why) = bar.and_then(|bar| hopeless(problem, &theta, &lin, bar, trusted)) {
+        if let Some(why) = bar.and_then(|bar| hopeless(problem, &theta, &lin, bar)) {
             return Descent {
                 abandoned: Some(why),
                 ..end(theta, &lin, evaluations, Status::Abandoned)
@@ -269,7 +227,6 @@ pub(crate) fn levenberg_marquardt(
                 let damping = a - restricted(&lin, &moved, 0.0).0;
                 let predicted = 0.5 * (b.dot(&step) + step.dot(&(damping * step)));
                 let rho = (lin.objective - t.objective) / predicted.max(f64::MIN_POSITIVE);
-                trusted = (rho - 1.0).abs() <= TRUSTED;
                 mu *= (1.0 - (2.0 * rho - 1.0).powi(3)).max(1.0 / 3.0);
                 mu = mu.max(1e-12);
                 nu = 2.0;

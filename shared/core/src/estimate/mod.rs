@@ -25,8 +25,7 @@
 //! What a step costs is then the descents, each evaluation a pass over the node's measurements.
 //! So that a long mission's step costs what it must: every LM descent after the first is
 //! abandoned as soon as its own Gauss–Newton model says that it cannot end below the best point
-//! found so far, or (once a step has decreased the objective as the model predicted) that it is
-//! heading into that point's basin ([`lm`]'s `hopeless`); and since the objective only grows as
+//! found so far ([`lm`]'s `hopeless`); and since the objective only grows as
 //! measurements come, a step whose warm-started descent ends below every other basin that the
 //! last full search saw ([`Floor`]) stops there, a full search running again at the latest when
 //! the measurements have grown by [`SEARCH_GROWTH`].
@@ -532,13 +531,7 @@ fn fit_node_scanned(
     // LM descents after the first are abandoned where they cannot end below `best`.
     let mut descend = |theta0: &Vector5<f64>, start: usize, best: &mut Option<(usize, Descent)>| {
         let d = match settings.solver {
-            Solver::Lm => {
-                let bar = best.map(|(_, f)| lm::Bar {
-                    theta: f.theta,
-                    objective: f.objective,
-                });
-                levenberg_marquardt(&problem, theta0, bar.as_ref())
-            }
+            Solver::Lm => levenberg_marquardt(&problem, theta0, best.map(|(_, f)| f.objective)),
             Solver::Cg => conjugate_gradients(&problem, theta0),
         };
         let candidate = d.status != Status::Abandoned && d.objective.is_finite();
@@ -590,9 +583,7 @@ fn fit_node_scanned(
             .filter(|(s, d)| *s != w && !lm::same_point(&problem, &d.theta, &winner.theta))
             .map(|(_, d)| match (d.status, d.abandoned) {
                 (Status::Converged, _) => d.objective,
-                (_, Some(lm::Abandon::Above(v))) => v,
-                // Into the basin of an earlier end point, which is in the list itself.
-                (_, Some(lm::Abandon::Joins)) => f64::INFINITY,
+                (_, Some(lm::Abandon(v))) => v,
                 _ => f64::NEG_INFINITY,
             })
             .fold(f64::INFINITY, f64::min),
