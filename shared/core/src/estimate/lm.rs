@@ -108,7 +108,17 @@ fn gauss_newton(
 /// [`DECREMENT_TOLERANCE`] · (1 + f), and move no parameter by more than [`STEP_TOLERANCE`] of
 /// its range once clamped into the box.
 pub(super) fn converged(problem: &Problem, theta: &Vector5<f64>, lin: &Linearisation) -> bool {
-    let Some((step, decrement)) = gauss_newton(problem, theta, lin) else {
+    converged_with(problem, theta, lin, gauss_newton(problem, theta, lin))
+}
+
+/// [`converged`] with the Gauss–Newton step at θ already taken.
+fn converged_with(
+    problem: &Problem,
+    theta: &Vector5<f64>,
+    lin: &Linearisation,
+    gn: Option<(Vector5<f64>, f64)>,
+) -> bool {
+    let Some((step, decrement)) = gn else {
         return false;
     };
     // A NaN decrement fails the test too.
@@ -139,19 +149,14 @@ const SAME_POINT: f64 = 1e-3;
 pub(crate) struct Abandon(pub f64);
 
 /// Whether the descent at θ cannot end below `bar` (the objective at the lowest end point that
-/// the fit has found so far), so that going on would not change the fit:
-/// [`REACH`] times the Gauss–Newton model's gain from θ leaves the objective above the bar
-/// (that value, then). A point whose model has no step (H not positive definite) is never
-/// judged. (A second test, that the model's step lands in the bar's own basin, cost a final fit
-/// its optimum on the survey, where few measurements leave the objective flat, and was
-/// dropped.)
-fn hopeless(
-    problem: &Problem,
-    theta: &Vector5<f64>,
-    lin: &Linearisation,
-    bar: f64,
-) -> Option<Abandon> {
-    let (_, decrement) = gauss_newton(problem, theta, lin)?;
+/// the fit has found so far), so that going on would not change the fit: [`REACH`] times the
+/// Gauss–Newton model's gain from θ (`gn`: [`gauss_newton`] at θ) leaves the objective above
+/// the bar (that value, then). A point whose model has no step (H not positive definite) is
+/// never judged. (A second test, that the model's step lands in the bar's own basin, cost a
+/// final fit its optimum on the survey, where few measurements leave the objective flat, and
+/// was dropped.)
+fn hopeless(lin: &Linearisation, gn: Option<(Vector5<f64>, f64)>, bar: f64) -> Option<Abandon> {
+    let (_, decrement) = gn?;
     if !(decrement.is_finite() && lin.objective.is_finite()) {
         return None;
     }
@@ -195,10 +200,11 @@ pub(crate) fn levenberg_marquardt(
         abandoned: None,
     };
     for _ in 0..MAX_ITERATIONS {
-        if converged(problem, &theta, &lin) {
+        let gn = gauss_newton(problem, &theta, &lin);
+        if converged_with(problem, &theta, &lin, gn) {
             return end(theta, &lin, evaluations, Status::Converged);
         }
-        if let Some(why) = bar.and_then(|bar| hopeless(problem, &theta, &lin, bar)) {
+        if let Some(why) = bar.and_then(|bar| hopeless(&lin, gn, bar)) {
             return Descent {
                 abandoned: Some(why),
                 ..end(theta, &lin, evaluations, Status::Abandoned)
