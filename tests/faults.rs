@@ -309,10 +309,10 @@ fn idle_workers_wait_for_a_living_coordinator() {
     let _lock = runtime_lock();
     let dir = scratch("fault-idle-workers");
     let cfg = quick_config(&dir, |c| {
-        c.steps = 5_000;
+        c.steps = 8_000;
         c.realizations = 1;
         c.planner.method = fimrh_core::plan::Method::Greedy;
-        c.runtime.timeout_s = 1.0;
+        c.runtime.timeout_s = 2.0;
     });
     let out = dir.join("out");
     let start = std::time::Instant::now();
@@ -328,7 +328,7 @@ fn idle_workers_wait_for_a_living_coordinator() {
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     assert!(
-        took.as_secs_f64() > 2.0,
+        took.as_secs_f64() > 4.0,
         "the premise: the run outlasts the timeout twice ({took:?})"
     );
     assert!(!err.contains("died"), "{err}");
