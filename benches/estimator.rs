@@ -87,39 +87,29 @@ fn walk_case(n: usize, last: bool) -> Estimator {
 
 fn bench_step(c: &mut Criterion) {
     let pool = one_thread();
-    let mut group = c.benchmark_group("step_m5_s8");
-    group.sample_size(20);
-    for n in [100, 1_000, 10_000] {
-        // Fitted at n − 1 measurements; the timed update takes in the n-th and refits.
-        let full = walk_case(n, true);
-        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-            b.iter_batched(
-                || full.clone(),
-                |mut e| {
-                    pool.install(|| e.update());
-                    e
-                },
-                BatchSize::LargeInput,
-            )
-        });
+    // `step`: fitted at n − 1 measurements, the timed update takes in the n-th and refits.
+    // `search`: last fitted 500 measurements before, so the timed update searches in full.
+    for (name, sizes, last) in [
+        ("step_m5_s8", &[100, 1_000, 10_000][..], true),
+        ("search_m5_s8", &[1_000, 10_000][..], false),
+    ] {
+        let mut group = c.benchmark_group(name);
+        group.sample_size(20);
+        for &n in sizes {
+            let full = walk_case(n, last);
+            group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+                b.iter_batched(
+                    || full.clone(),
+                    |mut e| {
+                        pool.install(|| e.update());
+                        e
+                    },
+                    BatchSize::LargeInput,
+                )
+            });
+        }
+        group.finish();
     }
-    group.finish();
-    let mut group = c.benchmark_group("search_m5_s8");
-    group.sample_size(20);
-    for n in [1_000, 10_000] {
-        let full = walk_case(n, false);
-        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-            b.iter_batched(
-                || full.clone(),
-                |mut e| {
-                    pool.install(|| e.update());
-                    e
-                },
-                BatchSize::LargeInput,
-            )
-        });
-    }
-    group.finish();
 }
 
 criterion_group!(benches, bench_estimate, bench_step);

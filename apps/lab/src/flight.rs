@@ -91,7 +91,9 @@ pub struct Sample {
     pub rss: Vec<f64>,
 }
 
-/// A recorded flight: its steps (each in agent order) and the noise variances it gave.
+/// A recorded flight, whole: its steps (each in agent order) and the noise variances it gave
+/// (what the reader's tests compare).
+#[cfg(test)]
 #[derive(Debug, Clone, PartialEq)]
 pub struct Flight {
     /// The time of each step.
@@ -460,13 +462,8 @@ impl<R: std::io::BufRead> FlightReader<R> {
     }
 }
 
-/// Read and check a whole flight file of `sensors` sensors ([`FlightReader`] holds one step at a
-/// time instead).
-pub fn read_flight(path: &Path, sensors: usize) -> Result<Flight, FlightError> {
-    collect(FlightReader::open(path, sensors)?)
-}
-
-/// [`read_flight`] of the text of file `name`.
+/// The whole flight in the text of file `name`, of `sensors` sensors.
+#[cfg(test)]
 pub fn parse_flight(name: &str, text: &str, sensors: usize) -> Result<Flight, FlightError> {
     collect(FlightReader::new(name, text.as_bytes(), sensors)?)
 }
@@ -496,6 +493,7 @@ pub fn check(path: &Path, sensors: usize) -> Result<Checked, FlightError> {
 }
 
 /// Every step of `reader`.
+#[cfg(test)]
 fn collect<R: std::io::BufRead>(mut reader: FlightReader<R>) -> Result<Flight, FlightError> {
     let mut flight = Flight {
         times: Vec::new(),
@@ -570,17 +568,6 @@ pub const FILES: [&str; 7] = [
     "cost.png",
 ];
 
-/// What [`fit`] found.
-#[derive(Debug, Clone)]
-pub struct Fit {
-    /// The estimate after each step.
-    pub estimates: Vec<Vec<NodeParams>>,
-    /// tr F⁻¹ at the estimate after each step.
-    pub costs: Vec<f64>,
-    /// The final rows.
-    pub last: Vec<FinalRow>,
-}
-
 /// CRLB standard deviations of one block: √diag(F⁻¹), infinite if F is singular.
 fn crlb_sd(block: &Block) -> [f64; 5] {
     match block.cholesky() {
@@ -635,23 +622,6 @@ impl Replay {
             })
             .unwrap_or_default();
         (self.costs, last)
-    }
-}
-
-/// Fit `config`'s model to `flight` with these noise variances, step by step as the closed
-/// loop's estimator does.
-pub fn fit(config: &Config, flight: &Flight, noise_var: Vec<f64>) -> Fit {
-    let mut replay = Replay::new(config, noise_var);
-    let estimates = flight
-        .steps
-        .iter()
-        .map(|samples| replay.step(samples).to_vec())
-        .collect();
-    let (costs, last) = replay.finish();
-    Fit {
-        estimates,
-        costs,
-        last,
     }
 }
 
@@ -961,25 +931,16 @@ mod tests {
     fn the_fit_survives_measurements_whose_sums_overflow() {
         let config = Config::from_toml(include_str!("../../../config/quick.toml")).expect("quick");
         let sensors = config.world.sensors;
-        let steps = (0..8)
-            .map(|t| {
-                let rss = vec![if t == 4 { 1e306 } else { -40.0 - t as f64 }; sensors];
-                vec![Sample {
-                    agent: 0,
-                    position: Vector3::new(7.0 * t as f64, 3.0 * t as f64, 30.0),
-                    rss,
-                }]
-            })
-            .collect();
-        let flight = Flight {
-            times: (0..8).map(f64::from).collect(),
-            steps,
-            noise_var: None,
-        };
-        let f = fit(&config, &flight, vec![2.0; sensors]);
+        let mut replay = Replay::new(&config, vec![2.0; sensors]);
         let ranges = config.ranges();
-        for est in &f.estimates {
-            for p in est {
+        for t in 0..8 {
+            let rss = vec![if t == 4 { 1e306 } else { -40.0 - t as f64 }; sensors];
+            let sample = Sample {
+                agent: 0,
+                position: Vector3::new(7.0 * t as f64, 3.0 * t as f64, 30.0),
+                rss,
+            };
+            for p in replay.step(&[sample]) {
                 let v = [p.gamma, p.k, p.position.x, p.position.y, p.position.z];
                 for (v, (lo, hi)) in v.iter().zip(ranges) {
                     assert!((lo..=hi).contains(v), "{v} outside [{lo}, {hi}]");

@@ -309,16 +309,22 @@ pub fn write_atomic_with(
 ) -> Result<(), DirError> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let path = dir.join(name);
-    let ext = Path::new(name)
-        .extension()
-        .map(|e| format!(".{}", e.to_string_lossy()))
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.tmp{ext}", std::process::id()));
+    let tmp = tmp_path(dir, name);
     if let Err(e) = write(&tmp).and_then(|()| std::fs::rename(&tmp, &path)) {
         let _ = std::fs::remove_file(&tmp);
         return Err(DirError::Io { path, source: e });
     }
     Ok(())
+}
+
+/// The temporary name in `dir` under which `name` is written before it is renamed to its own
+/// (hidden, this process's, with `name`'s extension).
+fn tmp_path(dir: &Path, name: &str) -> PathBuf {
+    let ext = Path::new(name)
+        .extension()
+        .map(|e| format!(".{}", e.to_string_lossy()))
+        .unwrap_or_default();
+    dir.join(format!(".{name}.{}.tmp{ext}", std::process::id()))
 }
 
 /// Write the table of `rows` to `dir/name` atomically.
@@ -371,7 +377,7 @@ impl<R: Row> StreamedTable<R> {
     /// Start `dir/name` (its header); creates `dir`.
     pub fn create(dir: &Path, name: &str) -> Result<Self, DirError> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
-        let tmp = dir.join(format!(".{name}.{}.tmp.csv", std::process::id()));
+        let tmp = tmp_path(dir, name);
         let file = File::create(&tmp)
             .and_then(table::TableWriter::new::<R>)
             .map_err(io(&tmp))?;
