@@ -13,12 +13,15 @@
 //! - `search_m5_s8/{1000,10000}`: the same walk last fitted at the 500th measurement before, so
 //!   that the timed update is a full search (every start and the polish), as one step in about
 //!   a hundred is at 10,000 measurements.
+//! - `window_m5_s8/{10000,100000}`: `step_m5_s8` in the fixed-lag mode with a window of 1,000
+//!   measurements (`estimator.window`), fitted after every 500th measurement as well, so that
+//!   the window is folded as a mission folds it.
 //!
-//! `cargo bench --bench estimator -- _m5_s8` runs the last two groups alone.
+//! `cargo bench --bench estimator -- _m5_s8` runs the last three groups alone.
 
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
 use fimrh_core::config::Config;
-use fimrh_core::estimate::Estimator;
+use fimrh_core::estimate::{Estimator, EstimatorSettings};
 use fimrh_core::scenario::World;
 use fimrh_core::settings;
 use rand::{Rng, SeedableRng};
@@ -53,15 +56,19 @@ fn bench_estimate(c: &mut Criterion) {
     }
 }
 
-/// An estimator of config/quick.toml holding `n` measurements of one agent's random walk
-/// (moves drawn from a seeded stream, kept inside the region at 20–80 m), fitted after every
-/// 500th before the n-th (so the warm start is a mission's) and, if `last`, after the first
-/// n − 1.
-fn walk_case(n: usize, last: bool) -> Estimator {
+/// An estimator of config/quick.toml (with `estimator.window = window`) holding `n`
+/// measurements of one agent's random walk (moves drawn from a seeded stream, kept inside the
+/// region at 20–80 m), fitted after every 500th before the n-th (so the warm start is a
+/// mission's) and, if `last`, after the first n − 1.
+fn walk_case(n: usize, last: bool, window: Option<usize>) -> Estimator {
     let config = Config::from_toml(QUICK_TOML).expect("quick.toml");
     let mut world = World::new(&config, 0);
     let noise: Vec<f64> = world.sensors().iter().map(|s| s.noise_var).collect();
-    let mut est = Estimator::new(settings::estimator_settings(&config), noise, true);
+    let estimator = EstimatorSettings {
+        window,
+        ..settings::estimator_settings(&config)
+    };
+    let mut est = Estimator::new(estimator, noise, true);
     let moves = settings::move_set(&config);
     let mut walk = rand_chacha::ChaCha8Rng::seed_from_u64(28);
     for i in 0..n {
@@ -89,14 +96,16 @@ fn bench_step(c: &mut Criterion) {
     let pool = one_thread();
     // `step`: fitted at n − 1 measurements, the timed update takes in the n-th and refits.
     // `search`: last fitted 500 measurements before, so the timed update searches in full.
-    for (name, sizes, last) in [
-        ("step_m5_s8", &[100, 1_000, 10_000][..], true),
-        ("search_m5_s8", &[1_000, 10_000][..], false),
+    // `window`: `step` in the fixed-lag mode.
+    for (name, sizes, last, window) in [
+        ("step_m5_s8", &[100, 1_000, 10_000][..], true, None),
+        ("search_m5_s8", &[1_000, 10_000][..], false, None),
+        ("window_m5_s8", &[10_000, 100_000][..], true, Some(1_000)),
     ] {
         let mut group = c.benchmark_group(name);
         group.sample_size(20);
         for &n in sizes {
-            let full = walk_case(n, last);
+            let full = walk_case(n, last, window);
             group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
                 b.iter_batched(
                     || full.clone(),

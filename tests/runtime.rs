@@ -116,6 +116,48 @@ fn several_agents_run_matches_sim() {
     }
 }
 
+/// The fixed-lag mode (`estimator.window`) folds the same measurements at the same estimates in
+/// `run` as in `sim`: the same trajectory, estimates and final tr F⁻¹ (computed from every
+/// measurement, whatever the estimator kept).
+#[test]
+fn a_fixed_lag_run_matches_sim() {
+    let _lock = runtime_lock();
+    let dir = scratch("determinism-window");
+    let cfg = quick_config(&dir, |c| {
+        c.steps = 60;
+        c.planner.method = fimrh_core::plan::Method::Greedy;
+        c.estimator.window = Some(10);
+    });
+    let cfg = cfg.to_str().expect("utf-8");
+    let sim = dir.join("sim");
+    run_ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
+    let out = dir.join("run");
+    run_ok(&[
+        "run",
+        cfg,
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--workers",
+        "2",
+    ]);
+    for f in ["trajectory.csv", "estimates.csv"] {
+        assert_eq!(read(&sim.join(f)), read(&out.join(f)), "{f}");
+    }
+    let summary = |d: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&read(&d.join("summary.json"))).expect("json")
+    };
+    let (a, b) = (summary(&sim), summary(&out));
+    for key in [
+        "loc_error",
+        "trace_crlb_at_truth",
+        "trace_crlb_at_estimate",
+        "trace_crlb_at_truth_without_prior",
+    ] {
+        assert_eq!(a[key], b[key], "summary.json's {key}");
+        assert!(!a[key].is_null(), "summary.json has no {key}");
+    }
+}
+
 /// The most workers a run may have (fimrh_ipc::MAX_WORKERS, over iceoryx2's default of 20
 /// nodes per service) still give `fimrh sim`'s output; one more is refused up front.
 #[test]

@@ -64,7 +64,8 @@ pub struct SimResult {
     pub capped: Vec<usize>,
     /// Search counts over the run.
     pub search: SearchStats,
-    /// tr(F⁻¹) of the final information at the final estimate.
+    /// tr(F⁻¹) of the final information (the prior, if the config starts from it, and every
+    /// measurement) at the final estimate.
     pub trace_crlb_at_estimate: f64,
     /// tr(F⁻¹) of the final information at the truth.
     pub trace_crlb_at_truth: f64,
@@ -85,15 +86,21 @@ impl SimResult {
     /// the Cramér–Rao bound of an unbiased estimator from these measurements (+∞ where the
     /// information is singular).
     pub fn trace_crlb_at_truth_without_prior(&self) -> f64 {
-        let positions: Vec<_> = self.trajectory.iter().map(|p| p.position).collect();
         let params: Vec<_> = self.truth.iter().map(|s| s.params).collect();
+        fisher::a_optimal(&self.information_at(None, &params))
+    }
+
+    /// The information of every measurement of the run at `params`, from `prior`: the run
+    /// folder's, whatever the estimator kept (the fixed-lag mode folds old measurements).
+    fn information_at(&self, prior: Option<Block>, params: &[NodeParams]) -> Vec<Block> {
+        let positions: Vec<_> = self.trajectory.iter().map(|p| p.position).collect();
         let noise: Vec<f64> = self.truth.iter().map(|s| s.noise_var).collect();
-        fisher::a_optimal(&fisher::accumulated_information(
-            None,
+        fisher::accumulated_information(
+            prior,
             &crate::estimate::Positions::from(positions.as_slice()),
-            &params,
+            params,
             &noise,
-        ))
+        )
     }
 
     /// Per sensor: (‖ŝ − s‖, |γ̂ − γ|, |K̂ − K|) of the final estimate.
@@ -165,11 +172,6 @@ impl EstimatorRole {
     /// The known noise variances.
     pub fn noise_var(&self) -> &[f64] {
         self.estimator.noise_var()
-    }
-
-    /// The accumulated information at `params` (e.g. the truth).
-    pub fn information_at(&self, params: &[NodeParams]) -> Vec<Block> {
-        self.estimator.information_at(params)
     }
 }
 
@@ -419,7 +421,6 @@ where
         out.costs.push(estimate.cost);
         out.capped.push(estimate.capped);
         if step + 1 == config.steps {
-            out.trace_crlb_at_estimate = fisher::a_optimal(&estimate.information);
             out.estimates.push(estimate.params);
             break;
         }
@@ -447,8 +448,15 @@ where
             .apply(&first)
             .map_err(|r| PlanError::Infeasible(r.to_string()))?;
     }
+    let prior = config
+        .estimator
+        .prior
+        .then(|| fisher::uniform_prior(&config.ranges()));
     let truth_params: Vec<NodeParams> = out.truth.iter().map(|s| s.params).collect();
-    out.trace_crlb_at_truth = fisher::a_optimal(&estimator.information_at(&truth_params));
+    out.trace_crlb_at_truth = fisher::a_optimal(&out.information_at(prior, &truth_params));
+    if let Some(last) = out.estimates.last() {
+        out.trace_crlb_at_estimate = fisher::a_optimal(&out.information_at(prior, last));
+    }
     Ok(out)
 }
 

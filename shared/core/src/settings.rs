@@ -41,6 +41,7 @@ pub fn estimator_settings(config: &Config) -> EstimatorSettings {
         starts: config.estimator.starts,
         bounds: Bounds::from_ranges(&config.ranges()),
         objective: config.estimator.objective,
+        window: config.estimator.window,
     }
 }
 

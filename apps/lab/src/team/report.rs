@@ -225,7 +225,7 @@ const MEASURES: [Measure; 3] = [
 ];
 
 /// A run's value of each of [`MEASURES`]: the median over sensors of the final location and γ
-/// errors, and the final tr F⁻¹ at the truth.
+/// errors, and the final tr F⁻¹ at the truth (with the prior).
 fn run_measures(r: &Run) -> [f64; 3] {
     let e = &r.errors;
     let med = |pick: fn(&(f64, f64, f64)) -> f64| median(&e.iter().map(pick).collect::<Vec<_>>());
@@ -314,7 +314,7 @@ fn paired_tests(
         compare::method_words(
             family.len(),
             &format!(
-                "Every pair of schemes A, B of the same team size under the same budget and start layout is compared on the same realizations (the same sensors, starts and noise stream); the report's criteria ({}) and layouts ({}) are in one family. A realization gives one value per scheme and measure: the median over its sensors of the final location error and γ error, and its final tr F⁻¹ at the truth.",
+                "Every pair of schemes A, B of the same team size under the same budget and start layout is compared on the same realizations (the same sensors, starts and noise stream); the report's criteria ({}) and layouts ({}) are in one family. A realization gives one value per scheme and measure: the median over its sensors of the final location error and γ error, and its final tr F⁻¹ at the truth (with the prior).",
                 quoted(&s.criteria, |c| c.name()),
                 quoted(&s.layouts, |l| l.name())
             )
@@ -423,7 +423,7 @@ pub(super) fn report(config: &Config, s: &Sweep, runs: &[Run], wall: &Wall) -> S
         );
         let _ = writeln!(
             out,
-            "| budget | agents | scheme | steps | measurements | location error (m) | γ error | final tr F⁻¹ at the truth | planning per step (ms, mean) |"
+            "| budget | agents | scheme | steps | measurements | location error (m) | γ error | final tr F⁻¹ at the truth (with the prior) | planning per step (ms, mean) |"
         );
         let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
         for &budget in &s.budgets {
@@ -577,7 +577,7 @@ pub(super) fn report(config: &Config, s: &Sweep, runs: &[Run], wall: &Wall) -> S
     let _ = writeln!(out, "## Files\n");
     let _ = writeln!(
         out,
-        "- `runs.csv`: final per-sensor errors of every run; `costs.csv`: per run and step, tr F⁻¹ at the estimate, the planning time, and the planning step's base, planned and joint costs; `cost_per_step.csv`: median and quartiles of tr F⁻¹ per step, per budget, team, scheme and layout; `crlb.csv`: the final tr F⁻¹ of every run at the truth and at the estimate. Each has a `layout` column (a one-agent run's is `listed`: it starts at the first start under either layout)."
+        "- `runs.csv`: final per-sensor errors of every run; `costs.csv`: per run and step, tr F⁻¹ at the estimate, the planning time, and the planning step's base, planned and joint costs; `cost_per_step.csv`: median and quartiles of tr F⁻¹ per step, per budget, team, scheme and layout; `crlb.csv`: the final tr F⁻¹ of every run at the truth and at the estimate, both with the prior. Each has a `layout` column (a one-agent run's is `listed`: it starts at the first start under either layout)."
     );
     for &criterion in &s.criteria {
         for &layout in &s.layouts {

@@ -34,6 +34,11 @@ pub const MAX_SENSORS: usize = 64;
 pub const MAX_AGENTS: usize = 8;
 /// Most steps a run may have.
 pub const MAX_STEPS: usize = 1_000_000;
+/// Smallest fixed-lag window (measurements per sensor): a smaller one would fold at nearly
+/// every step, at estimates made from a handful of measurements.
+pub const MIN_WINDOW: usize = 10;
+/// Largest fixed-lag window: every measurement of the longest run of the most agents.
+pub const MAX_WINDOW: usize = MAX_STEPS * MAX_AGENTS;
 
 // Limits that keep every quantity of a run finite. Each value below is legal alone far beyond
 // any physical use; together they bound what a run computes: a distance stays below 1e11 m, an
@@ -443,6 +448,11 @@ pub struct EstimatorConfig {
     /// information starts from (which needs `prior = true`).
     #[serde(default)]
     pub objective: Objective,
+    /// The fixed-lag mode: keep this many measurements per sensor and fold older ones into a
+    /// Gaussian prior (docs/architecture.md, "Missions without end"); absent: the batch fit
+    /// of every measurement.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<usize>,
 }
 
 fn yes() -> bool {
@@ -741,6 +751,14 @@ impl Config {
                 "estimator.starts",
                 format!("must be in 1..=64, got {}", e.starts),
             ));
+        }
+        if let Some(w) = e.window {
+            if !(MIN_WINDOW..=MAX_WINDOW).contains(&w) {
+                return Err(invalid(
+                    "estimator.window",
+                    format!("must be in {MIN_WINDOW}..={MAX_WINDOW}, got {w}"),
+                ));
+            }
         }
         if e.objective == Objective::Map && !e.prior {
             return Err(invalid(

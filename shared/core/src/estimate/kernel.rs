@@ -58,6 +58,16 @@ impl Positions {
     pub fn get(&self, i: usize) -> Vector3<f64> {
         Vector3::new(self.x[i], self.y[i], self.z[i])
     }
+
+    /// Remove the first `k` positions (all of them if there are fewer) and return them.
+    pub fn split_front(&mut self, k: usize) -> Positions {
+        let k = k.min(self.len());
+        Positions {
+            x: self.x.drain(..k).collect(),
+            y: self.y.drain(..k).collect(),
+            z: self.z.drain(..k).collect(),
+        }
+    }
 }
 
 impl From<&[Vector3<f64>]> for Positions {

@@ -40,7 +40,7 @@ pub use kernel::{information, Linearisation, Positions};
 use crate::model::{NodeParams, PARAMS};
 use cg::conjugate_gradients;
 use lm::levenberg_marquardt;
-use nalgebra::{Vector3, Vector5};
+use nalgebra::{Matrix5, Vector3, Vector5};
 use serde::{Deserialize, Serialize};
 
 /// Largest number of iterations of one descent; a descent stopped there is flagged
@@ -169,7 +169,70 @@ impl Prior {
     }
 }
 
-/// One node's fit problem: its measurements, the box and, for MAP, the prior.
+/// What the fixed-lag mode ([`EstimatorSettings::window`]) keeps of one node's measurements
+/// that left the window: the quadratic model of their objective at the estimates where they
+/// were folded, f(θ) ≈ c + bᵀ(θ − θ₀) + ½ (θ − θ₀)ᵀ H (θ − θ₀), with H their Gauss–Newton
+/// matrix (their information at the estimate). It is a Gaussian prior on θ, fixed once folded:
+/// a later fold adds its own model, re-centred at this one's θ₀.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Folded {
+    /// θ₀: where the first fold linearised.
+    pub at: Vector5<f64>,
+    /// c: the folded measurements' objective at θ₀ (½ Σ r²/σ²).
+    pub value: f64,
+    /// b: its gradient at θ₀.
+    pub gradient: Vector5<f64>,
+    /// H: its Gauss–Newton matrix, Σ g gᵀ/σ², each measurement's at the estimate it was
+    /// folded at.
+    pub hessian: Matrix5<f64>,
+    /// How many measurements it holds.
+    pub measurements: usize,
+}
+
+impl Folded {
+    /// The model of `measurements` measurements whose linearisation at θ₀ is `lin`.
+    pub fn new(at: Vector5<f64>, lin: &Linearisation, measurements: usize) -> Self {
+        Self {
+            at,
+            value: lin.objective,
+            gradient: lin.gradient,
+            hessian: lin.gauss_newton,
+            measurements,
+        }
+    }
+
+    /// Add the model `other` (of other measurements), re-centred at this one's θ₀: with
+    /// e = θ₀' − θ₀, other(θ) = c' − b'ᵀe + ½ eᵀH'e + (b' − H'e)ᵀ(θ − θ₀) + ½ (θ − θ₀)ᵀH'(θ − θ₀).
+    pub fn add(&mut self, other: &Folded) {
+        let e = other.at - self.at;
+        let he = other.hessian * e;
+        self.value += other.value - other.gradient.dot(&e) + 0.5 * e.dot(&he);
+        self.gradient += other.gradient - he;
+        self.hessian += other.hessian;
+        self.measurements += other.measurements;
+    }
+
+    /// The model's value at θ.
+    pub fn value_at(&self, theta: &Vector5<f64>) -> f64 {
+        let d = theta - self.at;
+        self.value + self.gradient.dot(&d) + 0.5 * d.dot(&(self.hessian * d))
+    }
+
+    /// The model's gradient at θ.
+    pub fn gradient_at(&self, theta: &Vector5<f64>) -> Vector5<f64> {
+        self.gradient + self.hessian * (theta - self.at)
+    }
+
+    /// Add the model to a linearisation at θ.
+    fn augment(&self, lin: &mut Linearisation, theta: &Vector5<f64>) {
+        lin.objective += self.value_at(theta);
+        lin.gradient += self.gradient_at(theta);
+        lin.gauss_newton += self.hessian;
+    }
+}
+
+/// One node's fit problem: its measurements, the box and, for MAP, the prior; in the fixed-lag
+/// mode the measurements in the window and the model of those folded out of it.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Problem<'a> {
     pub positions: &'a Positions,
@@ -177,6 +240,7 @@ pub(crate) struct Problem<'a> {
     pub noise_var: f64,
     pub bounds: &'a Bounds,
     pub prior: Option<&'a Prior>,
+    pub folded: Option<&'a Folded>,
 }
 
 impl Problem<'_> {
@@ -185,6 +249,9 @@ impl Problem<'_> {
         let mut lin = kernel::linearise(self.positions, self.rss, self.noise_var, theta);
         if let Some(p) = self.prior {
             p.augment(&mut lin, theta);
+        }
+        if let Some(f) = self.folded {
+            f.augment(&mut lin, theta);
         }
         lin
     }
@@ -203,6 +270,9 @@ impl Problem<'_> {
         let t = Vector5::new(gamma, k, theta[2], theta[3], theta[4]);
         if let Some(p) = self.prior {
             p.augment(&mut lin, &t);
+        }
+        if let Some(f) = self.folded {
+            f.augment(&mut lin, &t);
         }
         (t, lin)
     }
@@ -224,7 +294,17 @@ impl Problem<'_> {
         let (gamma, k) = self.best_linear(sums);
         let objective = sums.objective(gamma, k, self.noise_var);
         let t = Vector5::new(gamma, k, theta[2], theta[3], theta[4]);
-        (t, objective + self.prior.map_or(0.0, |p| p.penalty(&t)))
+        (t, objective + self.penalty(&t))
+    }
+
+    /// What the objective adds to the measurements' terms at θ: the prior's and the folded
+    /// measurements'.
+    fn penalty(&self, theta: &Vector5<f64>) -> f64 {
+        let p = self.prior.map_or(0.0, |p| p.penalty(theta));
+        match self.folded {
+            Some(f) => p + f.value_at(theta),
+            None => p,
+        }
     }
 
     /// The (γ, K) in the box that minimise the objective at the sums' position: a convex
@@ -238,11 +318,20 @@ impl Problem<'_> {
             (p.precision[0], p.precision[1], p.mean[0], p.mean[1])
         });
         // The objective in (δγ, δK) = (γ − γ₀, K − K₀), up to a constant: ½ δᵀ A δ + cᵀ δ.
-        let (agg, akk, agk) = (sums.ll * inv + wg, sums.n * inv + wk, -sums.l * inv);
-        let (cgv, ckv) = (
+        let (mut agg, mut akk, mut agk) = (sums.ll * inv + wg, sums.n * inv + wk, -sums.l * inv);
+        let (mut cgv, mut ckv) = (
             sums.lr * inv + wg * (g0 - cg),
             -sums.r * inv + wk * (k0 - ck),
         );
+        // The folded measurements' model, a quadratic in all of θ, is one in (δγ, δK) too.
+        if let Some(f) = self.folded {
+            let g = f.gradient_at(&sums.theta);
+            agg += f.hessian[(0, 0)];
+            akk += f.hessian[(1, 1)];
+            agk += f.hessian[(0, 1)];
+            cgv += g[0];
+            ckv += g[1];
+        }
         let q = |dg: f64, dk: f64| {
             0.5 * (agg * dg * dg + akk * dk * dk) + agk * dg * dk + cgv * dg + ckv * dk
         };
@@ -299,8 +388,7 @@ impl Problem<'_> {
 
     /// The objective at θ (the same number as [`Problem::linearise`]'s).
     pub fn objective(&self, theta: &Vector5<f64>) -> f64 {
-        let f = kernel::objective(self.positions, self.rss, self.noise_var, theta);
-        f + self.prior.map_or(0.0, |p| p.penalty(theta))
+        kernel::objective(self.positions, self.rss, self.noise_var, theta) + self.penalty(theta)
     }
 }
 
@@ -341,6 +429,9 @@ pub struct EstimatorSettings {
     pub bounds: Bounds,
     /// What the fit minimises.
     pub objective: Objective,
+    /// The fixed-lag mode: keep at most this many measurements per node; `None`: every one
+    /// (the batch fit). See [`Estimator`].
+    pub window: Option<usize>,
 }
 
 /// Result of one node's fit.
@@ -474,15 +565,23 @@ pub fn fit_node(
         s.absorb(positions, &[rss]);
         s
     });
-    fit_node_scanned(
+    let data = NodeData {
         positions,
         rss,
         noise_var,
-        warm,
-        settings,
-        scan.as_ref().map(|s| (s, 0)),
-        None,
-    )
+        folded: None,
+    };
+    fit_node_scanned(data, warm, settings, scan.as_ref().map(|s| (s, 0)), None)
+}
+
+/// One node's data as a fit sees it: the measurements (in the fixed-lag mode, those in the
+/// window), their noise variance, and the model of those folded out of the window.
+#[derive(Debug, Clone, Copy)]
+struct NodeData<'a> {
+    positions: &'a Positions,
+    rss: &'a [f64],
+    noise_var: f64,
+    folded: Option<&'a Folded>,
 }
 
 /// What a fit's full search showed of the basins other than its winner's: none of them ends
@@ -504,9 +603,7 @@ struct Floor {
 /// descent: it does where that descent ends below the floor and within half a scan cell of
 /// `warm` ([`Floor`]); otherwise it searches from every start and polishes.
 fn fit_node_scanned(
-    positions: &Positions,
-    rss: &[f64],
-    noise_var: f64,
+    data: NodeData,
     warm: &NodeParams,
     settings: &EstimatorSettings,
     scan: Option<(&scan::ScanSums, usize)>,
@@ -515,11 +612,12 @@ fn fit_node_scanned(
     let b = &settings.bounds;
     let prior = (settings.objective == Objective::Map).then(|| Prior::of_box(b));
     let problem = Problem {
-        positions,
-        rss,
-        noise_var,
+        positions: data.positions,
+        rss: data.rss,
+        noise_var: data.noise_var,
         bounds: b,
         prior: prior.as_ref(),
+        folded: data.folded,
     };
     let warm_v = b.clamp(&warm.to_vector());
     let starts = settings.starts.max(1);
@@ -550,8 +648,14 @@ fn fit_node_scanned(
     let mut searched = false;
     if !stop && starts > 1 {
         searched = true;
+        // The scan's sums hold every measurement, the folded ones too: its starts are the
+        // basins of the batch objective, from which the descents minimise this one.
+        let batch = Problem {
+            folded: None,
+            ..problem
+        };
         let scanned = match scan {
-            Some((sums, j)) => scan_starts(&sums.cells(j, &problem), starts - 1),
+            Some((sums, j)) => scan_starts(&sums.cells(j, &batch), starts - 1),
             None => Vec::new(),
         };
         for s in 1..starts {
@@ -611,14 +715,28 @@ fn fit_node_scanned(
 
 /// The whole-network estimator: every measurement so far, the start scan's running sums, the
 /// current estimate, and the accumulated information at the estimate.
+///
+/// In the fixed-lag mode ([`EstimatorSettings::window`] = W) it keeps at most 2W measurements:
+/// once an update has 2W, every one but the last W is folded into a Gaussian prior per node, the
+/// quadratic model of their objective at the estimate just made ([`Folded`]), and dropped. The
+/// fits then minimise that model plus the window's terms, and the information of the folded
+/// measurements is theirs at the estimates they were folded at. A step's cost and the memory are bounded by the window whatever the
+/// mission's length; the price is that a basin the folded measurements' model excludes cannot
+/// win again (docs/architecture.md, "Missions without end"). The start scan's sums, which cost
+/// nothing to keep, go on holding every measurement.
 #[derive(Debug, Clone)]
 pub struct Estimator {
     settings: EstimatorSettings,
     noise_var: Vec<f64>,
     prior: Option<crate::fisher::Block>,
+    /// The measurements kept: every one, or the window's.
     positions: Positions,
     /// rss[j][i]: node j in measurement i.
     rss: Vec<Vec<f64>>,
+    /// Each node's folded measurements (fixed-lag mode).
+    folded: Vec<Option<Folded>>,
+    /// How many measurements have been folded and dropped.
+    dropped: usize,
     /// The start scan's sums of every node, brought up to date at each update (with more than
     /// one start).
     scan: Option<scan::ScanSums>,
@@ -648,6 +766,8 @@ impl Estimator {
             noise_var,
             positions: Positions::new(),
             rss: vec![Vec::new(); m],
+            folded: vec![None; m],
+            dropped: 0,
             scan: (settings.starts > 1).then(|| scan::ScanSums::new(&settings.bounds, m)),
             estimate: vec![centre; m],
             searched: vec![None; m],
@@ -664,31 +784,46 @@ impl Estimator {
         }
     }
 
-    /// Number of measurements recorded.
+    /// Number of measurements recorded (the folded ones included).
     pub fn measurements(&self) -> usize {
+        self.dropped + self.positions.len()
+    }
+
+    /// Number of measurements kept (in the fixed-lag mode, the window's).
+    pub fn kept(&self) -> usize {
         self.positions.len()
+    }
+
+    /// Each node's folded measurements, if any have been folded (fixed-lag mode).
+    pub fn folded(&self) -> &[Option<Folded>] {
+        &self.folded
     }
 
     /// Re-estimate every node from all measurements, warm-started at the last estimate. The
     /// start scan adds only the measurements since the last update to its sums; the full
-    /// search runs as [`SEARCH_GROWTH`] says.
+    /// search runs as [`SEARCH_GROWTH`] says. In the fixed-lag mode the update ends by folding
+    /// the measurements beyond the window, if 2W are kept.
     pub fn update(&mut self) {
         use rayon::prelude::*;
         if let Some(scan) = &mut self.scan {
             scan.absorb(&self.positions, &self.rss);
         }
         let scan = self.scan.as_ref();
-        let n = self.positions.len();
+        let n = self.measurements();
         let fits: Vec<NodeFit> = (0..self.estimate.len())
             .into_par_iter()
             .map(|j| {
                 let light = self.searched[j]
                     .filter(|f| (n as f64) < f.measurements as f64 * (1.0 + SEARCH_GROWTH))
                     .map(|f| f.floor);
+                let data = NodeData {
+                    positions: &self.positions,
+                    rss: &self.rss[j],
+                    noise_var: self.noise_var[j],
+                    folded: self.folded[j].as_ref(),
+                };
                 fit_node_scanned(
-                    &self.positions,
-                    &self.rss[j],
-                    self.noise_var[j],
+                    data,
                     &self.estimate[j],
                     &self.settings,
                     scan.map(|s| (s, j)),
@@ -707,6 +842,39 @@ impl Estimator {
         }
         self.evaluations = fits.iter().map(|f| f.evaluations).sum();
         self.capped = fits.iter().filter(|f| f.status == Status::Capped).count();
+        self.fold_if_due();
+    }
+
+    /// Fixed-lag mode: with 2W measurements kept, fold all but the last W into each node's
+    /// [`Folded`] at its current estimate and drop them. The objective changes (their exact
+    /// terms become the model), so the floors of earlier searches no longer hold and the next
+    /// update searches in full. The start scan's sums keep them.
+    fn fold_if_due(&mut self) {
+        let Some(window) = self.settings.window else {
+            return;
+        };
+        let kept = self.positions.len();
+        if kept < window.saturating_mul(2) {
+            return;
+        }
+        let k = kept - window;
+        let old = self.positions.split_front(k);
+        for j in 0..self.estimate.len() {
+            let take = k.min(self.rss[j].len());
+            let rss: Vec<f64> = self.rss[j].drain(..take).collect();
+            let at = self.estimate[j].to_vector();
+            let lin = kernel::linearise(&old, &rss, self.noise_var[j], &at);
+            let model = Folded::new(at, &lin, rss.len());
+            match &mut self.folded[j] {
+                Some(f) => f.add(&model),
+                None => self.folded[j] = Some(model),
+            }
+            self.searched[j] = None;
+        }
+        self.dropped += k;
+        if let Some(scan) = &mut self.scan {
+            scan.dropped(k);
+        }
     }
 
     /// Residual evaluations of the last update.
@@ -729,9 +897,22 @@ impl Estimator {
         &self.noise_var
     }
 
-    /// Accumulated information (prior plus every measurement) evaluated at `params`.
+    /// Accumulated information (prior plus every measurement) evaluated at `params`; in the
+    /// fixed-lag mode the folded measurements' information is theirs at the estimates where
+    /// they were folded.
     pub fn information_at(&self, params: &[NodeParams]) -> Vec<crate::fisher::Block> {
-        crate::fisher::accumulated_information(self.prior, &self.positions, params, &self.noise_var)
+        let mut blocks = crate::fisher::accumulated_information(
+            self.prior,
+            &self.positions,
+            params,
+            &self.noise_var,
+        );
+        for (b, f) in blocks.iter_mut().zip(&self.folded) {
+            if let Some(f) = f {
+                *b += f.hessian;
+            }
+        }
+        blocks
     }
 
     /// Accumulated information at the current estimate.

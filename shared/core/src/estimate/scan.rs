@@ -121,6 +121,9 @@ pub(crate) struct ScanSums {
     /// The cells' positions.
     points: Positions,
     nodes: Vec<NodeSums>,
+    /// Measurements that the estimator has dropped after adding them (the fixed-lag mode):
+    /// `positions[i]` of [`ScanSums::absorb`] is measurement `dropped + i`.
+    dropped: usize,
     /// L at every cell of the measurement being added.
     logs: Vec<f64>,
 }
@@ -137,17 +140,20 @@ impl ScanSums {
             bounds: *bounds,
             points,
             nodes: (0..nodes).map(|_| NodeSums::new()).collect(),
+            dropped: 0,
             logs: vec![0.0; SCAN_CELLS],
         }
     }
 
     /// Take in the measurements not yet added: node j's i-th, (positions[i], rss[j][i]), for
     /// every i below min(positions, rss[j]) — the measurements that [`kernel::linear_sums`]
-    /// sums. O(points) a measurement; the logarithms of a position are taken once for all nodes.
+    /// sums — after the dropped ones ([`ScanSums::dropped`]). O(points) a measurement; the
+    /// logarithms of a position are taken once for all nodes.
     pub fn absorb<R: AsRef<[f64]>>(&mut self, positions: &Positions, rss: &[R]) {
+        let d = self.dropped;
         let limit = |j: usize| {
             rss.get(j)
-                .map_or(0, |r| positions.len().min(r.as_ref().len()))
+                .map_or(0, |r| d + positions.len().min(r.as_ref().len()))
         };
         let first = self.nodes.iter().map(|n| n.count).min().unwrap_or(0);
         let last = (0..self.nodes.len()).map(limit).max().unwrap_or(0);
@@ -160,12 +166,20 @@ impl ScanSums {
                     continue;
                 }
                 if !logs_done {
-                    kernel::log_distances(&self.points, &positions.get(i), &mut self.logs);
+                    kernel::log_distances(&self.points, &positions.get(i - d), &mut self.logs);
                     logs_done = true;
                 }
-                node.add(&self.logs, rss[j].as_ref()[i], gamma0, k0);
+                node.add(&self.logs, rss[j].as_ref()[i - d], gamma0, k0);
             }
         }
+    }
+
+    /// The estimator drops its first `k` measurements, all of them already added: the sums keep
+    /// them (what they hold costs nothing to keep), and the next [`ScanSums::absorb`] is given
+    /// the measurements after them.
+    pub fn dropped(&mut self, k: usize) {
+        debug_assert!(self.nodes.iter().all(|n| n.count >= self.dropped + k));
+        self.dropped += k;
     }
 
     /// The number of measurements of node `j` in the sums.
@@ -177,11 +191,17 @@ impl ScanSums {
     /// The scan of node `j`: at every cell, the objective at the best γ and K in the box for
     /// its position (non-finite values as +∞) and that point, from the sums in O(1) a cell:
     /// [`Problem::projected_objective`]'s arithmetic on these sums. `problem` is the node's,
-    /// with this box and all the measurements absorbed.
+    /// with this box and all the measurements absorbed; in the fixed-lag mode the sums hold the
+    /// dropped measurements too, so the scan is of every measurement, and `problem`'s folded
+    /// model is not added (the caller's problem has none).
     pub fn cells(&self, j: usize, problem: &Problem) -> Vec<(f64, Vector5<f64>)> {
         debug_assert_eq!(*problem.bounds, self.bounds);
+        debug_assert!(problem.folded.is_none());
         let node = &self.nodes[j];
-        debug_assert_eq!(node.count, problem.positions.len().min(problem.rss.len()));
+        debug_assert_eq!(
+            node.count,
+            self.dropped + problem.positions.len().min(problem.rss.len())
+        );
         (0..SCAN_CELLS)
             .map(|c| {
                 let [l, ll, r, lr, rr] = &node.sums;

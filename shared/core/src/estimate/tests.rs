@@ -1,6 +1,7 @@
 //! Estimator tests: fits of noise-free and noisy data from a known node, with both solvers.
 
 use super::*;
+use nalgebra::Matrix5;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -21,6 +22,7 @@ fn settings() -> EstimatorSettings {
         starts: 8,
         bounds: bounds(),
         objective: Objective::Mle,
+        window: None,
     }
 }
 
@@ -195,6 +197,7 @@ fn map_and_mle_of_k_alone_have_their_closed_forms() {
                 starts: 3,
                 bounds: b,
                 objective,
+                window: None,
             };
             let fit = fit_node(
                 &Positions::from(xs.as_slice()),
@@ -230,6 +233,7 @@ fn map_objective_and_gradient_match_independent_arithmetic() {
         noise_var: 2.5,
         bounds: &b,
         prior: Some(&prior),
+        folded: None,
     };
     let reference = super::reference::Problem {
         positions: &xs,
@@ -377,6 +381,7 @@ fn scan_from_running_sums_matches_the_direct_scan() {
                 noise_var,
                 bounds: &b,
                 prior,
+                folded: None,
             };
             let direct = scan_direct(&problem);
             for sums in [&whole, &chunked] {
@@ -470,4 +475,238 @@ fn kept_scan_sums_give_the_fits_of_fresh_ones() {
             }
         }
     }
+}
+
+/// A quadratic c + bᵀd + ½ dᵀHd, d = θ − θ₀, written out term by term.
+fn quadratic(
+    theta: &Vector5<f64>,
+    at: &Vector5<f64>,
+    c: f64,
+    b: &Vector5<f64>,
+    h: &Matrix5<f64>,
+) -> f64 {
+    let d: Vec<f64> = (0..PARAMS).map(|a| theta[a] - at[a]).collect();
+    let mut v = c;
+    for a in 0..PARAMS {
+        v += b[a] * d[a];
+        for e in 0..PARAMS {
+            v += 0.5 * d[a] * h[(a, e)] * d[e];
+        }
+    }
+    v
+}
+
+/// Folded models add as their values do: the sum of two models, re-centred at the first one's
+/// point, has at every θ the sum of their values, and its gradient is the sum of theirs (central
+/// differences of the term-by-term quadratics).
+#[test]
+fn folded_models_add_as_their_values_do() {
+    let mut rng = ChaCha8Rng::seed_from_u64(2801);
+    let model = |rng: &mut ChaCha8Rng| {
+        let g = Matrix5::from_fn(|_, _| rng.random_range(-1.0..1.0));
+        let at = Vector5::from_fn(|_, _| rng.random_range(-50.0..50.0));
+        let lin = Linearisation {
+            objective: rng.random_range(0.0..1e3),
+            gradient: Vector5::from_fn(|_, _| rng.random_range(-10.0..10.0)),
+            gauss_newton: g.transpose() * g,
+        };
+        Folded::new(at, &lin, rng.random_range(1..100))
+    };
+    for _ in 0..20 {
+        let (m1, m2) = (model(&mut rng), model(&mut rng));
+        let mut sum = m1;
+        sum.add(&m2);
+        assert_eq!(sum.measurements, m1.measurements + m2.measurements);
+        let value =
+            |m: &Folded, t: &Vector5<f64>| quadratic(t, &m.at, m.value, &m.gradient, &m.hessian);
+        for _ in 0..10 {
+            let theta = Vector5::from_fn(|_, _| rng.random_range(-60.0..60.0));
+            let want = value(&m1, &theta) + value(&m2, &theta);
+            assert!(
+                (sum.value_at(&theta) - want).abs() <= 1e-9 * want.abs().max(1.0),
+                "{} vs {want}",
+                sum.value_at(&theta)
+            );
+            let g = sum.gradient_at(&theta);
+            for a in 0..PARAMS {
+                let mut e = Vector5::zeros();
+                e[a] = 1e-3;
+                let fd = (value(&m1, &(theta + e)) + value(&m2, &(theta + e))
+                    - value(&m1, &(theta - e))
+                    - value(&m2, &(theta - e)))
+                    / 2e-3;
+                assert!(
+                    (g[a] - fd).abs() <= 1e-6 * fd.abs().max(1.0),
+                    "{a}: {} vs {fd}",
+                    g[a]
+                );
+            }
+        }
+    }
+}
+
+/// With a folded model in the objective, the best γ and K for a position are found exactly:
+/// the projection's objective is the objective at its point, and no point of a fine (γ, K)
+/// grid over the box at that position does better.
+#[test]
+fn the_projection_is_exact_with_a_folded_model() {
+    let b = bounds();
+    let mut rng = ChaCha8Rng::seed_from_u64(2802);
+    for case in 0..20 {
+        let truth = random_node(&mut rng);
+        let xs = positions(40, &mut rng);
+        let ys: Vec<f64> = xs
+            .iter()
+            .map(|x| truth.mean_rss(x) + rng.random_range(-2.0..2.0))
+            .collect();
+        let pos = Positions::from(xs.as_slice());
+        // A model of 40 further measurements folded at a point off the truth.
+        let old = positions(40, &mut rng);
+        let old_y: Vec<f64> = old
+            .iter()
+            .map(|x| truth.mean_rss(x) + rng.random_range(-2.0..2.0))
+            .collect();
+        let at =
+            b.clamp(&(truth.to_vector() + Vector5::from_fn(|_, _| rng.random_range(-3.0..3.0))));
+        let lin = kernel::linearise(&Positions::from(old.as_slice()), &old_y, 3.0, &at);
+        let folded = Folded::new(at, &lin, old.len());
+        let prior = Prior::of_box(&b);
+        let problem = Problem {
+            positions: &pos,
+            rss: &ys,
+            noise_var: 3.0,
+            bounds: &b,
+            prior: (case % 2 == 1).then_some(&prior),
+            folded: Some(&folded),
+        };
+        let mut theta = random_node(&mut rng).to_vector();
+        theta[4] = rng.random_range(0.0..10.0);
+        let (t, f) = problem.projected_objective(&theta);
+        assert_eq!((t[2], t[3], t[4]), (theta[2], theta[3], theta[4]));
+        let exact = problem.objective(&t);
+        assert!(
+            (f - exact).abs() <= 1e-9 * exact.abs(),
+            "case {case}: {f} vs {exact}"
+        );
+        let steps = 200;
+        for gi in 0..=steps {
+            for ki in 0..=steps {
+                let mut p = t;
+                p[0] = b.lo[0] + (b.hi[0] - b.lo[0]) * gi as f64 / steps as f64;
+                p[1] = b.lo[1] + (b.hi[1] - b.lo[1]) * ki as f64 / steps as f64;
+                let g = problem.objective(&p);
+                assert!(
+                    g >= f - 1e-9 * f.abs(),
+                    "case {case}: grid {p:?} {g} below {f}"
+                );
+            }
+        }
+    }
+}
+
+/// The fixed-lag mode: until the window first fills twice over, its fits are bit for bit the
+/// batch fit's; afterwards it keeps at most 2W measurements, counts every one, and its estimate
+/// stays near the batch fit's (a small fraction of the batch fit's own standard deviation from
+/// the CRLB), as does its information.
+#[test]
+fn a_fixed_lag_estimator_tracks_the_batch_fit() {
+    let window = 300;
+    let mut rng = ChaCha8Rng::seed_from_u64(2803);
+    let nodes = 3;
+    let noise_var: Vec<f64> = (0..nodes).map(|_| rng.random_range(2.0..5.0)).collect();
+    let truths: Vec<NodeParams> = (0..nodes).map(|_| random_node(&mut rng)).collect();
+    let noise: Vec<Normal<f64>> = noise_var
+        .iter()
+        .map(|v| Normal::new(0.0, v.sqrt()).expect("σ"))
+        .collect();
+    let mut batch = Estimator::new(settings(), noise_var.clone(), true);
+    let lag = EstimatorSettings {
+        window: Some(window),
+        ..settings()
+    };
+    let mut fixed = Estimator::new(lag, noise_var.clone(), true);
+    let mut worst = vec![0.0f64; PARAMS];
+    for step in 0..1000 {
+        for _ in 0..4 {
+            let x = positions(1, &mut rng)[0];
+            let y: Vec<f64> = truths
+                .iter()
+                .zip(&noise)
+                .map(|(t, n)| t.mean_rss(&x) + n.sample(&mut rng))
+                .collect();
+            batch.add(x, &y);
+            fixed.add(x, &y);
+        }
+        let before_fold = fixed.kept() == fixed.measurements();
+        batch.update();
+        fixed.update();
+        assert_eq!(fixed.measurements(), batch.measurements());
+        assert!(
+            fixed.kept() < 2 * window,
+            "step {step}: {} kept",
+            fixed.kept()
+        );
+        if before_fold {
+            assert_eq!(fixed.estimate(), batch.estimate(), "step {step}");
+            continue;
+        }
+        for f in fixed.folded() {
+            let f = f.as_ref().expect("folded");
+            assert_eq!(f.measurements + fixed.kept(), fixed.measurements());
+        }
+        if step < 500 {
+            continue;
+        }
+        let info = batch.information();
+        for j in 0..nodes {
+            let cov = info[j].try_inverse().expect("invertible");
+            let (a, b) = (
+                fixed.estimate()[j].to_vector(),
+                batch.estimate()[j].to_vector(),
+            );
+            for p in 0..PARAMS {
+                worst[p] = worst[p].max((a[p] - b[p]).abs() / cov[(p, p)].sqrt());
+            }
+        }
+    }
+    // Measured: at most 1.22 σ (in K); the batch fit itself is up to 2.4 σ from the truth here.
+    // A fold without its gradient moves it by 2 to 3 σ.
+    assert!(
+        worst.iter().all(|w| *w < 1.5),
+        "|fixed − batch| / σ_CRLB per parameter, worst over steps 500..1000: {worst:?}"
+    );
+    let (fi, bi) = (fixed.information(), batch.information());
+    for j in 0..nodes {
+        let rel = (fi[j] - bi[j]).norm() / bi[j].norm();
+        assert!(rel < 0.01, "node {j}: information differs by {rel:e}");
+    }
+}
+
+/// Scan sums whose estimator drops its oldest measurements (the fixed-lag mode) hold what they
+/// would had nothing been dropped: bit for bit the sums of every measurement at once.
+#[test]
+fn scan_sums_keep_what_the_estimator_drops() {
+    let b = bounds();
+    let mut rng = ChaCha8Rng::seed_from_u64(2804);
+    let (xs, ys, _) = scan_problem(600, &mut rng);
+    let mut whole = scan::ScanSums::new(&b, 1);
+    whole.absorb(&Positions::from(xs.as_slice()), &[&ys]);
+    let mut kept = scan::ScanSums::new(&b, 1);
+    // The window the estimator holds: [first, end).
+    let mut first = 0;
+    let mut end = 0;
+    while end < xs.len() {
+        end = (end + rng.random_range(1..80)).min(xs.len());
+        kept.absorb(&Positions::from(&xs[first..end]), &[&ys[first..end]]);
+        let k = rng.random_range(0..=end - first);
+        kept.dropped(k);
+        first += k;
+    }
+    assert!(first > 0);
+    assert_eq!(kept.count(0), xs.len());
+    assert_eq!(kept, {
+        let mut w = whole.clone();
+        w.dropped(first);
+        w
+    });
 }
