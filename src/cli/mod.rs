@@ -51,7 +51,7 @@ enum Command {
     /// One process of the runtime (started by `run`, or by hand in its own terminal).
     Service {
         #[command(subcommand)]
-        role: service::Role,
+        role: service::ServiceCommand,
     },
     /// Measure the runtime: `ipc` latency, `runtime` step overhead and pool speedup.
     Bench {
@@ -134,20 +134,19 @@ mod tests {
     use fimrh_run::RunContext;
 
     /// The context a child process builds from the arguments the launcher gives it.
-    fn parsed(args: &[String]) -> (service::Role, RunContext) {
+    fn parsed(args: &[String]) -> (service::ServiceCommand, RunContext) {
         let cli = Cli::try_parse_from(std::iter::once("fimrh".to_string()).chain(args.to_vec()))
             .unwrap_or_else(|e| panic!("{args:?}: {e}"));
         let Command::Service { role } = cli.command else {
             panic!("not a service: {args:?}");
         };
         let ctx = match &role {
-            service::Role::World(a) | service::Role::Estimator(a) | service::Role::Gateway(a) => {
-                a.process.context(&a.run_id)
-            }
-            service::Role::Coordinator { args, .. } | service::Role::Worker { args, .. } => {
-                args.process.context(&args.run_id)
-            }
-            service::Role::Echo { .. } => panic!("echo"),
+            service::ServiceCommand::World(a)
+            | service::ServiceCommand::Estimator(a)
+            | service::ServiceCommand::Gateway(a) => a.process.context(&a.run_id),
+            service::ServiceCommand::Coordinator { args, .. }
+            | service::ServiceCommand::Worker { args, .. } => args.process.context(&args.run_id),
+            service::ServiceCommand::Echo { .. } => panic!("echo"),
         };
         (role, ctx.expect("context"))
     }
@@ -185,14 +184,15 @@ mod tests {
             assert_eq!(got.config, ctx.config, "{role}: config");
             assert_eq!((&got.run_id, &got.out), (&ctx.run_id, &ctx.out), "{role}");
             match (role, parsed_role) {
-                (Role::World, service::Role::World(_))
-                | (Role::Coordinator, service::Role::Coordinator { workers: None, .. }) => {
+                (Role::World, service::ServiceCommand::World(_))
+                | (Role::Coordinator, service::ServiceCommand::Coordinator { workers: None, .. }) =>
+                {
                     assert_eq!(got.realization, ctx.realization, "{role}: realization");
                 }
-                (Role::Estimator, service::Role::Estimator(_)) => {}
+                (Role::Estimator, service::ServiceCommand::Estimator(_)) => {}
                 (
                     Role::Worker(k),
-                    service::Role::Worker {
+                    service::ServiceCommand::Worker {
                         index,
                         threads: None,
                         cpu,

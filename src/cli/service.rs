@@ -9,7 +9,7 @@ use fimrh_run::say;
 
 /// `fimrh service` roles.
 #[derive(Debug, Subcommand)]
-pub enum Role {
+pub enum ServiceCommand {
     /// The world simulator.
     World(ServiceArgs),
     /// The estimator.
@@ -70,25 +70,29 @@ pub struct ServiceArgs {
     pub launcher: Option<u32>,
 }
 
-impl Role {
+impl ServiceCommand {
     /// The process's name in messages: its role, and a worker's index.
     pub fn name(&self) -> String {
         match self {
-            Role::World(_) => "world".into(),
-            Role::Estimator(_) => "estimator".into(),
-            Role::Coordinator { .. } => "coordinator".into(),
-            Role::Worker { index, .. } => format!("worker-{index}"),
-            Role::Gateway(_) => "gateway".into(),
-            Role::Echo { .. } => "echo".into(),
+            ServiceCommand::World(_) => "world".into(),
+            ServiceCommand::Estimator(_) => "estimator".into(),
+            ServiceCommand::Coordinator { .. } => "coordinator".into(),
+            ServiceCommand::Worker { index, .. } => format!("worker-{index}"),
+            ServiceCommand::Gateway(_) => "gateway".into(),
+            ServiceCommand::Echo { .. } => "echo".into(),
         }
     }
 
     /// The launcher this process was started by, if any.
     fn launcher(&self) -> Option<u32> {
         match self {
-            Role::World(a) | Role::Estimator(a) | Role::Gateway(a) => a.launcher,
-            Role::Coordinator { args, .. } | Role::Worker { args, .. } => args.launcher,
-            Role::Echo { .. } => None,
+            ServiceCommand::World(a)
+            | ServiceCommand::Estimator(a)
+            | ServiceCommand::Gateway(a) => a.launcher,
+            ServiceCommand::Coordinator { args, .. } | ServiceCommand::Worker { args, .. } => {
+                args.launcher
+            }
+            ServiceCommand::Echo { .. } => None,
         }
     }
 
@@ -98,14 +102,14 @@ impl Role {
             fimrh_run::follow_launcher(pid)?;
         }
         match self {
-            Role::World(a) => {
+            ServiceCommand::World(a) => {
                 let ctx = a.process.context(&a.run_id)?;
                 let r = fimrh_world::run(&ctx)?;
                 if r.rejected_moves > 0 {
                     say!("rejected {} move message(s)", r.rejected_moves);
                 }
             }
-            Role::Estimator(a) => {
+            ServiceCommand::Estimator(a) => {
                 let ctx = a.process.context(&a.run_id)?;
                 let r = fimrh_estimator::run(&ctx)?;
                 if r.rejected > 0 {
@@ -119,7 +123,7 @@ impl Role {
                     );
                 }
             }
-            Role::Coordinator { args, workers } => {
+            ServiceCommand::Coordinator { args, workers } => {
                 if let Some(w) = workers {
                     at_most_workers("--workers", w)?;
                 }
@@ -152,7 +156,7 @@ impl Role {
                     say!("waited {wait:.2} s for the estimate of step {step}");
                 }
             }
-            Role::Worker {
+            ServiceCommand::Worker {
                 args,
                 index,
                 threads,
@@ -176,8 +180,8 @@ impl Role {
                 }
                 fimrh_planner::run_worker(&ctx, index, cpu)?;
             }
-            Role::Gateway(a) => super::worker::gateway(&a.process.context(&a.run_id)?)?,
-            Role::Echo {
+            ServiceCommand::Gateway(a) => super::worker::gateway(&a.process.context(&a.run_id)?)?,
+            ServiceCommand::Echo {
                 run_id,
                 payload,
                 wait,

@@ -5,10 +5,11 @@
 //! of magnitude) with its 95 % confidence interval, and the tables and sentences that say what
 //! is significant and how large a difference the data rule out.
 
-use fimrh_core::stats::{
-    hodges_lehmann, hodges_lehmann_ratio, holm, median, wilcoxon, Shift, ShiftOptions, StatsError,
+use crate::stats::{
+    hodges_lehmann, hodges_lehmann_ratio, holm, wilcoxon, Shift, ShiftOptions, StatsError,
     Wilcoxon, WilcoxonMethod, WilcoxonOptions,
 };
+use fimrh_core::stats::median;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 

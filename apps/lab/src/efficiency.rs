@@ -188,7 +188,7 @@ fn share(est: &[Vector5<f64>], f: impl Fn(&Vector5<f64>) -> bool) -> f64 {
 
 /// The standard normal quantile, fimrh-core's (Acklam's approximation refined by a Halley
 /// step), which the reports' statistics use too.
-pub use fimrh_core::stats::normal_quantile;
+pub use crate::stats::normal_quantile;
 
 /// The χ² quantile at p with k degrees of freedom (Wilson–Hilferty).
 pub fn chi_square_quantile(p: f64, k: usize) -> f64 {

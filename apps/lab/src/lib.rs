@@ -20,6 +20,7 @@ pub mod figures;
 pub mod flight;
 pub mod paper;
 pub mod shard;
+pub mod stats;
 pub mod sweep;
 pub mod team;
 

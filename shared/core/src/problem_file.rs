@@ -2,12 +2,12 @@
 //! planner settings), parsed strictly and validated, every error naming the field.
 
 use crate::config::{
-    check_penalty, MAX_ABS_K, MAX_COORDINATE, MAX_DEADLINE_MS, MAX_GAMMA, MAX_MOVE, MAX_NOISE_VAR,
-    MAX_SENSORS, MAX_STEPS, MIN_NOISE_VAR,
+    check_penalty, MAX_ABS_K, MAX_COORDINATE, MAX_GAMMA, MAX_NOISE_VAR, MAX_SENSORS, MAX_STEPS,
+    MIN_NOISE_VAR,
 };
 use crate::fisher::{self, Block, Criterion};
 use crate::model::NodeParams;
-use crate::plan::{Envelope, Method, MoveSet, PlanNode, PlanProblem, PlannerSettings, MAX_HORIZON};
+use crate::plan::{Envelope, Method, MoveSet, PlanNode, PlanProblem, PlannerSettings};
 use nalgebra::Vector3;
 use serde::Deserialize;
 
@@ -104,10 +104,10 @@ fn one() -> f64 {
     1.0
 }
 fn default_beam() -> usize {
-    24
+    crate::plan::DEFAULT_BEAM
 }
 fn default_beta() -> f64 {
-    1.02
+    crate::plan::DEFAULT_BETA
 }
 fn yes() -> bool {
     true
@@ -196,53 +196,29 @@ pub fn to_problem(f: ProblemFile) -> Result<(PlanProblem, u64), ProblemFileError
         });
     }
     let p = &f.planner;
-    if p.horizon == 0 || p.horizon > MAX_HORIZON {
-        return Err(err!(
-            "planner.horizon must be in 1..={MAX_HORIZON}, got {}",
-            p.horizon
-        ));
-    }
-    if !(p.discount > 0.0 && p.discount <= 1.0) {
-        return Err(err!(
-            "planner.discount must be in (0, 1], got {}",
-            p.discount
-        ));
-    }
-    if !(p.step_length.is_finite() && p.step_length > 0.0) {
-        return Err(err!(
-            "planner.step_length must be a positive finite number, got {}",
-            p.step_length
-        ));
-    }
-    if !(p.climb.is_finite() && p.climb >= 0.0) {
-        return Err(err!(
-            "planner.climb must be a finite number ≥ 0, got {}",
-            p.climb
-        ));
-    }
-    for (key, v) in [
-        ("planner.step_length", p.step_length),
-        ("planner.climb", p.climb),
-    ] {
-        if v > MAX_MOVE {
-            return Err(err!("{key} must be at most {MAX_MOVE} m, got {v}"));
-        }
-    }
-    if p.beam == 0 {
-        return Err(err!("planner.beam must be at least 1, got 0"));
-    }
-    if let Some(d) = p.deadline_ms {
-        if d == 0 || d > MAX_DEADLINE_MS {
-            return Err(err!(
-                "planner.deadline_ms must be in 1..={MAX_DEADLINE_MS} (a year), or absent, got {d}"
-            ));
-        }
-    }
-    if p.method == Method::DpS && !(p.beta.is_finite() && p.beta > 1.0) {
-        return Err(err!(
-            "planner.beta must be a finite number > 1 for dp_s, got {}",
-            p.beta
-        ));
+    let moves = MoveSet {
+        step_length: p.step_length,
+        climb: p.climb,
+    };
+    let settings = PlannerSettings {
+        method: p.method,
+        horizon: p.horizon,
+        discount: p.discount,
+        beam: p.beam,
+        beta: p.beta,
+        criterion: p.criterion,
+        branch_and_bound: p.branch_and_bound,
+        deadline: p.deadline_ms.map(std::time::Duration::from_millis),
+    };
+    // The checks a config's [planner] and [moves] get, every problem at once.
+    let problems: Vec<String> = moves
+        .problems("planner")
+        .into_iter()
+        .chain(settings.problems())
+        .map(|e| e.to_string())
+        .collect();
+    if !problems.is_empty() {
+        return Err(ProblemFileError(problems.join("; ")));
     }
     if p.method == Method::DpS {
         check_penalty(f.step, p.horizon, p.beta).map_err(|m| err!("planner.beta: {m}"))?;
@@ -260,20 +236,8 @@ pub fn to_problem(f: ProblemFile) -> Result<(PlanProblem, u64), ProblemFileError
         nodes,
         envelope,
         keep_away: Vec::new(),
-        moves: MoveSet {
-            step_length: p.step_length,
-            climb: p.climb,
-        },
-        settings: PlannerSettings {
-            method: p.method,
-            horizon: p.horizon,
-            discount: p.discount,
-            beam: p.beam,
-            beta: p.beta,
-            criterion: p.criterion,
-            branch_and_bound: p.branch_and_bound,
-            deadline: p.deadline_ms.map(std::time::Duration::from_millis),
-        },
+        moves,
+        settings,
     };
     Ok((problem, p.seed))
 }

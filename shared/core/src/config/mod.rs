@@ -6,9 +6,10 @@
 
 use crate::estimate::{Objective, Solver};
 use crate::fisher::Criterion;
-use crate::plan::{Method, MAX_HORIZON};
+use crate::plan::Method;
 use serde::{Deserialize, Serialize};
 
+mod checks;
 mod effort;
 mod envelope;
 pub mod limits;
@@ -333,9 +334,11 @@ pub struct PlannerConfig {
     pub horizon: usize,
     /// Discount λ ∈ (0, 1].
     pub discount: f64,
-    /// Beam width of `prune`.
+    /// Beam width of `prune` (default [`crate::plan::DEFAULT_BEAM`]).
+    #[serde(default = "default_beam")]
     pub beam: usize,
-    /// β > 1 of `dp_s`.
+    /// β > 1 of `dp_s` (default [`crate::plan::DEFAULT_BETA`]).
+    #[serde(default = "default_beta")]
     pub beta: f64,
     /// Cost criterion of greedy, prune and dp.
     #[serde(default)]
@@ -459,6 +462,14 @@ fn yes() -> bool {
     true
 }
 
+fn default_beam() -> usize {
+    crate::plan::DEFAULT_BEAM
+}
+
+fn default_beta() -> f64 {
+    crate::plan::DEFAULT_BETA
+}
+
 fn ten() -> usize {
     10
 }
@@ -484,6 +495,22 @@ fn invalid(key: &str, message: impl Into<String>) -> ConfigError {
     ConfigError::Invalid {
         key: key.to_string(),
         message: message.into(),
+    }
+}
+
+/// The first of `problems`, its message followed by the others (`; key: message` each); none:
+/// Ok.
+fn all_of(problems: Vec<ConfigError>) -> Result<(), ConfigError> {
+    let mut rest = problems.into_iter();
+    match rest.next() {
+        None => Ok(()),
+        Some(ConfigError::Invalid { key, mut message }) => {
+            for other in rest {
+                message.push_str(&format!("; {other}"));
+            }
+            Err(ConfigError::Invalid { key, message })
+        }
+        Some(other) => Err(other),
     }
 }
 
@@ -610,43 +637,9 @@ impl Config {
                 limit(&key, limits::COORDINATE, v)?;
             }
         }
-        let m = &self.moves;
-        if !(m.step_length.is_finite() && m.step_length > 0.0) {
-            return Err(invalid(
-                "moves.step_length",
-                format!("must be a positive finite number, got {}", m.step_length),
-            ));
-        }
-        if !(m.climb.is_finite() && m.climb >= 0.0) {
-            return Err(invalid(
-                "moves.climb",
-                format!("must be a finite number ≥ 0, got {}", m.climb),
-            ));
-        }
-        within(
-            "moves.step_length",
-            "a move (m)",
-            m.step_length,
-            0.0,
-            MAX_MOVE,
-        )?;
-        within("moves.climb", "a move (m)", m.climb, 0.0, MAX_MOVE)?;
+        all_of(crate::settings::move_set(self).problems("moves"))?;
         let p = &self.planner;
-        if p.horizon == 0 || p.horizon > MAX_HORIZON {
-            return Err(invalid(
-                "planner.horizon",
-                format!("must be in 1..={MAX_HORIZON}, got {}", p.horizon),
-            ));
-        }
-        if !(p.discount > 0.0 && p.discount <= 1.0) {
-            return Err(invalid(
-                "planner.discount",
-                format!("must be in (0, 1], got {}", p.discount),
-            ));
-        }
-        if p.beam == 0 {
-            return Err(invalid("planner.beam", "must be at least 1, got 0"));
-        }
+        all_of(crate::settings::planner_settings(self, p.method).problems())?;
         if p.coordination == crate::team::Coordination::Joint && self.agents.len() > 1 {
             let (a, t) = (self.agents.len(), p.horizon);
             let most = crate::team::MAX_JOINT_MOVES_WITH_DEADLINE;
@@ -677,14 +670,6 @@ impl Config {
         }
         if p.rounds == 0 {
             return Err(invalid("planner.rounds", "must be at least 1, got 0"));
-        }
-        if let Some(d) = p.deadline_ms {
-            if d == 0 || d > MAX_DEADLINE_MS {
-                return Err(invalid(
-                    "planner.deadline_ms",
-                    format!("must be in 1..={MAX_DEADLINE_MS} (a year), or absent, got {d}"),
-                ));
-            }
         }
         if p.plan_at == PlanAt::Truth && self.runtime.world == RoleHost::External {
             return Err(invalid(
@@ -729,18 +714,8 @@ impl Config {
                 return Err(invalid("planner.methods", format!("lists `{a}` twice")));
             }
         }
-        let uses_dp_s = p.method == Method::DpS || p.methods.contains(&Method::DpS);
-        if uses_dp_s && !(p.beta.is_finite() && p.beta > 1.0) {
-            return Err(invalid(
-                "planner.beta",
-                format!("must be a finite number > 1 for dp_s, got {}", p.beta),
-            ));
-        }
-        if !p.beta.is_finite() || p.beta <= 0.0 {
-            return Err(invalid(
-                "planner.beta",
-                format!("must be a positive finite number, got {}", p.beta),
-            ));
+        if p.methods.contains(&Method::DpS) && !(p.beta.is_finite() && p.beta > 1.0) {
+            return Err(checks::beta_for_dp_s(p.beta));
         }
         if p.method == Method::DpS {
             self.check_penalty()?;

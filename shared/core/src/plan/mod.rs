@@ -29,6 +29,10 @@ use std::f64::consts::FRAC_1_SQRT_2;
 pub const N_MOVES: usize = 24;
 /// Largest horizon any planner accepts.
 pub const MAX_HORIZON: usize = 8;
+/// The beam width of `prune` where a config or a problem file gives none.
+pub const DEFAULT_BEAM: usize = 24;
+/// β of `dp_s` where a config or a problem file gives none.
+pub const DEFAULT_BETA: f64 = 1.02;
 /// Deepest search tree: the moves of a whole team plan (agents × horizon) in a joint search.
 pub const MAX_DEPTH: usize = 16;
 /// The version of the search's arithmetic: the tree, its bounds, the leaf kernel and the
