@@ -1,6 +1,6 @@
 //! The planner coordinator.
 
-use crate::JOBS_IN_FLIGHT;
+use crate::book::{Answer, JobBook};
 use fimrh_core::closed_loop::PlannerRole;
 use fimrh_core::config::NoWorkers;
 use fimrh_core::fisher::Block;
@@ -20,7 +20,6 @@ use fimrh_ipc::{
 use fimrh_run::dir::{self, PlannerRow};
 use fimrh_run::{say, RunContext, ServiceError};
 use rand_chacha::ChaCha8Rng;
-use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 /// What the coordinator did.
@@ -324,36 +323,18 @@ struct Workers {
     last_scan: Option<Instant>,
 }
 
-/// One worker's place in the pool.
+/// One worker's place in the pool, from search to search (what it holds within one search is
+/// the [`JobBook`]'s).
 #[derive(Debug, Default)]
 struct Slot {
     /// The live node serving this worker's job channel at the last scan.
     node: Option<UniqueNodeId>,
     /// The node that has been sent the current problem.
     has_problem: Option<UniqueNodeId>,
-    /// Jobs sent to it and not answered (by anyone).
-    in_flight: Vec<usize>,
-    /// It sat on a job far longer than the others took: it gets no new job until it answers.
+    /// It sat on a job far longer than the others took, in the last search, and has not
+    /// answered since: it gets no new job until it does.
     slow: bool,
 }
-
-impl Slot {
-    /// Alive and answering.
-    fn answering(&self) -> bool {
-        self.node.is_some() && !self.slow
-    }
-
-    /// Alive, answering, and with room for another job.
-    fn can_take(&self) -> bool {
-        self.answering() && self.in_flight.len() < JOBS_IN_FLIGHT
-    }
-}
-
-/// A job in flight for longer than this (and than [`SLOW_FACTOR`] times the longest answered
-/// one of the search) is dealt again once nothing else is left to deal.
-const SLOW_AFTER: Duration = Duration::from_millis(50);
-/// See [`SLOW_AFTER`].
-const SLOW_FACTOR: u32 = 8;
 
 /// The exact search of `team` over the pool — one agent's problem, or the joint search of a team
 /// (every agent's moves in one tree, agent 0's first) — with the same result as the search in
@@ -385,17 +366,17 @@ fn distributed(
     let message = Problem::of(seq, agent, team);
     for slot in workers.slots.iter_mut() {
         slot.has_problem = None;
-        slot.in_flight.clear();
     }
-    let mut pending: VecDeque<usize> = (0..prefixes.len()).collect();
+    let alive: Vec<bool> = workers.slots.iter().map(|s| s.node.is_some()).collect();
+    let slow: Vec<bool> = workers.slots.iter().map(|s| s.slow).collect();
+    let mut book = JobBook::new(prefixes.len(), &alive, &slow);
     let mut stats = SearchStats::default();
     let mut best: Option<Best> = None;
     // Built only if the coordinator has to search itself (or bound what nobody searched).
     let mut tree: Option<SearchTree> = None;
-    // With a deadline: when the search stops, the subtrees never searched, and the least lower
-    // bound of those left unfinished (the certified gap is the best cost minus it).
+    // With a deadline: when the search stops, and the least lower bound of the subtrees left
+    // unfinished (the certified gap is the best cost minus it).
     let deadline = problem.settings.deadline.map(|d| Instant::now() + d);
-    let mut abandoned: Vec<usize> = Vec::new();
     let mut open_bound = f64::INFINITY;
     let mut unfinished = false;
     let job = |id: usize, best: &Option<Best>| {
@@ -414,14 +395,9 @@ fn distributed(
             budget_ns,
         }
     };
-    let mut done = vec![false; prefixes.len()];
-    // When each job was first dealt, and whether it was dealt again for a slow worker.
-    let mut dealt: Vec<Option<Instant>> = vec![None; prefixes.len()];
-    let mut copied = vec![false; prefixes.len()];
-    let mut longest = Duration::ZERO;
     let mut silent = false;
     let mut patience = fimrh_ipc::Patience::new(ctx.timeout());
-    loop {
+    let result = loop {
         // A run that is told to stop stops searching (its workers leave too, and are not
         // lost workers to work around).
         check_signal(node)?;
@@ -432,55 +408,35 @@ fn distributed(
                 .last_scan
                 .is_none_or(|t| t.elapsed() >= FULL_SCAN_EVERY)
         {
-            scan(node, pool, &mut workers.slots, &mut pending, report);
+            scan(node, pool, &mut workers.slots, &mut book, report);
             workers.last_scan = Some(Instant::now());
             silent = false;
         }
         let slots = &mut workers.slots;
         if deadline.is_some_and(|t| Instant::now() >= t) {
             // Past the deadline nothing more is dealt: what is left stays unsearched.
-            for id in pending.drain(..) {
-                if !done[id] {
-                    done[id] = true;
-                    abandoned.push(id);
-                }
-            }
+            book.abandon_pending();
         }
         // A worker that sits on a job far longer than the others took (stopped, hung, starved)
         // has its jobs dealt again once nothing else is left; the first answer counts, and it
         // gets no new job until it answers.
-        if pending.is_empty() {
-            let limit = SLOW_AFTER.max(longest * SLOW_FACTOR);
-            for (k, slot) in slots.iter_mut().enumerate() {
-                let late: Vec<usize> = slot
-                    .in_flight
-                    .iter()
-                    .copied()
-                    .filter(|&id| !copied[id] && dealt[id].is_some_and(|t| t.elapsed() > limit))
-                    .collect();
-                if late.is_empty() {
-                    continue;
-                }
-                if !slot.slow {
-                    slot.slow = true;
-                    report.slow_workers += 1;
-                    say!(
-                        "planner worker {k} has not answered for {:.0} ms; dealing its {} \
-                         job(s) again",
-                        limit.as_secs_f64() * 1e3,
-                        late.len()
-                    );
-                }
-                for id in late {
-                    copied[id] = true;
-                    report.redealt += 1;
-                    pending.push_back(id);
-                }
+        let limit = book.late_after();
+        for late in book.deal_late_again(Instant::now()) {
+            if late.newly_slow {
+                report.slow_workers += 1;
+                say!(
+                    "planner worker {} has not answered for {:.0} ms; dealing its {} job(s) \
+                     again",
+                    late.worker,
+                    limit.as_secs_f64() * 1e3,
+                    late.jobs
+                );
             }
+            report.redealt += late.jobs;
         }
         // Deal: every live, answering worker holds up to JOBS_IN_FLIGHT jobs.
         for k in 0..slots.len() {
-            while slots[k].can_take() && !pending.is_empty() {
+            while let Some(id) = book.deal(k, Instant::now()) {
                 if slots[k].has_problem != slots[k].node {
                     // New (or restarted) workers get the problem first; the others ignore a
                     // copy of one they have.
@@ -489,23 +445,20 @@ fn distributed(
                         s.has_problem = s.node;
                     }
                 }
-                let Some(id) = pending.pop_front() else { break };
                 pool.jobs[k].send(&job(id, &best))?;
-                slots[k].in_flight.push(id);
-                dealt[id].get_or_insert_with(Instant::now);
             }
         }
-        if done.iter().all(|&d| d) {
-            break;
+        if book.all_done() {
+            break Ok(());
         }
-        if !pending.is_empty() && !slots.iter().any(Slot::answering) {
+        if book.stranded() {
             match ctx.on_no_workers() {
                 NoWorkers::Stop => {
-                    return Err(ServiceError::Protocol(format!(
+                    break Err(ServiceError::Protocol(format!(
                         "no planner worker is alive and answering (of {}) with {} of {} \
                          subtrees of step {} unsearched, and --on-no-workers is stop",
                         slots.len(),
-                        pending.len(),
+                        book.pending(),
                         prefixes.len(),
                         problem.step
                     )))
@@ -519,21 +472,20 @@ fn distributed(
                             if let Some((b, s)) = plan::exact_incumbent(&t, &problem.settings)? {
                                 best = better(best, Some(b));
                                 // A worker that answered job 0 has counted this search.
-                                if !done[0] {
+                                if !book.is_done(0) {
                                     stats.merge(&s);
                                 }
                             }
                             tree.insert(t)
                         }
                     };
-                    while let Some(id) = pending.pop_front() {
+                    while let Some(id) = book.take() {
                         check_signal(node)?;
                         let o = tree.search_until(&prefixes[id], best, deadline)?;
                         if !o.finished {
                             unfinished = true;
                             open_bound = open_bound.min(tree.lower_bound(&prefixes[id])?);
                         }
-                        done[id] = true;
                         best = better(best, o.best);
                         stats.merge(&o.stats);
                         report.searched_in_place += 1;
@@ -547,7 +499,7 @@ fn distributed(
             Err(IpcError::Timeout { .. }) => {
                 silent = true;
                 if patience.exhausted() {
-                    return Err(IpcError::Timeout {
+                    break Err(IpcError::Timeout {
                         service: pool.results.name().to_string(),
                         timeout: ctx.timeout(),
                     }
@@ -555,38 +507,27 @@ fn distributed(
                 }
                 continue;
             }
-            Err(e) => return Err(e.into()),
+            Err(e) => break Err(e.into()),
         };
-        let id = r.id as usize;
-        if let Some(slot) = slots.get_mut(r.worker as usize) {
-            if slot.slow {
-                slot.slow = false;
-                say!("planner worker {} answers again", r.worker);
-            }
+        if book.heard(r.worker as usize) {
+            say!("planner worker {} answers again", r.worker);
         }
         if r.seq != seq {
             // An answer to an earlier problem, from a job dealt twice.
             report.stale += 1;
             continue;
         }
-        if id >= prefixes.len() || r.worker as usize >= slots.len() {
-            report.rejected += 1;
-            tracing::warn!(seq, id, worker = r.worker, "rejected a job result");
-            continue;
-        }
-        slots[r.worker as usize].in_flight.retain(|&j| j != id);
-        if done[id] {
-            report.stale += 1;
-            continue;
-        }
-        done[id] = true;
-        if let Some(t) = dealt[id] {
-            longest = longest.max(t.elapsed());
-        }
-        // A copy dealt for a slow worker may be anywhere: it is answered.
-        pending.retain(|&j| j != id);
-        for slot in slots.iter_mut() {
-            slot.in_flight.retain(|&j| j != id);
+        match book.answer(r.worker as usize, r.id as usize, Instant::now()) {
+            Answer::Unknown => {
+                report.rejected += 1;
+                tracing::warn!(seq, id = r.id, worker = r.worker, "rejected a job result");
+                continue;
+            }
+            Answer::Again => {
+                report.stale += 1;
+                continue;
+            }
+            Answer::First => {}
         }
         patience.reset();
         if r.finished == 0 {
@@ -599,14 +540,20 @@ fn distributed(
             leaves_skipped: r.leaves_skipped,
             subtrees_pruned: r.subtrees_pruned,
         });
+    };
+    // What the book learnt of the workers' slowness carries over to the next search.
+    for (k, slot) in workers.slots.iter_mut().enumerate() {
+        slot.slow = book.slow(k);
     }
+    result?;
+    let abandoned = book.abandoned();
     report.jobs += prefixes.len() - abandoned.len();
     if !abandoned.is_empty() || (deadline.is_some() && best.is_none()) {
         let tree = match &mut tree {
             Some(t) => t,
             None => tree.insert(SearchTree::team(team, steps)?),
         };
-        for &id in &abandoned {
+        for &id in abandoned {
             open_bound = open_bound.min(tree.lower_bound(&prefixes[id])?);
         }
         if best.is_none() {
@@ -629,12 +576,12 @@ fn distributed(
 }
 
 /// Look at which workers are alive. A worker whose node died (or was replaced by a restarted
-/// process) loses its unanswered jobs: they go back to the front of `pending`.
+/// process) loses its unanswered jobs: they go back to the front of the book's queue.
 fn scan(
     node: &fimrh_ipc::Node,
     pool: &Pool,
     slots: &mut [Slot],
-    pending: &mut VecDeque<usize>,
+    book: &mut JobBook,
     report: &mut CoordinatorReport,
 ) {
     let live = LiveNodes::scan();
@@ -644,30 +591,23 @@ fn scan(
         if now == slot.node {
             continue;
         }
+        // A new process (a restarted worker, a remote worker that joined or came back) has not
+        // been slow yet: it gets jobs.
+        let held = book.replaced(k, now.is_some());
         if slot.node.is_some() {
             died = true;
             report.worker_losses += 1;
-            report.reassigned += slot.in_flight.len();
+            report.reassigned += held;
             let how = if now.is_some() {
                 " and was replaced"
             } else {
                 ""
             };
-            say!(
-                "planner worker {k} died{how}; dealing its {} job(s) again",
-                slot.in_flight.len()
-            );
+            say!("planner worker {k} died{how}; dealing its {held} job(s) again");
         } else if report.worker_losses > 0 {
             say!("planner worker {k} is back");
         }
-        for id in slot.in_flight.drain(..).rev() {
-            if !pending.contains(&id) {
-                pending.push_front(id);
-            }
-        }
         slot.node = now;
-        // A new process (a restarted worker, a remote worker that joined or came back) has not
-        // been slow yet: it gets jobs.
         slot.slow = false;
     }
     if died {

@@ -10,6 +10,7 @@
 //! bound. The coordinator folds the answers with the tie-break rule (docs/architecture.md), so the moves do not
 //! depend on the pool size. The other methods are cheap and planned in place.
 
+mod book;
 mod coordinator;
 pub mod job;
 mod worker;
