@@ -76,6 +76,32 @@ pub enum AfterDeath {
     RunOver,
 }
 
+/// The restarts of one process within the last [`RESTART_WINDOW`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RestartWindow {
+    /// When it was restarted, oldest first.
+    times: VecDeque<Instant>,
+}
+
+impl RestartWindow {
+    /// The restarts within [`RESTART_WINDOW`] before `now` (older ones are forgotten).
+    pub fn recent(&mut self, now: Instant) -> usize {
+        while self
+            .times
+            .front()
+            .is_some_and(|t| now.saturating_duration_since(*t) > RESTART_WINDOW)
+        {
+            self.times.pop_front();
+        }
+        self.times.len()
+    }
+
+    /// A restart at `now`.
+    pub fn record(&mut self, now: Instant) {
+        self.times.push_back(now);
+    }
+}
+
 /// What to do with a process that may be restarted as `restart` says, that ended with `status`
 /// before its work was done, after `recent` restarts within the last [`RESTART_WINDOW`], while
 /// another essential process still runs (`run_goes_on`).
@@ -228,8 +254,8 @@ pub struct Proc {
     child: Child,
     /// How it ended, once it has ended for good.
     pub ended: Option<Ended>,
-    /// When it was restarted, within the last [`RESTART_WINDOW`].
-    recent: VecDeque<Instant>,
+    /// Its restarts within the last [`RESTART_WINDOW`].
+    recent: RestartWindow,
     /// Restarts over the run.
     restarts: usize,
     /// Since when it has been seen stopped, and whether that was said.
@@ -328,7 +354,7 @@ impl Supervisor {
             restart,
             child,
             ended: None,
-            recent: VecDeque::new(),
+            recent: RestartWindow::default(),
             restarts: 0,
             stopped: None,
         });
@@ -560,20 +586,18 @@ impl Supervisor {
                 .any(|(j, p)| j != i && p.role.essential() && p.ended.is_none());
             let now = Instant::now();
             let p = &mut self.procs[i];
-            while p.recent.front().is_some_and(|t| now - *t > RESTART_WINDOW) {
-                p.recent.pop_front();
-            }
-            let decision = after_death(p.restart, status, p.recent.len(), run_goes_on);
+            let recent = p.recent.recent(now);
+            let decision = after_death(p.restart, status, recent, run_goes_on);
             if decision == AfterDeath::Restart {
                 say!("the {role} process died ({}); restarting it", death(status));
                 match self.start(&self.procs[i].args) {
                     Ok(child) => {
                         let p = &mut self.procs[i];
-                        p.recent.push_back(now);
+                        p.recent.record(now);
                         p.restarts += 1;
                         let what = format!(
                             "restarted ({} of {RESTART_LIMIT} in {} s; {} in all)",
-                            p.recent.len(),
+                            recent + 1,
                             RESTART_WINDOW.as_secs(),
                             p.restarts
                         );

@@ -6,7 +6,9 @@ use crate::options::Role;
 use crate::preflight::{
     choose_wait, files_need, parse_loadavg, shm_need, spinners, Cpus, FILES_BASE, FILES_PER_WORKER,
 };
-use crate::supervisor::{after_death, death, AfterDeath, Restart, Stop, RESTART_LIMIT};
+use crate::supervisor::{
+    after_death, death, AfterDeath, Restart, RestartWindow, Stop, RESTART_LIMIT, RESTART_WINDOW,
+};
 use fimrh_core::config::{Config, RoleHost, Wait};
 use fimrh_run::dir::DirError;
 use fimrh_run::{ServiceError, EXIT_FINAL_WRITE};
@@ -280,4 +282,32 @@ fn the_open_files_need_counts_every_worker() {
     c.runtime.workers = 32;
     c.pool.remote = 0;
     assert!(files_need(&c).files <= 1024, "{:?}", files_need(&c));
+}
+
+/// The restart window forgets a restart once it is older than RESTART_WINDOW, and only then:
+/// RESTART_LIMIT restarts spread just inside one window stop the next one; one more second and
+/// the oldest no longer counts.
+#[test]
+fn the_restart_window_counts_the_restarts_of_the_last_minute() {
+    let t0 = std::time::Instant::now();
+    let s = std::time::Duration::from_secs;
+    let mut w = RestartWindow::default();
+    assert_eq!(w.recent(t0), 0);
+    let step = RESTART_WINDOW / RESTART_LIMIT as u32;
+    for k in 0..RESTART_LIMIT {
+        let now = t0 + step * k as u32;
+        assert_eq!(w.recent(now), k);
+        w.record(now);
+    }
+    // Just inside the window of the first restart: all count, and the next death is not
+    // restarted.
+    let last = t0 + RESTART_WINDOW;
+    assert_eq!(w.recent(last), RESTART_LIMIT);
+    assert_eq!(
+        after_death(Restart::when(true), exited(1), w.recent(last), true),
+        AfterDeath::TooOften
+    );
+    // A second later the first has left the window.
+    assert_eq!(w.recent(last + s(1)), RESTART_LIMIT - 1);
+    assert_eq!(w.recent(last + RESTART_WINDOW + s(1)), 0);
 }

@@ -346,7 +346,10 @@ mod tests {
         let t = Instant::now();
         let mut book = JobBook::new(3, &[true], &[false]);
         deal_all(&mut book, t);
-        assert!(book.deal_late_again(t + ms(500)).is_empty(), "job 2 still waits");
+        assert!(
+            book.deal_late_again(t + ms(500)).is_empty(),
+            "job 2 still waits"
+        );
     }
 
     #[test]

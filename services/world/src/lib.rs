@@ -105,15 +105,16 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
             break;
         }
         measurements.prepare(agents)?;
-        let mut chosen: Vec<Option<usize>> = vec![None; agents];
+        let mut chosen = Chosen::new(step, agents);
         let mut latency = None;
-        while chosen.iter().any(Option::is_none) {
+        let moves = loop {
+            if let Some(all) = chosen.moves() {
+                break all;
+            }
             let mv = moves.recv(&node, ctx.wait(), ctx.timeout())?;
-            let a = mv.agent as usize;
-            let valid = mv.step == step as u64
-                && a < agents
-                && (mv.index as usize) < fimrh_core::plan::N_MOVES;
-            if !valid || chosen[a].is_some() {
+            if chosen.take(&mv) {
+                latency = latency_s(mv.sent_ns);
+            } else {
                 report.rejected_moves += 1;
                 tracing::warn!(
                     step,
@@ -122,17 +123,13 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
                     got_step = mv.step,
                     "rejected a move"
                 );
-                continue;
             }
-            chosen[a] = Some(mv.index as usize);
-            latency = latency_s(mv.sent_ns);
-        }
+        };
         log.push(WorldRow {
             step,
             seconds: t0.elapsed().as_secs_f64(),
             move_latency: latency,
         });
-        let moves: Vec<usize> = chosen.into_iter().flatten().collect();
         // An infeasible move is a broken protocol: the planner plans feasible moves only.
         world
             .apply(&moves)
@@ -148,4 +145,84 @@ pub fn run(ctx: &RunContext) -> Result<WorldReport, ServiceError> {
     // Stay until the run is over, so that the last measurement outlives its publisher.
     control.wait_shutdown(&node, ctx.timeout().max(Duration::from_secs(1)))?;
     Ok(report)
+}
+
+/// The moves of one step as they come: one per agent, for this step, an index among the
+/// [`fimrh_core::plan::N_MOVES`] moves; anything else is refused.
+#[derive(Debug, Clone, PartialEq)]
+struct Chosen {
+    step: u64,
+    moves: Vec<Option<usize>>,
+}
+
+impl Chosen {
+    /// None chosen yet of step `step`'s `agents` moves.
+    fn new(step: usize, agents: usize) -> Self {
+        Self {
+            step: step as u64,
+            moves: vec![None; agents],
+        }
+    }
+
+    /// Take `mv` if it is a move of this step for an agent that has none yet; false if refused.
+    fn take(&mut self, mv: &Move) -> bool {
+        let index = mv.index as usize;
+        match self.moves.get_mut(mv.agent as usize) {
+            Some(slot @ None) if mv.step == self.step && index < fimrh_core::plan::N_MOVES => {
+                *slot = Some(index);
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Every agent's move, in agent order, once all have one.
+    fn moves(&self) -> Option<Vec<usize>> {
+        self.moves.iter().copied().collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mv(step: u64, agent: u32, index: u32) -> Move {
+        Move {
+            step,
+            agent,
+            index,
+            u: [0.0; 3],
+            cost: 0.0,
+            sent_ns: 0,
+        }
+    }
+
+    #[test]
+    fn a_step_takes_one_valid_move_per_agent_in_any_order() {
+        let mut c = Chosen::new(4, 3);
+        assert_eq!(c.moves(), None);
+        assert!(c.take(&mv(4, 2, 23)));
+        assert!(c.take(&mv(4, 0, 0)));
+        assert_eq!(c.moves(), None, "agent 1 has not moved");
+        assert!(c.take(&mv(4, 1, 7)));
+        assert_eq!(c.moves(), Some(vec![0, 7, 23]));
+    }
+
+    #[test]
+    fn moves_of_another_step_agent_or_index_and_repeats_are_refused() {
+        let mut c = Chosen::new(4, 2);
+        for bad in [
+            mv(3, 0, 1),
+            mv(5, 0, 1),
+            mv(4, 2, 1),
+            mv(4, 0, 24),
+            mv(4, u32::MAX, 0),
+        ] {
+            assert!(!c.take(&bad), "{bad:?}");
+        }
+        assert!(c.take(&mv(4, 0, 5)));
+        assert!(!c.take(&mv(4, 0, 6)), "a second move of agent 0");
+        assert!(c.take(&mv(4, 1, 6)));
+        assert_eq!(c.moves(), Some(vec![5, 6]));
+    }
 }
