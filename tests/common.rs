@@ -18,6 +18,23 @@ pub fn fimrh(args: &[&str]) -> Output {
         .expect("the fimrh binary runs")
 }
 
+/// Run `fimrh` with arguments, which must succeed; its stdout.
+pub fn fimrh_ok(args: &[&str]) -> String {
+    let o = fimrh(args);
+    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
+    String::from_utf8(o.stdout).expect("utf-8")
+}
+
+/// `fimrh sim CONFIG --out OUT`, which must succeed.
+pub fn sim_ok(config: &Path, out: &Path) {
+    fimrh_ok(&[
+        "sim",
+        config.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+}
+
 /// A fresh, empty scratch directory unique to this test.
 pub fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("fimrh-test-{}-{name}", std::process::id()));

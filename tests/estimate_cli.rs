@@ -2,13 +2,8 @@
 //! trajectory give back the truth; a run's own measurement log gives that run's estimates bit
 //! for bit; bad files are refused with exit 2, naming the line.
 
-use crate::common::{fimrh, quick_config, read, runtime_lock, scratch, stderr};
+use crate::common::{fimrh_ok, fimrh, quick_config, read, runtime_lock, scratch, stderr};
 
-fn ok(args: &[&str]) -> String {
-    let o = fimrh(args);
-    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
-    String::from_utf8(o.stdout).expect("utf-8")
-}
 
 /// Rows of a CSV file after its header, split at commas.
 fn rows(text: &str) -> Vec<Vec<f64>> {
@@ -24,7 +19,7 @@ fn noise_free_measurements_along_a_sim_trajectory_give_back_the_truth() {
     let cfg = quick_config(&dir, |_| {});
     let cfg = cfg.to_str().expect("utf-8");
     let sim = dir.join("sim");
-    ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
+    fimrh_ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
     let truth = rows(&read(&sim.join("truth.csv")));
     let mut csv = String::from("time,agent,x,y,z,sensor,rss,noise_var\n");
     for p in rows(&read(&sim.join("trajectory.csv"))) {
@@ -47,7 +42,7 @@ fn noise_free_measurements_along_a_sim_trajectory_give_back_the_truth() {
     let flight = dir.join("flight.csv");
     std::fs::write(&flight, csv).expect("write");
     let out = dir.join("fit");
-    let printed = ok(&[
+    let printed = fimrh_ok(&[
         "estimate",
         cfg,
         "--measurements",
@@ -82,7 +77,7 @@ fn a_runs_measurement_log_gives_the_runs_estimates_bit_for_bit() {
     let cfg = quick_config(&dir, |c| c.steps = 12);
     let cfg = cfg.to_str().expect("utf-8");
     let run = dir.join("run");
-    ok(&[
+    fimrh_ok(&[
         "run",
         cfg,
         "--out",
@@ -107,7 +102,7 @@ fn a_runs_measurement_log_gives_the_runs_estimates_bit_for_bit() {
     let flight = dir.join("flight.csv");
     std::fs::write(&flight, csv).expect("write");
     let out = dir.join("fit");
-    ok(&[
+    fimrh_ok(&[
         "estimate",
         cfg,
         "--measurements",
@@ -182,7 +177,7 @@ fn bad_flight_files_are_refused_with_exit_2_naming_the_line() {
     // The same file with the variance given on the command line is accepted.
     let f = dir.join("no-noise.csv");
     let out = dir.join("given");
-    ok(&[
+    fimrh_ok(&[
         "estimate",
         "config/quick.toml",
         "--measurements",
@@ -310,7 +305,7 @@ fn values_beyond_the_limits_a_bom_and_a_huge_field_are_handled_naming_the_line()
         let f = dir.join(format!("{name}.csv"));
         std::fs::write(&f, text).expect("write");
         let out = dir.join(format!("out-{name}"));
-        ok(&[
+        fimrh_ok(&[
             "estimate",
             "config/quick.toml",
             "--measurements",

@@ -2,7 +2,7 @@
 //! trajectory.csv and estimates.csv with the unfaulted in-process `fimrh sim` of the same
 //! config, which is the reference (the determinism contract: they must be byte-identical).
 
-use crate::common::{
+use crate::common::{sim_ok, 
     agent, fimrh, quick, quick_config, read, root, runtime_lock, scratch, stderr, write_config,
 };
 use fimrh_core::team::Coordination;
@@ -21,13 +21,7 @@ fn reference(dir: &Path, steps: usize, horizon: usize) -> (PathBuf, PathBuf) {
         c.planner.horizon = horizon;
     });
     let sim = dir.join("sim");
-    let o = fimrh(&[
-        "sim",
-        cfg.to_str().expect("utf-8"),
-        "--out",
-        sim.to_str().expect("utf-8"),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    sim_ok(&cfg, &sim);
     (cfg, sim)
 }
 
@@ -193,13 +187,7 @@ fn killed_worker_during_a_joint_search_leaves_the_output_unchanged() {
         ];
     });
     let sim = dir.join("sim");
-    let o = fimrh(&[
-        "sim",
-        cfg.to_str().expect("utf-8"),
-        "--out",
-        sim.to_str().expect("utf-8"),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    sim_ok(&cfg, &sim);
     let out = dir.join("run");
     // The measurement log has one line per agent and step: kill once 2 steps are logged, while
     // the pool searches the second step's joint tree.

@@ -3,14 +3,10 @@
 //! workers, planner.csv's costs at the estimate and at the truth, and the settings a config
 //! cannot hold together refused with exit 2.
 
-use crate::common::{fimrh, quick_config, read, runtime_lock, scratch, stderr};
+use crate::common::{fimrh_ok, fimrh, quick_config, read, runtime_lock, scratch, stderr};
 use fimrh_core::config::{Belief, PlanAt};
 use fimrh_run::dir::{self, PlannerRow};
 
-fn run_ok(args: &[&str]) {
-    let o = fimrh(args);
-    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
-}
 
 #[test]
 fn planning_at_the_truth_and_a_truncated_horizon_run_as_in_sim() {
@@ -42,14 +38,14 @@ fn planning_at_the_truth_and_a_truncated_horizon_run_as_in_sim() {
         );
         let sim = dir.join("sim");
         let sim_s = sim.to_str().expect("utf-8");
-        run_ok(&["sim", cfg, "--out", sim_s, "--method", method]);
+        fimrh_ok(&["sim", cfg, "--out", sim_s, "--method", method]);
         let summary: serde_json::Value =
             serde_json::from_str(&read(&sim.join("summary.json"))).expect("json");
         assert_eq!(summary["plan_at"], plan_at.as_str(), "{what}");
         for workers in ["0", "1", "2"] {
             let out = dir.join(format!("run-{workers}"));
             let o = out.to_str().expect("utf-8");
-            run_ok(&[
+            fimrh_ok(&[
                 "run",
                 cfg,
                 "--out",

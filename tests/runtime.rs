@@ -2,13 +2,9 @@
 //! or 4 workers writes byte-identical trajectory.csv and estimates.csv to `fimrh sim`), and a
 //! clean stop.
 
-use crate::common::{agent, fimrh, quick_config, read, runtime_lock, scratch, stderr};
+use crate::common::{fimrh_ok, agent, fimrh, quick_config, read, runtime_lock, scratch, stderr};
 use fimrh_core::team::Coordination;
 
-fn run_ok(args: &[&str]) {
-    let o = fimrh(args);
-    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
-}
 
 #[test]
 fn run_matches_sim_byte_for_byte_with_any_pool_size() {
@@ -29,7 +25,7 @@ fn run_matches_sim_byte_for_byte_with_any_pool_size() {
         });
         let cfg = cfg.to_str().expect("utf-8");
         let sim = dir.join(format!("sim-{method}-{horizon}"));
-        run_ok(&[
+        fimrh_ok(&[
             "sim",
             cfg,
             "--out",
@@ -42,7 +38,7 @@ fn run_matches_sim_byte_for_byte_with_any_pool_size() {
         for (workers, wait) in [("1", "spin"), ("2", "event"), ("4", "spin"), ("0", "auto")] {
             let out = dir.join(format!("run-{method}-{horizon}-{workers}"));
             let o = out.to_str().expect("utf-8");
-            run_ok(&[
+            fimrh_ok(&[
                 "run",
                 cfg,
                 "--out",
@@ -87,7 +83,7 @@ fn several_agents_run_matches_sim() {
         });
         let cfg = cfg.to_str().expect("utf-8");
         let sim = dir.join(format!("sim-{coordination}"));
-        run_ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
+        fimrh_ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
         assert_eq!(read(&sim.join("trajectory.csv")).lines().count(), 1 + 6 * 2);
         let pools: &[&str] = if coordination == Coordination::Joint {
             // The joint search over the pool: 24 subtrees of the 2 agents × T = 2 tree.
@@ -97,7 +93,7 @@ fn several_agents_run_matches_sim() {
         };
         for &workers in pools {
             let out = dir.join(format!("run-{coordination}-{workers}"));
-            run_ok(&[
+            fimrh_ok(&[
                 "run",
                 cfg,
                 "--out",
@@ -130,9 +126,9 @@ fn a_fixed_lag_run_matches_sim() {
     });
     let cfg = cfg.to_str().expect("utf-8");
     let sim = dir.join("sim");
-    run_ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
+    fimrh_ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
     let out = dir.join("run");
-    run_ok(&[
+    fimrh_ok(&[
         "run",
         cfg,
         "--out",
@@ -167,11 +163,11 @@ fn a_run_with_the_most_workers_matches_sim() {
     let cfg = quick_config(&dir, |c| c.steps = 12);
     let cfg = cfg.to_str().expect("utf-8");
     let sim = dir.join("sim");
-    run_ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
+    fimrh_ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
     let most = fimrh_ipc::MAX_WORKERS.to_string();
     let out = dir.join("run");
     let o = out.to_str().expect("utf-8");
-    run_ok(&["run", cfg, "--out", o, "--workers", &most]);
+    fimrh_ok(&["run", cfg, "--out", o, "--workers", &most]);
     for f in ["trajectory.csv", "estimates.csv"] {
         assert_eq!(
             read(&sim.join(f)),
@@ -588,7 +584,7 @@ fn a_joint_search_with_a_deadline_over_the_pool_certifies_its_gap() {
     config.agents = vec![agent([100.0, -100.0, 50.0]), agent([-100.0, 100.0, 40.0])];
     let cfg = crate::common::write_config(&dir, "config.toml", &config);
     let out = dir.join("run");
-    run_ok(&[
+    fimrh_ok(&[
         "run",
         cfg.to_str().expect("utf-8"),
         "--out",
