@@ -25,6 +25,16 @@ pub struct RunOptions {
     pub seed: Option<u64>,
 }
 
+impl RunOptions {
+    /// The config these options name, with their overrides, validated, and `realization` of its
+    /// seed checked.
+    pub fn load(&self, realization: usize) -> Result<Config, CliError> {
+        let config = load_config(self.config.as_deref(), self.seed, self.method.as_deref())?;
+        check_realization(&config, realization)?;
+        Ok(config)
+    }
+}
+
 /// Options of every process of a run; each overrides its key of the config's `[runtime]`.
 #[derive(Debug, Args)]
 pub struct ProcessOptions {
@@ -161,12 +171,7 @@ impl ProcessOptions {
     /// The context of a process of run `run_id`: the config with these flags applied to its
     /// `[runtime]`, validated.
     pub fn context(&self, run_id: &str) -> Result<RunContext, CliError> {
-        let mut config = load_config(
-            self.run.config.as_deref(),
-            self.run.seed,
-            self.run.method.as_deref(),
-        )?;
-        check_realization(&config, self.realization)?;
+        let mut config = self.run.load(self.realization)?;
         fimrh_ipc::ServiceNames::check_run_id(run_id).map_err(|e| user(format!("--run-id {e}")))?;
         let r = &mut config.runtime;
         if let Some(w) = self.wait {

@@ -1,6 +1,6 @@
 //! `fimrh efficiency`: the estimator's RMSE against the Cramér–Rao bound along one trajectory.
 
-use super::args::{check_realization, load_config, RunOptions};
+use super::args::RunOptions;
 use super::error::{user, CliError};
 use clap::Args;
 use fimrh_lab::efficiency::{self, EfficiencyOptions};
@@ -22,12 +22,7 @@ impl EfficiencyArgs {
     /// Fix the trajectory of `sim`, redraw its noise, refit, and write efficiency.csv and
     /// report.md.
     pub fn execute(self) -> Result<(), CliError> {
-        let config = load_config(
-            self.run.config.as_deref(),
-            self.run.seed,
-            self.run.method.as_deref(),
-        )?;
-        check_realization(&config, self.realization)?;
+        let config = self.run.load(self.realization)?;
         if self.draws < 2 {
             return Err(user(format!(
                 "--draws must be at least 2, got {}",

@@ -1,6 +1,6 @@
 //! `fimrh sim`: one realization in process.
 
-use super::args::{check_realization, load_config, warn_effort, RunOptions};
+use super::args::{warn_effort, RunOptions};
 use super::error::CliError;
 use clap::Args;
 use fimrh_core::closed_loop;
@@ -21,12 +21,7 @@ pub struct SimArgs {
 impl SimArgs {
     /// Run one realization with the config's method and write its files.
     pub fn execute(self) -> Result<(), CliError> {
-        let config = load_config(
-            self.run.config.as_deref(),
-            self.run.seed,
-            self.run.method.as_deref(),
-        )?;
-        check_realization(&config, self.realization)?;
+        let config = self.run.load(self.realization)?;
         let out = &self.run.out;
         // Checked, locked and emptied of an earlier run's files before any computing.
         let _claim = fimrh_run::dir::claim(out, &fimrh_run::dir::RUN_FILES)?;
