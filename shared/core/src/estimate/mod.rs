@@ -29,6 +29,10 @@
 //! measurements come, a step whose warm-started descent ends below every other basin that the
 //! last full search saw ([`Floor`]) stops there, a full search running again at the latest when
 //! the measurements have grown by [`SEARCH_GROWTH`].
+//!
+//! On missions without end, the fixed-lag mode ([`EstimatorSettings::window`]) bounds a step's
+//! cost and the memory: measurements that leave the window are folded into a Gaussian prior at
+//! the estimate of the step they leave ([`Folded`], [`Estimator`]).
 
 mod cg;
 mod kernel;
