@@ -2,8 +2,7 @@
 //! trajectory give back the truth; a run's own measurement log gives that run's estimates bit
 //! for bit; bad files are refused with exit 2, naming the line.
 
-use crate::common::{fimrh_ok, fimrh, quick_config, read, runtime_lock, scratch, stderr};
-
+use crate::common::{fimrh, fimrh_ok, quick_config, read, runtime_lock, scratch, stderr};
 
 /// Rows of a CSV file after its header, split at commas.
 fn rows(text: &str) -> Vec<Vec<f64>> {

@@ -2,8 +2,9 @@
 //! trajectory.csv and estimates.csv with the unfaulted in-process `fimrh sim` of the same
 //! config, which is the reference (the determinism contract: they must be byte-identical).
 
-use crate::common::{sim_ok, 
-    agent, fimrh, quick, quick_config, read, root, runtime_lock, scratch, stderr, write_config,
+use crate::common::{
+    agent, fimrh, quick, quick_config, read, root, runtime_lock, scratch, sim_ok, stderr,
+    write_config,
 };
 use fimrh_core::team::Coordination;
 use nix::sys::signal::{kill, killpg, Signal};

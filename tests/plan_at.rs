@@ -3,10 +3,9 @@
 //! workers, planner.csv's costs at the estimate and at the truth, and the settings a config
 //! cannot hold together refused with exit 2.
 
-use crate::common::{fimrh_ok, fimrh, quick_config, read, runtime_lock, scratch, stderr};
+use crate::common::{fimrh, fimrh_ok, quick_config, read, runtime_lock, scratch, stderr};
 use fimrh_core::config::{Belief, PlanAt};
 use fimrh_run::dir::{self, PlannerRow};
-
 
 #[test]
 fn planning_at_the_truth_and_a_truncated_horizon_run_as_in_sim() {

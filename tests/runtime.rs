@@ -2,9 +2,8 @@
 //! or 4 workers writes byte-identical trajectory.csv and estimates.csv to `fimrh sim`), and a
 //! clean stop.
 
-use crate::common::{fimrh_ok, agent, fimrh, quick_config, read, runtime_lock, scratch, stderr};
+use crate::common::{agent, fimrh, fimrh_ok, quick_config, read, runtime_lock, scratch, stderr};
 use fimrh_core::team::Coordination;
-
 
 #[test]
 fn run_matches_sim_byte_for_byte_with_any_pool_size() {
