@@ -2,8 +2,145 @@
 //! ([`PlannerSettings`]) and the move set's ([`MoveSet`]). One definition, so that a value refused
 //! in one is refused in the other with the same message.
 
-use super::{invalid, ConfigError, MAX_DEADLINE_MS, MAX_MOVE};
+use super::{
+    invalid, limit, limits, within, ConfigError, EstimatorConfig, WorldConfig, MAX_ABS_K,
+    MAX_DEADLINE_MS, MAX_GAMMA, MAX_MOVE, MAX_SENSORS, MAX_WINDOW, MIN_WIDTH, MIN_WINDOW,
+};
+use crate::estimate::Objective;
 use crate::plan::{Method, MoveSet, PlannerSettings, MAX_HORIZON};
+
+impl EstimatorConfig {
+    /// Every value of `[estimator]` outside its range, each named by its `estimator.` key.
+    pub fn problems(&self) -> Vec<ConfigError> {
+        let mut out = Vec::new();
+        if self.starts == 0 || self.starts > 64 {
+            out.push(invalid(
+                "estimator.starts",
+                format!("must be in 1..=64, got {}", self.starts),
+            ));
+        }
+        if let Some(w) = self.window {
+            if !(MIN_WINDOW..=MAX_WINDOW).contains(&w) {
+                out.push(invalid(
+                    "estimator.window",
+                    format!("must be in {MIN_WINDOW}..={MAX_WINDOW}, got {w}"),
+                ));
+            }
+        }
+        if self.objective == Objective::Map && !self.prior {
+            out.push(invalid(
+                "estimator.objective",
+                "`map` fits with the prior the information starts from, so it needs \
+                 estimator.prior = true",
+            ));
+        }
+        out
+    }
+}
+
+impl WorldConfig {
+    /// Every value of `[world]` outside its range, each named by its `world.` key; a range
+    /// that is not two ordered finite numbers is named once, for that.
+    pub fn problems(&self) -> Vec<ConfigError> {
+        let w = self;
+        let mut out = Vec::new();
+        if w.sensors == 0 || w.sensors > MAX_SENSORS {
+            out.push(invalid(
+                "world.sensors",
+                format!("must be in 1..={MAX_SENSORS}, got {}", w.sensors),
+            ));
+        }
+        // The keys already named: later checks of the same range would repeat the problem.
+        let mut named: Vec<&str> = Vec::new();
+        for (key, r) in [
+            ("world.x", w.x),
+            ("world.y", w.y),
+            ("world.z", w.z),
+            ("world.gamma", w.gamma),
+            ("world.k", w.k),
+            ("world.noise_var", w.noise_var),
+        ] {
+            let problem = if !r[0].is_finite() || !r[1].is_finite() {
+                Some(format!("must be two finite numbers, got {r:?}"))
+            } else if r[0] > r[1] {
+                Some(format!("min must not exceed max, got [{}, {}]", r[0], r[1]))
+            } else {
+                let width = r[1] - r[0];
+                if !width.is_finite() {
+                    Some(format!(
+                        "the range [{:?}, {:?}] is too wide: its width overflows",
+                        r[0], r[1]
+                    ))
+                } else if width > 0.0 && width < MIN_WIDTH {
+                    Some(format!(
+                        "a range must be one value or at least {MIN_WIDTH:e} wide, got width \
+                         {width:e} ([{:?}, {:?}])",
+                        r[0], r[1]
+                    ))
+                } else {
+                    None
+                }
+            };
+            if let Some(message) = problem {
+                out.push(invalid(key, message));
+                named.push(key);
+            }
+        }
+        let mut check = |key: &'static str, result: Result<(), ConfigError>| {
+            if let Err(e) = result {
+                if !named.contains(&key) {
+                    out.push(e);
+                    named.push(key);
+                }
+            }
+        };
+        for (key, r) in [("world.x", w.x), ("world.y", w.y), ("world.z", w.z)] {
+            for v in r {
+                check(key, limit(key, limits::COORDINATE, v));
+            }
+        }
+        for v in w.k {
+            check(
+                "world.k",
+                within("world.k", "K (dB)", v, -MAX_ABS_K, MAX_ABS_K),
+            );
+        }
+        check(
+            "world.gamma",
+            within("world.gamma", "the largest γ", w.gamma[1], 0.0, MAX_GAMMA),
+        );
+        if w.noise_var[0] > 0.0 {
+            for v in w.noise_var {
+                check(
+                    "world.noise_var",
+                    limit("world.noise_var", limits::NOISE_VAR, v),
+                );
+            }
+        }
+        if w.gamma[0] <= 0.0 {
+            check(
+                "world.gamma",
+                Err(invalid(
+                    "world.gamma",
+                    format!("must be positive, got [{}, {}]", w.gamma[0], w.gamma[1]),
+                )),
+            );
+        }
+        if w.noise_var[0] <= 0.0 {
+            check(
+                "world.noise_var",
+                Err(invalid(
+                    "world.noise_var",
+                    format!(
+                        "must be positive, got [{}, {}]",
+                        w.noise_var[0], w.noise_var[1]
+                    ),
+                )),
+            );
+        }
+        out
+    }
+}
 
 impl PlannerSettings {
     /// Every value outside its range, in the order of the fields, each named by its
@@ -150,6 +287,20 @@ mod tests {
         assert_eq!(
             dp_s.problems()[0].to_string(),
             "planner.beta: must be a finite number > 1 for dp_s, got 1"
+        );
+    }
+
+    #[test]
+    fn every_bad_range_of_the_world_is_named_once() {
+        let mut w = crate::config::Config::paper().world;
+        assert!(w.problems().is_empty());
+        w.sensors = 0;
+        w.x = [f64::NAN, 1.0];
+        w.k = [-1e9, 0.0];
+        w.noise_var = [0.0, 1.0];
+        assert_eq!(
+            keys(&w.problems()),
+            ["world.sensors", "world.x", "world.k", "world.noise_var"]
         );
     }
 

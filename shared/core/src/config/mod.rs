@@ -539,83 +539,8 @@ impl Config {
         if self.realizations == 0 {
             return Err(invalid("realizations", "must be at least 1, got 0"));
         }
+        all_of(self.world.problems())?;
         let w = &self.world;
-        if w.sensors == 0 || w.sensors > MAX_SENSORS {
-            return Err(invalid(
-                "world.sensors",
-                format!("must be in 1..={MAX_SENSORS}, got {}", w.sensors),
-            ));
-        }
-        for (key, r) in [
-            ("world.x", w.x),
-            ("world.y", w.y),
-            ("world.z", w.z),
-            ("world.gamma", w.gamma),
-            ("world.k", w.k),
-            ("world.noise_var", w.noise_var),
-        ] {
-            if !r[0].is_finite() || !r[1].is_finite() {
-                return Err(invalid(
-                    key,
-                    format!("must be two finite numbers, got {r:?}"),
-                ));
-            }
-            if r[0] > r[1] {
-                return Err(invalid(
-                    key,
-                    format!("min must not exceed max, got [{}, {}]", r[0], r[1]),
-                ));
-            }
-            let width = r[1] - r[0];
-            if !width.is_finite() {
-                return Err(invalid(
-                    key,
-                    format!(
-                        "the range [{:?}, {:?}] is too wide: its width overflows",
-                        r[0], r[1]
-                    ),
-                ));
-            }
-            if width > 0.0 && width < MIN_WIDTH {
-                return Err(invalid(
-                    key,
-                    format!(
-                        "a range must be one value or at least {MIN_WIDTH:e} wide, got width \
-                         {width:e} ([{:?}, {:?}])",
-                        r[0], r[1]
-                    ),
-                ));
-            }
-        }
-        for (key, r) in [("world.x", w.x), ("world.y", w.y), ("world.z", w.z)] {
-            for v in r {
-                limit(key, limits::COORDINATE, v)?;
-            }
-        }
-        for v in w.k {
-            within("world.k", "K (dB)", v, -MAX_ABS_K, MAX_ABS_K)?;
-        }
-        within("world.gamma", "the largest γ", w.gamma[1], 0.0, MAX_GAMMA)?;
-        if w.noise_var[0] > 0.0 {
-            for v in w.noise_var {
-                limit("world.noise_var", limits::NOISE_VAR, v)?;
-            }
-        }
-        if w.gamma[0] <= 0.0 {
-            return Err(invalid(
-                "world.gamma",
-                format!("must be positive, got [{}, {}]", w.gamma[0], w.gamma[1]),
-            ));
-        }
-        if w.noise_var[0] <= 0.0 {
-            return Err(invalid(
-                "world.noise_var",
-                format!(
-                    "must be positive, got [{}, {}]",
-                    w.noise_var[0], w.noise_var[1]
-                ),
-            ));
-        }
         if self.agents.is_empty() || self.agents.len() > MAX_AGENTS {
             return Err(invalid(
                 "agents",
@@ -720,28 +645,7 @@ impl Config {
         if p.method == Method::DpS {
             self.check_penalty()?;
         }
-        let e = &self.estimator;
-        if e.starts == 0 || e.starts > 64 {
-            return Err(invalid(
-                "estimator.starts",
-                format!("must be in 1..=64, got {}", e.starts),
-            ));
-        }
-        if let Some(w) = e.window {
-            if !(MIN_WINDOW..=MAX_WINDOW).contains(&w) {
-                return Err(invalid(
-                    "estimator.window",
-                    format!("must be in {MIN_WINDOW}..={MAX_WINDOW}, got {w}"),
-                ));
-            }
-        }
-        if e.objective == Objective::Map && !e.prior {
-            return Err(invalid(
-                "estimator.objective",
-                "`map` fits with the prior the information starts from, so it needs \
-                 estimator.prior = true",
-            ));
-        }
+        all_of(self.estimator.problems())?;
         if let Some(t) = &self.team_experiment {
             self.validate_team_experiment(t)?;
         }
