@@ -2,7 +2,9 @@
 //! or 4 workers writes byte-identical trajectory.csv and estimates.csv to `fimrh sim`), and a
 //! clean stop.
 
-use crate::common::{agent, fimrh, fimrh_ok, quick_config, read, runtime_lock, scratch, stderr};
+use crate::common::{
+    agent, fimrh, fimrh_ok, quick_config, read, runtime_lock, scratch, sim_ok, stderr,
+};
 use fimrh_core::team::Coordination;
 
 #[test]
@@ -123,13 +125,12 @@ fn a_fixed_lag_run_matches_sim() {
         c.planner.method = fimrh_core::plan::Method::Greedy;
         c.estimator.window = Some(10);
     });
-    let cfg = cfg.to_str().expect("utf-8");
     let sim = dir.join("sim");
-    fimrh_ok(&["sim", cfg, "--out", sim.to_str().expect("utf-8")]);
+    sim_ok(&cfg, &sim);
     let out = dir.join("run");
     fimrh_ok(&[
         "run",
-        cfg,
+        cfg.to_str().expect("utf-8"),
         "--out",
         out.to_str().expect("utf-8"),
         "--workers",

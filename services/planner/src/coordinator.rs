@@ -592,7 +592,8 @@ fn scan(
             continue;
         }
         // A new process (a restarted worker, a remote worker that joined or came back) has not
-        // been slow yet: it gets jobs.
+        // been slow yet: it gets jobs (the book clears its slowness; the search writes it back
+        // to the slot when it ends).
         let held = book.replaced(k, now.is_some());
         if slot.node.is_some() {
             died = true;
@@ -608,7 +609,6 @@ fn scan(
             say!("planner worker {k} is back");
         }
         slot.node = now;
-        slot.slow = false;
     }
     if died {
         // Its subscribers would otherwise keep receiving (and fill up) until someone cleans.

@@ -724,10 +724,11 @@ fn fit_node_scanned(
 /// once an update has 2W, every one but the last W is folded into a Gaussian prior per node, the
 /// quadratic model of their objective at the estimate just made ([`Folded`]), and dropped. The
 /// fits then minimise that model plus the window's terms, and the information of the folded
-/// measurements is theirs at the estimates they were folded at. A step's cost and the memory are bounded by the window whatever the
-/// mission's length; the price is that a basin the folded measurements' model excludes cannot
-/// win again (docs/architecture.md, "Missions without end"). The start scan's sums, which cost
-/// nothing to keep, go on holding every measurement.
+/// measurements is theirs at the estimates they were folded at. A step's cost and the memory
+/// are bounded by the window whatever the mission's length; the price is that a basin the
+/// folded measurements' model excludes cannot win again (docs/architecture.md, "Missions
+/// without end"). The start scan's sums, which cost nothing to keep, go on holding every
+/// measurement.
 #[derive(Debug, Clone)]
 pub struct Estimator {
     settings: EstimatorSettings,
