@@ -47,6 +47,7 @@ impl SearchTree {
         if self.fast.is_none() {
             return;
         }
+        let logdet = self.leaf_cost == LeafCost::LogDet;
         for j in 0..nodes {
             let h = &self.grad[child * nodes + j];
             let b = &sc.invs[cur + j];
@@ -56,27 +57,26 @@ impl SearchTree {
                 h[1].mul_add(y[1], h[2].mul_add(y[2], h[3].mul_add(y[3], h[4] * y[4]))),
             );
             let wu = w * u;
-            let (inv, ld) = if wu < SHERMAN_MORRISON_LIMIT {
+            if wu < SHERMAN_MORRISON_LIMIT {
                 let f = w / (1.0 + wu);
                 let mut nb = *b;
                 for (k, &(a, c)) in UNPACK.iter().enumerate() {
                     nb[k] -= f * y[a] * y[c];
                 }
-                let ld = if self.leaf_cost == LeafCost::LogDet {
-                    sc.logdets[cur + j] + wu.ln_1p()
-                } else {
-                    0.0
-                };
-                (nb, ld)
+                sc.invs[next + j] = nb;
+                // Only the D-optimal cost reads the log dets (the others leave them stale).
+                if logdet {
+                    sc.logdets[next + j] = sc.logdets[cur + j] + wu.ln_1p();
+                }
             } else {
                 let s = &sc.sums[next + j];
-                match (packed::inverse(s), packed::log_det(s, 0.0)) {
+                let (inv, ld) = match (packed::inverse(s), packed::log_det(s, 0.0)) {
                     (Some(i), Some(l)) => (i, l),
                     _ => (*b, sc.logdets[cur + j] + wu.ln_1p()),
-                }
-            };
-            sc.invs[next + j] = inv;
-            sc.logdets[next + j] = ld;
+                };
+                sc.invs[next + j] = inv;
+                sc.logdets[next + j] = ld;
+            }
         }
     }
 
@@ -118,13 +118,17 @@ impl SearchTree {
         };
         // The first of the lowest costs is the lexicographically smallest of the siblings.
         let lower = |a: usize, b: usize| if costs[b] < costs[a] { b } else { a };
-        let chosen = if self.constrained {
-            let parent = self.parent(sc, d);
-            moves
-                .filter(|&c| self.allowed(sc, d, self.children[parent * N_MOVES + c] as usize))
-                .reduce(lower)
-        } else {
+        let chosen = if !self.constrained {
             moves.reduce(lower)
+        } else {
+            let parent = self.parent(sc, d);
+            let slot = self.leaf_slot[parent] as usize;
+            match self.leaf_mask.get(slot) {
+                Some(&mask) => moves.filter(|&c| mask >> c & 1 == 1).reduce(lower),
+                None => moves
+                    .filter(|&c| self.allowed(sc, d, self.children[parent * N_MOVES + c] as usize))
+                    .reduce(lower),
+            }
         };
         let Some(m) = chosen else {
             return;
@@ -147,14 +151,16 @@ impl SearchTree {
         let nodes = self.nodes;
         let w = self.weights[self.horizon];
         let parent = self.parent(sc, d);
+        let gathered = |j| gather(&self.children, &self.grad, nodes, parent, j);
         let slot = self.leaf_slot.get(parent).copied().unwrap_or(u32::MAX);
-        let kids: &[Kids] = if slot != u32::MAX && !self.leaf_kids.is_empty() {
-            &self.leaf_kids[slot as usize * nodes..(slot as usize + 1) * nodes]
-        } else {
-            for j in 0..nodes {
-                sc.kids[j] = gather(&self.children, &self.grad, nodes, parent, j);
+        let kids: &[Kids] = match self.leaf_kids.get(slot as usize) {
+            Some(cell) => cell.get_or_init(|| (0..nodes).map(gathered).collect()),
+            None => {
+                for j in 0..nodes {
+                    sc.kids[j] = gathered(j);
+                }
+                &sc.kids
             }
-            &sc.kids
         };
         let mut costs = [0.0; N_MOVES];
         let base = d * nodes;

@@ -40,7 +40,7 @@ use crate::isa::Isa;
 use crate::model::PARAMS;
 use crate::packed::{self, Packed};
 use bound::{dominating_matrix, Tangent};
-use lattice::{gather, lattice, Kids};
+use lattice::{lattice, Kids};
 use nalgebra::Vector3;
 use std::sync::OnceLock;
 
@@ -77,11 +77,15 @@ pub struct SearchTree {
     grad: Vec<[f64; PARAMS]>,
     /// Children per position (24 each); `u32::MAX` for positions at the last level only.
     children: Vec<u32>,
-    /// The 24 children's h of every last-level parent, laid out for the leaf kernel:
-    /// `leaf_kids[slot * nodes + j]`; empty when too large (then gathered per parent).
-    leaf_kids: Vec<Kids>,
-    /// Slot in `leaf_kids` per position (`u32::MAX` if none).
+    /// The 24 children's h of every last-level parent, laid out for the leaf kernel (one [`Kids`]
+    /// per node), made on the parent's first visit; empty when the layout of every parent could
+    /// pass [`LEAF_LAYOUT_LIMIT`] (then gathered on every visit).
+    leaf_kids: Vec<OnceLock<Box<[Kids]>>>,
+    /// Slot in `leaf_kids` and `leaf_mask` per position (`u32::MAX` if not a last-level parent).
     leaf_slot: Vec<u32>,
+    /// Per last-level parent, bit c set if its child c is feasible; empty when every leaf is
+    /// (unconstrained) or when feasibility depends on the path (a separation between agents).
+    leaf_mask: Vec<u32>,
     /// 1/σ_j: the K-component of every h_j, since ∂μ/∂K = 1.
     inv_sd: Vec<f64>,
     /// `shift[d · nodes + j]`: W_d,j = Σ over the moves after depth d of w · C, C ⪰ h hᵀ for
@@ -234,22 +238,32 @@ impl SearchTree {
             .iter()
             .map(|n| 1.0 / n.noise_var.sqrt())
             .collect();
+        // A search visits each leaf parent it does not prune many times (once per path to it):
+        // the first visit lays out its children for the leaf kernel, the others read them.
         let mut leaf_slot = vec![u32::MAX; points.len()];
-        let mut leaf_kids = Vec::new();
-        // With branch and bound one agent's search visits few leaf parents, each a few times:
-        // gathering their children when visited is cheaper than laying out every one. In a
-        // team's tree every plan of the agents before the last revisits the same leaf parents.
-        if (!s.branch_and_bound || agents > 1)
-            && parents.len() * m * std::mem::size_of::<Kids>() <= LEAF_LAYOUT_LIMIT
-        {
-            leaf_kids.reserve(parents.len() * m);
-            for (slot, &p) in parents.iter().enumerate() {
-                leaf_slot[p as usize] = slot as u32;
-                for j in 0..m {
-                    leaf_kids.push(gather(&children, &grad, m, p as usize, j));
-                }
-            }
+        for (slot, &p) in parents.iter().enumerate() {
+            leaf_slot[p as usize] = slot as u32;
         }
+        let leaf_kids = if parents.len() * m * std::mem::size_of::<Kids>() <= LEAF_LAYOUT_LIMIT {
+            (0..parents.len()).map(|_| OnceLock::new()).collect()
+        } else {
+            Vec::new()
+        };
+        // Without a separation a leaf is feasible when its position is: one mask per parent.
+        let leaf_mask = if constrained && !separated {
+            parents
+                .iter()
+                .map(|&p| {
+                    let kids = &children[p as usize * N_MOVES..(p as usize + 1) * N_MOVES];
+                    kids.iter()
+                        .enumerate()
+                        .filter(|&(_, &c)| feasible[c as usize])
+                        .fold(0u32, |mask, (i, _)| mask | 1 << i)
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         let fast = if leaf_cost == LeafCost::MaxEig {
             None
         } else {
@@ -312,6 +326,7 @@ impl SearchTree {
             children,
             leaf_kids,
             leaf_slot,
+            leaf_mask,
             inv_sd,
             shift,
             branch_and_bound: s.branch_and_bound,
