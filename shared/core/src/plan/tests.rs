@@ -499,6 +499,43 @@ mod properties {
             prop_assert_eq!(with.moves, without.moves);
         }
 
+        /// The near tangent of a node at depth T − 2 never bounds a leaf parent below it above
+        /// the best of that parent's leaves (every criterion with tangents, prior or not, any
+        /// discount, horizons 2 and 3), and with it branch and bound returns exactly what the
+        /// full enumeration returns.
+        #[test]
+        fn near_tangent_is_below_the_leaf_parent_minimum(
+            seed in 0u64..1_000_000,
+            nodes in 1usize..4,
+            measurements in 0usize..12,
+            prior in any::<bool>(),
+            discount in prop_oneof![Just(1.0), 0.5f64..1.0],
+            horizon in 2usize..4,
+            cost in 0usize..3,
+            moves in proptest::collection::vec(0u8..24, 2),
+        ) {
+            let mut p = random_problem(seed, nodes, measurements, prior);
+            let method = if cost == 2 { Method::DpS } else { Method::Dp };
+            p.settings = settings(method, horizon, discount);
+            if cost == 1 {
+                p.settings.criterion = Criterion::DOptimal;
+            }
+            let tree = SearchTree::new(&p, horizon).expect("tree");
+            let prefix = &moves[..horizon - 1];
+            if let Some(lb) = tree.near_bound_at(prefix) {
+                let (b, _) = tree.best_in_subtree(prefix, None).expect("search");
+                let min = b.expect("a leaf").cost;
+                prop_assume!(min.is_finite() && min < 1e12);
+                prop_assert!(lb <= min + 1e-10 * min.abs().max(1.0), "prefix {:?}: bound {} > min {}", prefix, lb, min);
+            }
+            let with = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+            p.settings.branch_and_bound = false;
+            let without = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+            prop_assume!(!(without.cost.is_finite() && without.cost > 1e12));
+            prop_assert_eq!(with.cost, without.cost);
+            prop_assert_eq!(with.moves, without.moves);
+        }
+
         /// The bound is never above the true minimum of its subtree.
         #[test]
         fn bound_is_below_the_subtree_minimum(

@@ -3,6 +3,7 @@
 //! ([`dominating_matrix`], evaluated by [`SearchTree::bound_at`]).
 
 use super::kernel::diag_variance;
+use super::lattice::Kids;
 use super::{LeafCost, Scratch, SearchTree};
 use crate::isa::dispatch;
 use crate::model::PARAMS;
@@ -38,11 +39,128 @@ pub(super) struct Tangent {
     rest: Vec<f64>,
 }
 
+/// The near tangent of the current node at depth T − 2: the tangent plane of the cost at a
+/// point inside the node's subtree, which bounds each of the 24 leaf parents below it far more
+/// tightly than the tables of [`Tangent`], whose point may lie many moves away.
+#[derive(Debug, Clone)]
+pub(super) struct Near {
+    /// The tangent point per node.
+    y: Vec<Packed>,
+    /// Per node, the doubled G_j of the plane at `y`.
+    g: Vec<Packed>,
+    /// Per node, q_j(h) = h_jᵀ G_j h_j as the coefficients of [`add_quadratic_forms`].
+    forms: Vec<[f64; 15]>,
+    /// K − ⟨G, S_(T−2)⟩.
+    head: f64,
+    /// `None` until set up at the current node; then whether the plane exists.
+    pub(super) ready: Option<bool>,
+}
+
+impl Near {
+    pub(super) fn new(nodes: usize) -> Self {
+        Self {
+            y: vec![[0.0; 16]; nodes],
+            g: vec![[0.0; 16]; nodes],
+            forms: vec![[0.0; 15]; nodes],
+            head: 0.0,
+            ready: None,
+        }
+    }
+}
+
 impl SearchTree {
     /// True when this tree's searches use the tangent-plane bounds.
     pub(super) fn uses_tangents(&self) -> bool {
         // Below T = 4 building the tables costs more than the leaves they would skip.
         self.branch_and_bound && self.horizon >= 4 && self.has_tangents()
+    }
+
+    /// True when this tree's searches bound the leaf parents below each node at depth T − 2
+    /// with that node's near tangent (see [`Near`]).
+    pub(super) fn uses_near(&self) -> bool {
+        self.branch_and_bound && self.has_tangents()
+    }
+
+    /// The mean of h_j h_jᵀ over the 24 children of position `p`, per node (made on first use).
+    fn spread(&self, p: usize) -> &[Packed] {
+        self.spread[p].get_or_init(|| {
+            let m = self.nodes;
+            let kids = &self.children[p * N_MOVES..(p + 1) * N_MOVES];
+            (0..m)
+                .map(|j| {
+                    let mut acc = [0.0; 16];
+                    for &c in kids {
+                        let h = &self.grad[c as usize * m + j];
+                        packed::add_scaled(&mut acc, &packed::outer(h), 1.0 / N_MOVES as f64);
+                    }
+                    acc
+                })
+                .collect()
+        })
+    }
+
+    /// Set up the near tangent of the node at depth `d` = T − 2 of the current path, at the
+    /// point Y_j = S_j + (w_(T−1) + w_T) · the mean of h_j h_jᵀ over the node's children (the
+    /// information of a typical two-move continuation). False where some Y_j is singular.
+    pub(super) fn near_setup(&self, sc: &mut Scratch, d: usize) -> bool {
+        let m = self.nodes;
+        let spread = self.spread(self.parent(sc, d));
+        let w = self.weights[d + 1] + self.weights[d + 2];
+        let s = &sc.sums[d * m..(d + 1) * m];
+        let near = &mut sc.near;
+        for ((y, s), c) in near.y.iter_mut().zip(s).zip(spread) {
+            *y = *s;
+            packed::add_scaled(y, c, w);
+        }
+        let Some(constant) = self.plane(&near.y, &mut near.g) else {
+            return false;
+        };
+        let lin: f64 = near.g.iter().zip(s).map(|(g, s)| packed::dot(g, s)).sum();
+        near.head = constant - lin;
+        for ((form, g), &k) in near.forms.iter_mut().zip(&near.g).zip(&self.inv_sd) {
+            *form = forms_of(g, k);
+        }
+        true
+    }
+
+    dispatch! {
+        /// The near tangent's lower bound on every leaf below `child`, the position the move at
+        /// depth `d` = T − 2 reaches (after [`SearchTree::near_setup`] at that depth):
+        /// K − ⟨G, S⟩ − w_(T−1) q(child) − w_T max q over the feasible last moves.
+        pub(super) fn near_bound / near_bound_avx2 / near_bound_portable
+            (&self, sc: &mut Scratch, d: usize, child: usize) -> f64 = near_bound_body by self.isa
+    }
+
+    #[inline(always)]
+    fn near_bound_body(&self, sc: &mut Scratch, d: usize, child: usize) -> f64 {
+        let m = self.nodes;
+        let near = &sc.near;
+        // Plain loops: an iterator's fold would be compiled without this copy's FMA.
+        let mut q = 0.0;
+        for (j, form) in near.forms.iter().enumerate() {
+            q += quadratic_form(form, &self.grad[child * m + j]);
+        }
+        // The leaves' parent: `child`, or the next agent's start where the last move is its own.
+        let parent = if (d + 1) % self.steps == 0 {
+            (d + 1) / self.steps * self.npos
+        } else {
+            child
+        };
+        let kids = self.kids_of(&mut sc.kids, parent);
+        let near = &sc.near;
+        let mut acc = [0.0; N_MOVES];
+        for (form, k) in near.forms.iter().zip(kids) {
+            add_quadratic_forms(form, k, &mut acc);
+        }
+        // Without a mask every leaf is feasible, or feasibility depends on the path: the
+        // maximum over all 24 then bounds the feasible ones.
+        let slot = self.leaf_slot[parent] as usize;
+        let mask = self.leaf_mask.get(slot).copied().unwrap_or(u32::MAX);
+        let top = (0..N_MOVES)
+            .filter(|&c| mask >> c & 1 == 1)
+            .map(|c| acc[c])
+            .fold(f64::NEG_INFINITY, f64::max);
+        near.head - self.weights[d + 1] * q - self.weights[d + 2] * top
     }
 
     /// True when the criterion has tangent-plane bounds (A-optimal and penalised costs).
@@ -115,47 +233,8 @@ impl SearchTree {
             self.descend(&mut sc, d, mv);
         }
         let x0 = &sc.sums[t * m..(t + 1) * m];
-        let mut g = Vec::with_capacity(m);
-        let mut allow = Vec::with_capacity(m);
-        let mut constant = 0.0;
-        for x in x0 {
-            let b = packed::inverse(x)?;
-            if self.leaf_cost == LeafCost::LogDet {
-                // −log det X ≥ n + log det B − ⟨B, X⟩ for every B ≻ 0 (log λ ≤ λ − 1 for the
-                // eigenvalues λ of BX): with G = B the bound is linear in X like the trace's.
-                constant += PARAMS as f64 + packed::log_det(&b, 0.0)?;
-                allow.push(DIAG.map(|k| b[k].abs()));
-                g.push(b);
-                continue;
-            }
-            constant += 2.0 * DIAG.iter().map(|&k| b[k]).sum::<f64>();
-            let sq = packed::square(&b);
-            allow.push(DIAG.map(|k| sq[k].abs()));
-            g.push(sq);
-        }
-        if let LeafCost::Penalised(coef) = self.leaf_cost {
-            let n = (m * PARAMS) as f64;
-            let mean = x0
-                .iter()
-                .map(|x| DIAG.iter().map(|&k| x[k]).sum::<f64>())
-                .sum::<f64>()
-                / n;
-            constant -= coef * diag_variance(x0.iter().map(|x| DIAG.map(|k| x[k])));
-            for j in 0..m {
-                for (a, &k) in DIAG.iter().enumerate() {
-                    let e = coef * 2.0 / n * (x0[j][k] - mean);
-                    g[j][k] -= e;
-                    allow[j][a] += e.abs();
-                }
-            }
-        }
-        for (gj, al) in g.iter_mut().zip(&allow) {
-            for (a, &k) in DIAG.iter().enumerate() {
-                gj[k] += TANGENT_SAFETY * al[a];
-            }
-        }
-        constant -= TANGENT_SAFETY * constant.abs();
-        let gd: Vec<Packed> = g.iter().map(packed::doubled).collect();
+        let mut gd = vec![[0.0; 16]; m];
+        let constant = self.plane(x0, &mut gd)?;
         let base = gd
             .iter()
             .zip(&self.base)
@@ -187,20 +266,23 @@ impl SearchTree {
             }
             tiers.push(next);
         }
+        let forms: Vec<[f64; 15]> = gd
+            .iter()
+            .zip(&self.inv_sd)
+            .map(|(g, &k)| forms_of(g, k))
+            .collect();
         let mut q = vec![0.0; npos];
         let mut have = vec![false; npos];
         for &p in tiers.iter().flatten() {
             let p = p as usize;
             if !have[p] {
                 have[p] = true;
-                let mut acc = [0.0; 16];
-                for (j, g) in gd.iter().enumerate() {
-                    let o = packed::outer(&self.grad[p * m + j]);
-                    for k in 0..16 {
-                        acc[k] = g[k].mul_add(o[k], acc[k]);
-                    }
+                // A plain loop: an iterator's fold would be compiled without this copy's FMA.
+                let mut sum = 0.0;
+                for (j, form) in forms.iter().enumerate() {
+                    sum += quadratic_form(form, &self.grad[p * m + j]);
                 }
-                q[p] = acc.iter().sum();
+                q[p] = sum;
             }
         }
         // The largest continuation over the feasible moves only: no search enters the others,
@@ -238,6 +320,60 @@ impl SearchTree {
             q,
             rest,
         })
+    }
+
+    /// The tangent plane of the cost at the information `x0` (one block per node): its constant
+    /// K, returned, and per node the doubled G_j (off-diagonal entries twice, for
+    /// [`packed::dot`]) written to `gd`, so that cost(X) ≥ K − Σ_j ⟨G_j, X_j⟩ for every X. The
+    /// rounding of G and of the sums is covered by [`TANGENT_SAFETY`]. `None` where some block
+    /// of `x0` is singular.
+    #[inline(always)]
+    fn plane(&self, x0: &[Packed], gd: &mut [Packed]) -> Option<f64> {
+        // The penalised cost's Var(diag X) is a convex quadratic: its tangent (exact up to
+        // Var(d − d₀) ≥ 0) adds a diagonal term to G.
+        let penalty = match self.leaf_cost {
+            LeafCost::Penalised(coef) => {
+                let n = (x0.len() * PARAMS) as f64;
+                let mean = x0
+                    .iter()
+                    .map(|x| DIAG.iter().map(|&k| x[k]).sum::<f64>())
+                    .sum::<f64>()
+                    / n;
+                let var = diag_variance(x0.iter().map(|x| DIAG.map(|k| x[k])));
+                Some((coef, n, mean, var))
+            }
+            _ => None,
+        };
+        let mut constant = 0.0;
+        for (x, out) in x0.iter().zip(gd.iter_mut()) {
+            let b = packed::inverse(x)?;
+            let (mut g, mut allow) = if self.leaf_cost == LeafCost::LogDet {
+                // −log det X ≥ n + log det B − ⟨B, X⟩ for every B ≻ 0 (log λ ≤ λ − 1 for the
+                // eigenvalues λ of BX): with G = B the bound is linear in X like the trace's.
+                constant += PARAMS as f64 + packed::log_det(&b, 0.0)?;
+                (b, DIAG.map(|k| b[k].abs()))
+            } else {
+                constant += 2.0 * DIAG.iter().map(|&k| b[k]).sum::<f64>();
+                let sq = packed::square(&b);
+                (sq, DIAG.map(|k| sq[k].abs()))
+            };
+            if let Some((coef, n, mean, _)) = penalty {
+                for (a, &k) in DIAG.iter().enumerate() {
+                    let e = coef * 2.0 / n * (x[k] - mean);
+                    g[k] -= e;
+                    allow[a] += e.abs();
+                }
+            }
+            for (a, &k) in DIAG.iter().enumerate() {
+                g[k] += TANGENT_SAFETY * allow[a];
+            }
+            *out = packed::doubled(&g);
+        }
+        if let Some((coef, _, _, var)) = penalty {
+            constant -= coef * var;
+        }
+        constant -= TANGENT_SAFETY * constant.abs();
+        Some(constant)
     }
 
     /// Point the scratch's tangent bounds at the global one (if any) and the local one of
@@ -303,9 +439,10 @@ impl SearchTree {
     pub(super) fn bound_at(&self, sc: &Scratch, d: usize) -> f64 {
         let nodes = self.nodes;
         let s = &sc.sums[d * nodes..(d + 1) * nodes];
+        let shift = self.shift();
         let mut t = 0.0;
         for j in 0..nodes {
-            let shifted = with_added(&s[j], &self.shift[d * nodes + j], 1.0);
+            let shifted = with_added(&s[j], &shift[d * nodes + j], 1.0);
             let v = match self.leaf_cost {
                 LeafCost::Trace | LeafCost::Penalised(_) => packed::trace_inverse(&shifted, 0.0),
                 LeafCost::LogDet => packed::log_det(&shifted, 0.0).map(|v| -v),
@@ -348,6 +485,23 @@ impl SearchTree {
         Ok(lb)
     }
 
+    /// The near tangent's bound on the leaves under `prefix`, a path to a leaf parent (T − 1
+    /// moves), as the search evaluates it; `None` where it does not apply.
+    #[cfg(test)]
+    pub(crate) fn near_bound_at(&self, prefix: &[u8]) -> Option<f64> {
+        if !self.uses_near() || prefix.len() + 1 != self.horizon {
+            return None;
+        }
+        let mut sc = self.scratch();
+        let d = self.horizon - 2;
+        for (i, &m) in prefix[..d].iter().enumerate() {
+            self.descend(&mut sc, i, m);
+        }
+        let child = self.child(&sc, d, prefix[d]);
+        self.near_setup(&mut sc, d)
+            .then(|| self.near_bound(&mut sc, d, child))
+    }
+
     /// The tangent bound at the leaf of the full plan `point`, evaluated for the subtree under
     /// `prefix` (`None` where that leaf's information is singular or the criterion has none).
     #[cfg(test)]
@@ -366,6 +520,64 @@ impl SearchTree {
             sc.pos[d + 1] = child as u32;
         }
         Some(lb)
+    }
+}
+
+/// The coefficients of h ↦ hᵀ G h for a doubled packed G, with h = (h₀, κ, h₂, h₃, h₄): the K
+/// component of every h of a node is its constant κ = 1/σ (see [`add_quadratic_forms`]).
+fn forms_of(g: &Packed, kappa: f64) -> [f64; 15] {
+    let e = |a: usize, b: usize| g[packed::idx(a, b)];
+    [
+        e(0, 0),
+        e(0, 2),
+        e(0, 3),
+        e(0, 4),
+        e(0, 1) * kappa,
+        e(2, 2),
+        e(2, 3),
+        e(2, 4),
+        e(1, 2) * kappa,
+        e(3, 3),
+        e(3, 4),
+        e(1, 3) * kappa,
+        e(4, 4),
+        e(1, 4) * kappa,
+        e(1, 1) * kappa * kappa,
+    ]
+}
+
+/// hᵀ G h by Horner's rule on the coefficients of [`forms_of`] (h's K component is their κ).
+#[inline(always)]
+fn quadratic_form(f: &[f64; 15], h: &[f64; PARAMS]) -> f64 {
+    let [h0, _, h2, h3, h4] = *h;
+    let t0 = f[0].mul_add(
+        h0,
+        f[1].mul_add(h2, f[2].mul_add(h3, f[3].mul_add(h4, f[4]))),
+    );
+    let t2 = f[5].mul_add(h2, f[6].mul_add(h3, f[7].mul_add(h4, f[8])));
+    let t3 = f[9].mul_add(h3, f[10].mul_add(h4, f[11]));
+    let t4 = f[12].mul_add(h4, f[13]);
+    h0.mul_add(t0, h2.mul_add(t2, h3.mul_add(t3, h4.mul_add(t4, f[14]))))
+}
+
+/// acc[c] += hᵀ G h for the 24 children c of a parent (h in the [`Kids`] layout), by Horner's
+/// rule on the coefficients of [`forms_of`]: 14 fused multiply-adds per child, vectorised.
+#[inline(always)]
+fn add_quadratic_forms(f: &[f64; 15], k: &Kids, acc: &mut [f64; N_MOVES]) {
+    let [h0, h2, h3, h4] = k;
+    for c in 0..N_MOVES {
+        let t0 = f[0].mul_add(
+            h0[c],
+            f[1].mul_add(h2[c], f[2].mul_add(h3[c], f[3].mul_add(h4[c], f[4]))),
+        );
+        let t2 = f[5].mul_add(h2[c], f[6].mul_add(h3[c], f[7].mul_add(h4[c], f[8])));
+        let t3 = f[9].mul_add(h3[c], f[10].mul_add(h4[c], f[11]));
+        let t4 = f[12].mul_add(h4[c], f[13]);
+        let q = h0[c].mul_add(
+            t0,
+            h2[c].mul_add(t2, h3[c].mul_add(t3, h4[c].mul_add(t4, f[14]))),
+        );
+        acc[c] += q;
     }
 }
 

@@ -29,8 +29,9 @@ impl SearchTree {
         if self.tangent_bound(sc, d) > threshold {
             return true;
         }
-        // At the last level the 24 leaves cost about what this bound would.
-        d + 1 < self.horizon && self.bound_at(sc, d) > threshold
+        // At the last level the 24 leaves cost about what this bound would; where the tangent
+        // bounds apply, it is the weaker one.
+        d + 1 < self.horizon && !self.uses_tangents() && self.bound_at(sc, d) > threshold
     }
 
     /// Search below depth `d`; false if `deadline` passed first.
@@ -47,6 +48,10 @@ impl SearchTree {
             stats.leaves += N_MOVES as u64;
             return true;
         }
+        // Below depth T − 2 the near tangent, set up at the first child that needs it.
+        let near =
+            d + 2 == self.horizon && self.uses_near() && best.is_some_and(|b| b.cost.is_finite());
+        sc.near.ready = None;
         for m in 0..N_MOVES as u8 {
             if deadline.is_some_and(|t| Instant::now() >= t) {
                 return false;
@@ -71,7 +76,8 @@ impl SearchTree {
                 sc.tables[1] = local;
                 sc.lin[1][0] = local.map_or(0.0, |t| t.base);
             }
-            if sc.tables.iter().any(Option::is_some) {
+            let tables = sc.tables.iter().any(Option::is_some);
+            if tables {
                 // The tangent bounds need only the child's position: test before any matrix work.
                 let lb = self.tangent_step(sc, d, child);
                 if best.is_some_and(|b| lb > threshold(b.cost)) {
@@ -79,14 +85,23 @@ impl SearchTree {
                     stats.leaves_skipped += self.leaves_under(d + 1);
                     continue;
                 }
-                self.descend(sc, d, m);
-            } else {
-                self.descend(sc, d, m);
-                if self.prune_here(sc, d + 1, best) {
+            }
+            if let (true, Some(b)) = (near, best.as_ref()) {
+                if sc.near.ready.is_none() {
+                    sc.near.ready = Some(self.near_setup(sc, d));
+                }
+                if sc.near.ready == Some(true) && self.near_bound(sc, d, child) > threshold(b.cost)
+                {
                     stats.subtrees_pruned += 1;
                     stats.leaves_skipped += self.leaves_under(d + 1);
                     continue;
                 }
+            }
+            self.descend(sc, d, m);
+            if !tables && self.prune_here(sc, d + 1, best) {
+                stats.subtrees_pruned += 1;
+                stats.leaves_skipped += self.leaves_under(d + 1);
+                continue;
             }
             if !self.visit(sc, d + 1, best, stats, deadline) {
                 return false;

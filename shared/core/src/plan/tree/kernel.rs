@@ -3,7 +3,7 @@
 //! scores the 24 leaves under a last-level node at once, with the direct factorisations it
 //! falls back on.
 
-use super::lattice::{gather, Kids, KID_PARAMS};
+use super::lattice::{Kids, KID_PARAMS};
 use super::{LeafCost, Scratch, SearchTree};
 use crate::isa::dispatch;
 use crate::model::PARAMS;
@@ -151,17 +151,7 @@ impl SearchTree {
         let nodes = self.nodes;
         let w = self.weights[self.horizon];
         let parent = self.parent(sc, d);
-        let gathered = |j| gather(&self.children, &self.grad, nodes, parent, j);
-        let slot = self.leaf_slot.get(parent).copied().unwrap_or(u32::MAX);
-        let kids: &[Kids] = match self.leaf_kids.get(slot as usize) {
-            Some(cell) => cell.get_or_init(|| (0..nodes).map(gathered).collect()),
-            None => {
-                for j in 0..nodes {
-                    sc.kids[j] = gathered(j);
-                }
-                &sc.kids
-            }
-        };
+        let kids = self.kids_of(&mut sc.kids, parent);
         let mut costs = [0.0; N_MOVES];
         let base = d * nodes;
         let mut u = [0.0; N_MOVES];

@@ -39,8 +39,8 @@ use crate::fisher::Criterion;
 use crate::isa::Isa;
 use crate::model::PARAMS;
 use crate::packed::{self, Packed};
-use bound::{dominating_matrix, Tangent};
-use lattice::{lattice, Kids};
+use bound::{dominating_matrix, Near, Tangent};
+use lattice::{gather, lattice, Kids};
 use nalgebra::Vector3;
 use std::sync::OnceLock;
 
@@ -86,12 +86,16 @@ pub struct SearchTree {
     /// Per last-level parent, bit c set if its child c is feasible; empty when every leaf is
     /// (unconstrained) or when feasibility depends on the path (a separation between agents).
     leaf_mask: Vec<u32>,
+    /// Per position, the mean of h hᵀ over its 24 children, per node (made on first use; see
+    /// [`Near`]).
+    spread: Vec<OnceLock<Box<[Packed]>>>,
     /// 1/σ_j: the K-component of every h_j, since ∂μ/∂K = 1.
     inv_sd: Vec<f64>,
     /// `shift[d · nodes + j]`: W_d,j = Σ over the moves after depth d of w · C, C ⪰ h hᵀ for
     /// every h node j can have at that move (see [`dominating_matrix`]): the most information
     /// the rest of any path below depth d can add to the node.
-    shift: Vec<Packed>,
+    /// Made on first use: only the dominating-matrix bound reads it.
+    shift: OnceLock<Vec<Packed>>,
     branch_and_bound: bool,
     /// Tangent-plane bound whose tangent point is the first incumbent a search was given.
     global: OnceLock<Option<Tangent>>,
@@ -125,6 +129,8 @@ struct Scratch<'a> {
     pos: [u32; MAX_DEPTH + 1],
     /// The gathered children of one parent when `leaf_kids` is not precomputed.
     kids: Vec<Kids>,
+    /// The near tangent of the current node at depth T − 2.
+    near: Near,
 }
 
 impl SearchTree {
@@ -272,47 +278,6 @@ impl SearchTree {
                 .collect::<Option<Vec<_>>>()
                 .map(|v| v.into_iter().unzip())
         };
-        // Per agent and move, the positions the move can reach: tier i of the lattice.
-        let mut tiers: Vec<Vec<u32>> = vec![vec![0]];
-        for i in 1..=steps {
-            let mut seen = vec![false; npos];
-            let mut next = Vec::new();
-            for &p in &tiers[i - 1] {
-                for &c in &local_children[p as usize * N_MOVES..(p as usize + 1) * N_MOVES] {
-                    if !seen[c as usize] {
-                        seen[c as usize] = true;
-                        next.push(c);
-                    }
-                }
-            }
-            tiers.push(next);
-        }
-        // C per (move of the tree, node), then their weighted sums over the moves after each
-        // depth.
-        let moves_c: Vec<Vec<Packed>> = (1..=horizon)
-            .map(|d| {
-                let (agent, i) = ((d - 1) / steps, (d - 1) % steps + 1);
-                let offset = agent * npos;
-                base.iter()
-                    .enumerate()
-                    .map(|(j, b)| {
-                        let hs: Vec<&[f64; PARAMS]> = tiers[i]
-                            .iter()
-                            .map(|&p| &grad[(offset + p as usize) * m + j])
-                            .collect();
-                        dominating_matrix(|| hs.iter().copied(), b)
-                    })
-                    .collect()
-            })
-            .collect();
-        let mut shift = vec![[0.0; 16]; (horizon + 1) * m];
-        for d in (0..horizon).rev() {
-            for j in 0..m {
-                let mut w = shift[(d + 1) * m + j];
-                packed::add_scaled(&mut w, &moves_c[d][j], weights[d + 1]);
-                shift[d * m + j] = w;
-            }
-        }
         Ok(Self {
             steps,
             horizon,
@@ -327,8 +292,9 @@ impl SearchTree {
             leaf_kids,
             leaf_slot,
             leaf_mask,
+            spread: (0..points.len()).map(|_| OnceLock::new()).collect(),
             inv_sd,
-            shift,
+            shift: OnceLock::new(),
             branch_and_bound: s.branch_and_bound,
             global: OnceLock::new(),
             local: (0..N_MOVES).map(|_| OnceLock::new()).collect(),
@@ -338,6 +304,56 @@ impl SearchTree {
             points: if separated { points } else { Vec::new() },
             keep_away: problem.keep_away.clone(),
             isa: Isa::detect(),
+        })
+    }
+
+    /// W_d,j per depth and node (see the field `shift`), made on first use.
+    pub(super) fn shift(&self) -> &[Packed] {
+        self.shift.get_or_init(|| {
+            let (steps, horizon, npos, m) = (self.steps, self.horizon, self.npos, self.nodes);
+            // Per agent and move, the positions the move can reach: tier i of the lattice.
+            let mut tiers: Vec<Vec<u32>> = vec![vec![0]];
+            for i in 1..=steps {
+                let mut seen = vec![false; npos];
+                let mut next = Vec::new();
+                for &p in &tiers[i - 1] {
+                    for &c in &self.children[p as usize * N_MOVES..(p as usize + 1) * N_MOVES] {
+                        if !seen[c as usize] {
+                            seen[c as usize] = true;
+                            next.push(c);
+                        }
+                    }
+                }
+                tiers.push(next);
+            }
+            // C per (move of the tree, node), then their weighted sums over the moves after each
+            // depth.
+            let moves_c: Vec<Vec<Packed>> = (1..=horizon)
+                .map(|d| {
+                    let (agent, i) = ((d - 1) / steps, (d - 1) % steps + 1);
+                    let offset = agent * npos;
+                    self.base
+                        .iter()
+                        .enumerate()
+                        .map(|(j, b)| {
+                            let hs: Vec<&[f64; PARAMS]> = tiers[i]
+                                .iter()
+                                .map(|&p| &self.grad[(offset + p as usize) * m + j])
+                                .collect();
+                            dominating_matrix(|| hs.iter().copied(), b)
+                        })
+                        .collect()
+                })
+                .collect();
+            let mut shift = vec![[0.0; 16]; (horizon + 1) * m];
+            for d in (0..horizon).rev() {
+                for j in 0..m {
+                    let mut w = shift[(d + 1) * m + j];
+                    packed::add_scaled(&mut w, &moves_c[d][j], self.weights[d + 1]);
+                    shift[d * m + j] = w;
+                }
+            }
+            shift
         })
     }
 
@@ -439,6 +455,23 @@ impl SearchTree {
         (N_MOVES as u64).pow((self.horizon - len.min(self.horizon)) as u32)
     }
 
+    /// The 24 children's h of leaf parent `parent`, per node: laid out on its first visit, or
+    /// gathered into `kids` where there is no layout.
+    fn kids_of<'s>(&'s self, kids: &'s mut [Kids], parent: usize) -> &'s [Kids] {
+        let m = self.nodes;
+        let gathered = |j| gather(&self.children, &self.grad, m, parent, j);
+        let slot = self.leaf_slot.get(parent).copied().unwrap_or(u32::MAX);
+        match self.leaf_kids.get(slot as usize) {
+            Some(cell) => cell.get_or_init(|| (0..m).map(gathered).collect()),
+            None => {
+                for (j, k) in kids.iter_mut().enumerate() {
+                    *k = gathered(j);
+                }
+                kids
+            }
+        }
+    }
+
     fn scratch(&self) -> Scratch<'_> {
         let m = self.nodes;
         let per_depth = (self.horizon + 1) * m;
@@ -451,6 +484,7 @@ impl SearchTree {
             path: [0; MAX_DEPTH],
             pos: [0; MAX_DEPTH + 1],
             kids: vec![[[0.0; N_MOVES]; 4]; m],
+            near: Near::new(m),
         };
         sc.sums[..m].copy_from_slice(&self.base);
         if let Some((inv, ld)) = &self.fast {
