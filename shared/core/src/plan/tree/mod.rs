@@ -21,8 +21,9 @@
 //!
 //! Branch and bound skips a subtree only when a valid lower bound on its best leaf is above the
 //! best leaf found so far, so every search stays exact. From T = 4 the bound is the tangent plane
-//! of the convex cost (see [`Tangent`]), tested per node before any matrix work; below that, and
-//! for the D-optimal criterion, it is the dominating-matrix bound (see [`dominating_matrix`]). Every leaf's
+//! of the convex cost (see [`Tangent`]), tested per node before any matrix work; below that it is
+//! the dominating-matrix bound (see [`dominating_matrix`]). Each leaf parent is also tested
+//! against the tangent plane of its depth-(T − 2) node's own neighbourhood (see [`Near`]). Every leaf's
 //! cost is computed by the same arithmetic whatever part of the tree a search covers, so
 //! splitting the search (threads, processes) cannot change the result.
 
