@@ -382,6 +382,18 @@ mod properties {
     use super::*;
     use proptest::prelude::*;
 
+    /// Branch and bound returns exactly the plan and cost of the full enumeration (problems
+    /// whose optimum is above 1e12, nearly singular information, are skipped).
+    fn pruning_is_exact(mut p: PlanProblem) -> Result<(), TestCaseError> {
+        let with = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+        p.settings.branch_and_bound = false;
+        let without = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
+        prop_assume!(!(without.cost.is_finite() && without.cost > 1e12));
+        prop_assert_eq!(with.cost, without.cost);
+        prop_assert_eq!(with.moves, without.moves);
+        Ok(())
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig { cases: 48, .. ProptestConfig::default() })]
 
@@ -491,18 +503,13 @@ mod properties {
             if d_optimal && !penalised {
                 p.settings.criterion = Criterion::DOptimal;
             }
-            let with = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
-            p.settings.branch_and_bound = false;
-            let without = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
-            prop_assume!(!(without.cost.is_finite() && without.cost > 1e12));
-            prop_assert_eq!(with.cost, without.cost);
-            prop_assert_eq!(with.moves, without.moves);
+            pruning_is_exact(p)?;
         }
 
         /// The near tangent of a node at depth T − 2 never bounds a leaf parent below it above
-        /// the best of that parent's leaves (every criterion with tangents, prior or not, any
-        /// discount, horizons 2 and 3), and with it branch and bound returns exactly what the
-        /// full enumeration returns.
+        /// the brute-force best of that parent's leaves (every criterion with tangents, prior
+        /// or not, any discount, horizons 2 and 3), and with it branch and bound returns exactly
+        /// what the full enumeration returns.
         #[test]
         fn near_tangent_is_below_the_leaf_parent_minimum(
             seed in 0u64..1_000_000,
@@ -515,25 +522,26 @@ mod properties {
             moves in proptest::collection::vec(0u8..24, 2),
         ) {
             let mut p = random_problem(seed, nodes, measurements, prior);
-            let method = if cost == 2 { Method::DpS } else { Method::Dp };
-            p.settings = settings(method, horizon, discount);
+            let penalised = cost == 2;
+            p.settings = settings(if penalised { Method::DpS } else { Method::Dp }, horizon, discount);
             if cost == 1 {
                 p.settings.criterion = Criterion::DOptimal;
             }
             let tree = SearchTree::new(&p, horizon).expect("tree");
             let prefix = &moves[..horizon - 1];
             if let Some(lb) = tree.near_bound_at(prefix) {
-                let (b, _) = tree.best_in_subtree(prefix, None).expect("search");
-                let min = b.expect("a leaf").cost;
+                let mut seq: Vec<usize> = prefix.iter().map(|&m| m as usize).collect();
+                seq.push(0);
+                let min = (0..N_MOVES)
+                    .map(|last| {
+                        seq[horizon - 1] = last;
+                        brute_cost(&p, &seq, penalised)
+                    })
+                    .fold(f64::INFINITY, f64::min);
                 prop_assume!(min.is_finite() && min < 1e12);
-                prop_assert!(lb <= min + 1e-10 * min.abs().max(1.0), "prefix {:?}: bound {} > min {}", prefix, lb, min);
+                prop_assert!(lb <= min + 1e-12 * min.abs().max(1.0), "prefix {:?}: bound {} > brute-force min {}", prefix, lb, min);
             }
-            let with = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
-            p.settings.branch_and_bound = false;
-            let without = plan(&p, &mut ChaCha8Rng::seed_from_u64(0)).expect("plan");
-            prop_assume!(!(without.cost.is_finite() && without.cost > 1e12));
-            prop_assert_eq!(with.cost, without.cost);
-            prop_assert_eq!(with.moves, without.moves);
+            pruning_is_exact(p)?;
         }
 
         /// The bound is never above the true minimum of its subtree.
