@@ -2,7 +2,8 @@
 //! and the [`Kids`] layout in which the leaf kernel reads the children of a leaf parent.
 
 use crate::model::PARAMS;
-use crate::plan::{MoveSet, N_MOVES};
+use crate::plan::{MoveSet, MAX_HORIZON, N_MOVES};
+use std::sync::OnceLock;
 
 /// The h of one node at the 24 children of a parent, parameter-major: `[a][c]` for the four
 /// components a = γ, s_x, s_y, s_z (the K component is the constant 1/σ).
@@ -11,10 +12,22 @@ pub(super) type Kids = [[f64; N_MOVES]; 4];
 /// Components of h stored in [`Kids`], in order.
 pub(super) const KID_PARAMS: [usize; 4] = [0, 2, 3, 4];
 
+/// A lattice: its keys, children and leaf parents (see [`lattice`]).
+pub(super) type Lattice = (Vec<[i8; 5]>, Vec<u32>, Vec<u32>);
+
 /// The lattice of positions reachable within `horizon` moves, breadth first; the table of each
 /// position's 24 children (`u32::MAX` for positions reached only at the last level); and the
-/// positions at depth `horizon − 1`, the parents of leaves.
-pub(super) fn lattice(horizon: usize) -> (Vec<[i8; 5]>, Vec<u32>, Vec<u32>) {
+/// positions at depth `horizon − 1`, the parents of leaves. It depends on the horizon only, so
+/// it is made once per horizon (up to [`MAX_HORIZON`]; `None` beyond) and shared by every tree
+/// (a receding horizon builds one per step).
+pub(super) fn lattice(horizon: usize) -> Option<&'static Lattice> {
+    static MADE: [OnceLock<Lattice>; MAX_HORIZON + 1] =
+        [const { OnceLock::new() }; MAX_HORIZON + 1];
+    MADE.get(horizon)
+        .map(|cell| cell.get_or_init(|| make_lattice(horizon)))
+}
+
+fn make_lattice(horizon: usize) -> Lattice {
     // Every coordinate of a key reached within `horizon` moves lies in −horizon..=horizon, so
     // a dense grid indexes the keys.
     let side = 2 * horizon + 1;

@@ -189,7 +189,8 @@ impl SearchTree {
             (_, Criterion::DOptimal) => LeafCost::LogDet,
             (_, Criterion::EOptimal) => LeafCost::MaxEig,
         };
-        let (keys, local_children, local_parents) = lattice(steps);
+        let (keys, local_children, local_parents) =
+            lattice(steps).ok_or(PlanError::Horizon(steps))?;
         let npos = keys.len();
         // Agent a's lattice point p is position a · npos + p.
         let mut children = Vec::with_capacity(agents * local_children.len());
