@@ -560,24 +560,14 @@ fn quadratic_form(f: &[f64; 15], h: &[f64; PARAMS]) -> f64 {
     h0.mul_add(t0, h2.mul_add(t2, h3.mul_add(t3, h4.mul_add(t4, f[14]))))
 }
 
-/// acc[c] += hᵀ G h for the 24 children c of a parent (h in the [`Kids`] layout), by Horner's
-/// rule on the coefficients of [`forms_of`]: 14 fused multiply-adds per child, vectorised.
+/// acc[c] += hᵀ G h for the 24 children c of a parent (h in the [`Kids`] layout), by
+/// [`quadratic_form`]: 14 fused multiply-adds per child, vectorised over the children.
 #[inline(always)]
 fn add_quadratic_forms(f: &[f64; 15], k: &Kids, acc: &mut [f64; N_MOVES]) {
     let [h0, h2, h3, h4] = k;
     for c in 0..N_MOVES {
-        let t0 = f[0].mul_add(
-            h0[c],
-            f[1].mul_add(h2[c], f[2].mul_add(h3[c], f[3].mul_add(h4[c], f[4]))),
-        );
-        let t2 = f[5].mul_add(h2[c], f[6].mul_add(h3[c], f[7].mul_add(h4[c], f[8])));
-        let t3 = f[9].mul_add(h3[c], f[10].mul_add(h4[c], f[11]));
-        let t4 = f[12].mul_add(h4[c], f[13]);
-        let q = h0[c].mul_add(
-            t0,
-            h2[c].mul_add(t2, h3[c].mul_add(t3, h4[c].mul_add(t4, f[14]))),
-        );
-        acc[c] += q;
+        // The K component (index 1) is folded into the coefficients; its slot is not read.
+        acc[c] += quadratic_form(f, &[h0[c], 0.0, h2[c], h3[c], h4[c]]);
     }
 }
 
