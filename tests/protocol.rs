@@ -8,17 +8,17 @@ use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
 
 /// The Python client's protocol.json is what this binary prints (regenerate it with
-/// `fimrh protocol layout > clients/python/fimrh_client/protocol.json`).
+/// `fimrh protocol layout > clients/python/fimrh/client/protocol.json`).
 #[test]
 fn the_python_clients_description_is_the_layout_this_binary_prints() {
     let o = fimrh(&["protocol", "layout"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let printed = String::from_utf8(o.stdout).expect("utf-8");
-    let packaged = read(&root().join("clients/python/fimrh_client/protocol.json"));
+    let packaged = read(&root().join("clients/python/fimrh/client/protocol.json"));
     assert_eq!(
         printed, packaged,
-        "clients/python/fimrh_client/protocol.json is stale: regenerate it with \
-         `fimrh protocol layout > clients/python/fimrh_client/protocol.json`"
+        "clients/python/fimrh/client/protocol.json is stale: regenerate it with \
+         `fimrh protocol layout > clients/python/fimrh/client/protocol.json`"
     );
     let v: serde_json::Value = serde_json::from_str(&printed).expect("json");
     assert_eq!(v["version"], fimrh_ipc::PROTOCOL_VERSION);

@@ -24,7 +24,7 @@ use crate::figures::{self, CostSeries, TrajectoryPanel};
 use crate::LabError;
 use fimrh_core::closed_loop::{EstimatorRole, TrajectoryPoint};
 use fimrh_core::config::{limits, Config};
-use fimrh_core::fisher::Block;
+use fimrh_core::fisher::{self, Block};
 use fimrh_core::model::NodeParams;
 use fimrh_core::nalgebra::Vector3;
 use fimrh_run::dir::{self, EstimateRow, Fields, Record, Row};
@@ -568,17 +568,6 @@ pub const FILES: [&str; 7] = [
     "cost.png",
 ];
 
-/// CRLB standard deviations of one block: √diag(F⁻¹), infinite if F is singular.
-fn crlb_sd(block: &Block) -> [f64; 5] {
-    match block.cholesky() {
-        Some(c) => {
-            let inv = c.inverse();
-            std::array::from_fn(|i| inv[(i, i)].max(0.0).sqrt())
-        }
-        None => [f64::INFINITY; 5],
-    }
-}
-
 /// The closed loop's estimator fed a flight's steps one at a time: the estimate after each, and
 /// tr F⁻¹ at it.
 struct Replay {
@@ -616,7 +605,7 @@ impl Replay {
                     .map(|(sensor, (&params, f))| FinalRow {
                         sensor,
                         params,
-                        sd: crlb_sd(f),
+                        sd: fisher::crlb_sd(f),
                     })
                     .collect()
             })

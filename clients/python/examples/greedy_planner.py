@@ -26,8 +26,8 @@ import time
 
 import numpy as np
 
-from fimrh_client import ConfigError, FimrhError, Move, Role
-from fimrh_client import config as fconfig
+from fimrh.client import ConfigError, FimrhError, Move, Role
+from fimrh.client import config as fconfig
 
 LN10 = math.log(10.0)
 

@@ -11,7 +11,7 @@ import argparse
 import os
 import sys
 
-from fimrh_client import FimrhError, Run
+from fimrh.client import FimrhError, Run
 
 
 def main():

@@ -15,9 +15,9 @@ import argparse
 import sys
 import time
 
-from fimrh_client import ConfigError, FimrhError, Measurement, Role
-from fimrh_client import config as fconfig
-from fimrh_client import flight
+from fimrh.client import ConfigError, FimrhError, Measurement, Role
+from fimrh.client import config as fconfig
+from fimrh.client import flight
 
 
 def monotonic_ns():

@@ -5,7 +5,7 @@ history, so a watcher started later misses the steps before it came (it then war
 Ctrl-C or SIGTERM stops it (exit code 1)."""
 import sys
 
-from fimrh_client import FimrhError, Run
+from fimrh.client import FimrhError, Run
 
 if len(sys.argv) != 2:
     print("usage: python watch.py RUN_ID", file=sys.stderr)

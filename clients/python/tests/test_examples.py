@@ -15,8 +15,8 @@ from conftest import (
     team_config,
 )
 
-from fimrh_client import config as fconfig
-from fimrh_client import flight
+from fimrh.client import config as fconfig
+from fimrh.client import flight
 
 
 def test_replay_world_reproduces_a_recorded_run(fimrh, tmp_path):
@@ -120,3 +120,17 @@ def test_examples_exist():
     for name in ("replay_world.py", "greedy_planner.py", "monitor.py", "watch.py"):
         assert (EXAMPLES / name).exists()
     assert (ROOT / "docs" / "protocol.md").exists()
+
+
+def test_plan_at_truth_reproduces_the_outside_check():
+    """The in-process example: dp against greedy, both planning at the truth, over realizations
+    0–29 of the paper's world. An outside check got the same by driving `fimrh plan` by hand
+    with the true parameters, one process per step (medians 2,878 and 5,615; dp lower on 22 of
+    30)."""
+    proc = example("plan_at_truth.py")
+    code, out, err = finish(proc, timeout=600)
+    assert code == 0, err
+    lines = out.splitlines()
+    assert lines[0].startswith("    dp: median tr F⁻¹ at the truth    2878.0"), out
+    assert lines[1].startswith("greedy: median tr F⁻¹ at the truth    5614.6"), out
+    assert lines[2].startswith("dp ends lower on 22 of 30 realizations"), out

@@ -8,7 +8,7 @@ import sys
 import pytest
 from conftest import EXAMPLES, ROOT, example, quick_config, team_config
 
-from fimrh_client import config as fconfig
+from fimrh.client import config as fconfig
 
 sys.path.insert(0, str(EXAMPLES))
 import greedy_planner  # noqa: E402

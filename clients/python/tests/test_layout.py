@@ -6,8 +6,8 @@ import ctypes
 import json
 import subprocess
 
-import fimrh_client
-from fimrh_client import messages
+import fimrh.client as fimrh_client
+from fimrh.client import messages
 
 
 def layout(fimrh):

@@ -7,8 +7,8 @@ import time
 
 from conftest import example, finish, quick_config, run_id, start_run
 
-import fimrh_client
-from fimrh_client import Measurement, Role, Run
+import fimrh.client as fimrh_client
+from fimrh.client import Measurement, Role, Run
 
 
 def wait_for_services(run, names, proc, timeout=60):

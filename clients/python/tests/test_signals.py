@@ -13,13 +13,13 @@ import time
 import pytest
 from conftest import EXAMPLES, run_id
 
-from fimrh_client import Estimate, Role
+from fimrh.client import Estimate, Role
 
 # The blocked observer. `python-handler`: a program that puts Python's own SIGINT handler back
 # after opening the run, so that Ctrl-C is a KeyboardInterrupt inside the client's wait.
 CHILD = r"""
 import signal, sys
-from fimrh_client import Run, Stopped
+from fimrh.client import Run, Stopped
 rid, how, handler = sys.argv[1:4]
 try:
     with Run(rid, timeout=300) as run:

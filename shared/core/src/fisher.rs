@@ -86,6 +86,18 @@ fn cholesky(block: &Block) -> Option<nalgebra::Cholesky<f64, nalgebra::U5>> {
     Some(chol)
 }
 
+/// The Cramér–Rao standard deviations of one block, √diag(F⁻¹) in the order γ, K, s_x, s_y,
+/// s_z; infinite where F is singular.
+pub fn crlb_sd(block: &Block) -> [f64; PARAMS] {
+    match block.cholesky() {
+        Some(c) => {
+            let inv = c.inverse();
+            std::array::from_fn(|i| inv[(i, i)].max(0.0).sqrt())
+        }
+        None => [f64::INFINITY; PARAMS],
+    }
+}
+
 /// tr(F⁻¹) of one block, `None` when the block is not positive definite.
 pub fn trace_inverse(block: &Block) -> Option<f64> {
     let chol = cholesky(block)?;

@@ -136,7 +136,7 @@ fn finite3(v: &[f64; 3], what: &str, most: f64) -> Result<Vector3<f64>, ProblemF
 
 /// Validate a parsed problem file and turn it into a planning problem.
 pub fn to_problem(f: ProblemFile) -> Result<(PlanProblem, u64), ProblemFileError> {
-    let position = finite3(&f.position, "position", MAX_POSITION)?;
+    let position = agent_position(&f.position)?;
     if f.sensors.is_empty() {
         return Err(err!("sensors must list at least one sensor"));
     }
@@ -151,49 +151,14 @@ pub fn to_problem(f: ProblemFile) -> Result<(PlanProblem, u64), ProblemFileError
     }
     let mut nodes = Vec::with_capacity(f.sensors.len());
     for (j, s) in f.sensors.iter().enumerate() {
-        let name = format!("sensors[{j}]");
-        if !s.gamma.is_finite() || !s.k.is_finite() {
-            return Err(err!(
-                "{name}: gamma and k must be finite, got {} and {}",
-                s.gamma,
-                s.k
-            ));
-        }
-        if !(s.gamma > 0.0 && s.gamma <= MAX_GAMMA) {
-            return Err(err!(
-                "{name}.gamma must be in (0, {MAX_GAMMA}] (as in a config), got {}",
-                s.gamma
-            ));
-        }
-        if s.k.abs() > MAX_ABS_K {
-            return Err(err!(
-                "{name}.k must be in [-{MAX_ABS_K}, {MAX_ABS_K}] dB, got {}",
-                s.k
-            ));
-        }
-        let pos = finite3(&s.position, &format!("{name}.position"), MAX_COORDINATE)?;
-        if !(s.noise_var.is_finite() && s.noise_var > 0.0) {
-            return Err(err!(
-                "{name}.noise_var must be a positive finite number, got {}",
-                s.noise_var
-            ));
-        }
-        if !(MIN_NOISE_VAR..=MAX_NOISE_VAR).contains(&s.noise_var) {
-            return Err(err!(
-                "{name}.noise_var must be in [{MIN_NOISE_VAR}, {MAX_NOISE_VAR}] dB², got {}",
-                s.noise_var
-            ));
-        }
-        nodes.push(PlanNode {
-            params: NodeParams {
-                gamma: s.gamma,
-                k: s.k,
-                position: pos,
-            },
-            noise_var: s.noise_var,
-            information: information_block(&s.information)
-                .map_err(|e| ProblemFileError(format!("{name}.information {}", e.0)))?,
-        });
+        nodes.push(node(
+            j,
+            s.gamma,
+            s.k,
+            &s.position,
+            s.noise_var,
+            &s.information,
+        )?);
     }
     let p = &f.planner;
     let moves = MoveSet {
@@ -240,6 +205,66 @@ pub fn to_problem(f: ProblemFile) -> Result<(PlanProblem, u64), ProblemFileError
         settings,
     };
     Ok((problem, p.seed))
+}
+
+/// The agent's position of a planning problem, checked as a problem file's `position` is.
+pub fn agent_position(v: &[f64; 3]) -> Result<Vector3<f64>, ProblemFileError> {
+    finite3(v, "position", MAX_POSITION)
+}
+
+/// Sensor `j` of a planning problem (its estimate, noise variance and 5×5 information, rows of
+/// γ, K, s_x, s_y, s_z), checked as a problem file's `sensors[j]` is; the message names it so.
+pub fn node(
+    j: usize,
+    gamma: f64,
+    k: f64,
+    position: &[f64; 3],
+    noise_var: f64,
+    information: &[Vec<f64>],
+) -> Result<PlanNode, ProblemFileError> {
+    let name = format!("sensors[{j}]");
+    if !gamma.is_finite() || !k.is_finite() {
+        return Err(err!(
+            "{name}: gamma and k must be finite, got {} and {}",
+            gamma,
+            k
+        ));
+    }
+    if !(gamma > 0.0 && gamma <= MAX_GAMMA) {
+        return Err(err!(
+            "{name}.gamma must be in (0, {MAX_GAMMA}] (as in a config), got {}",
+            gamma
+        ));
+    }
+    if k.abs() > MAX_ABS_K {
+        return Err(err!(
+            "{name}.k must be in [-{MAX_ABS_K}, {MAX_ABS_K}] dB, got {}",
+            k
+        ));
+    }
+    let pos = finite3(position, &format!("{name}.position"), MAX_COORDINATE)?;
+    if !(noise_var.is_finite() && noise_var > 0.0) {
+        return Err(err!(
+            "{name}.noise_var must be a positive finite number, got {}",
+            noise_var
+        ));
+    }
+    if !(MIN_NOISE_VAR..=MAX_NOISE_VAR).contains(&noise_var) {
+        return Err(err!(
+            "{name}.noise_var must be in [{MIN_NOISE_VAR}, {MAX_NOISE_VAR}] dB², got {}",
+            noise_var
+        ));
+    }
+    Ok(PlanNode {
+        params: NodeParams {
+            gamma,
+            k,
+            position: pos,
+        },
+        noise_var,
+        information: information_block(information)
+            .map_err(|e| ProblemFileError(format!("{name}.information {}", e.0)))?,
+    })
 }
 
 /// The envelope of a problem file, each given bound checked.

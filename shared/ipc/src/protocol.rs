@@ -5,7 +5,7 @@
 //!
 //! To change the protocol, change the message types in `messages.rs`, the services here, and
 //! [`PROTOCOL_VERSION`]; then regenerate the Python client's copy of the description
-//! (`fimrh protocol layout > clients/python/fimrh_client/protocol.json`; a test compares them).
+//! (`fimrh protocol layout > clients/python/fimrh/client/protocol.json`; a test compares them).
 
 use crate::{
     Estimate, Job, JobResult, Measurement, Move, Problem, WirePlan, MAX_AGENTS, MAX_DEPTH,

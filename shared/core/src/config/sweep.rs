@@ -126,6 +126,29 @@ fn entry(key: &str) -> String {
 }
 
 impl Config {
+    /// This config with each dotted key set to its value (`planner.horizon = 3`,
+    /// `world.noise_var = [0.2, 0.5]`), parsed and validated as a config file is; an error names
+    /// the key. Any key may be set, `planner.method` and `seed` among them.
+    pub fn with_values(&self, values: &[(String, toml::Value)]) -> Result<Config, ConfigError> {
+        let mut table = toml::Table::try_from(self)
+            .map_err(|e| ConfigError::Parse(format!("the config as a table: {e}")))?;
+        for (key, value) in values {
+            set_dotted(&mut table, key, value.clone()).map_err(|m| invalid(key, m))?;
+        }
+        let config: Config = table
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Parse(e.message().trim().to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The config as TOML text, which [`Config::from_toml`] reads back to the same config.
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
+        toml::to_string(self).map_err(|e| ConfigError::Parse(format!("the config as TOML: {e}")))
+    }
+}
+
+impl Config {
     /// The points of this config's `[sweep]`, in its order (the first key varying slowest);
     /// without one, the one point of the config itself. Every point is validated as a config,
     /// with `planner.beta`'s penalty checked where `planner.methods` has `dp_s`; an error
@@ -439,5 +462,50 @@ mod tests {
             m.contains("point 2 of 2") && m.contains("planner.beta"),
             "{m}"
         );
+    }
+
+    #[test]
+    fn values_set_their_keys_and_nothing_else() {
+        let paper = Config::paper();
+        let c = paper
+            .with_values(&[
+                ("planner.horizon".into(), toml::Value::Integer(3)),
+                (
+                    "world.noise_var".into(),
+                    toml::Value::try_from([0.2, 0.5]).expect("value"),
+                ),
+            ])
+            .expect("config");
+        let mut want = paper.clone();
+        want.planner.horizon = 3;
+        want.world.noise_var = [0.2, 0.5];
+        assert_eq!(c, want);
+        // The text written reads back to the same config.
+        let text = c.to_toml().expect("toml");
+        assert_eq!(Config::from_toml(&text).expect("read back"), c);
+    }
+
+    #[test]
+    fn a_bad_value_is_refused_as_a_config_file_would_be() {
+        let paper = Config::paper();
+        let e = paper
+            .with_values(&[("planner.horizon".into(), toml::Value::Integer(0))])
+            .expect_err("horizon 0");
+        let file = Config::from_toml(&paper_with("horizon = 5", "horizon = 0")).expect_err("file");
+        assert_eq!(e.to_string(), file.to_string());
+        let e = paper
+            .with_values(&[("steps.x".into(), toml::Value::Integer(1))])
+            .expect_err("steps is a value");
+        assert!(e.to_string().contains("steps.x"), "{e}");
+        let e = paper
+            .with_values(&[("planner.no_such_key".into(), toml::Value::Integer(1))])
+            .expect_err("unknown key");
+        assert!(e.to_string().contains("no_such_key"), "{e}");
+    }
+
+    fn paper_with(from: &str, to: &str) -> String {
+        let paper = super::super::PAPER_TOML;
+        assert!(paper.contains(from), "{from}");
+        paper.replacen(from, to, 1)
     }
 }

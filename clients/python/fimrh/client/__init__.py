@@ -1,6 +1,6 @@
-"""fimrh_client: watch a fimrh run from Python, or take its world or planner role.
+"""fimrh.client: watch a fimrh run from Python, or take its world or planner role.
 
-    from fimrh_client import Run
+    from fimrh.client import Run
     with Run("demo") as run:
         for e in run.watch("estimates"): print(e.step, e.trace)
 

@@ -1,9 +1,9 @@
-"""The errors of fimrh_client: every failure is a FimrhError, with a message that says what is
+"""The errors of fimrh.client: every failure is a FimrhError, with a message that says what is
 wrong and what to do."""
 
 
 class FimrhError(Exception):
-    """Base class of every fimrh_client error."""
+    """Base class of every fimrh.client error."""
 
 
 class ProtocolMismatch(FimrhError):
