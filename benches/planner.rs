@@ -154,5 +154,40 @@ fn bench_prune(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_dp, bench_joint, bench_prune);
+/// One `fimrh plan` step as the CLI makes it, on the problem files of tests/fixtures: parse
+/// the file and plan on a one-thread pool (made once, as a process makes its one).
+/// clients/python/benchmarks/plan_step.py times the same from Python
+/// (`fimrh.plan_problem(text, threads=1)`) to set beside it.
+fn bench_problem_file(c: &mut Criterion) {
+    let mut g = c.benchmark_group("problem_file_step_one_thread");
+    g.sample_size(20).measurement_time(Duration::from_secs(8));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool");
+    for t in [4usize, 5] {
+        let path = format!(
+            "{}/tests/fixtures/problem-dp-t{t}.json",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let text = std::fs::read_to_string(&path).expect("fixture");
+        g.bench_with_input(BenchmarkId::new("dp", format!("T{t}")), &text, |b, text| {
+            b.iter(|| {
+                let (p, seed) = fimrh_core::problem_file::parse(text).expect("problem");
+                pool.install(|| {
+                    plan::plan(&p, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed)).expect("plan")
+                })
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_dp,
+    bench_joint,
+    bench_prune,
+    bench_problem_file
+);
 criterion_main!(benches);

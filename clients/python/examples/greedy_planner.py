@@ -23,16 +23,21 @@ import json
 import math
 import sys
 import time
+from typing import Any, Optional
 
 import numpy as np
+import numpy.typing as npt
 
-from fimrh.client import ConfigError, FimrhError, Move, Role
+from fimrh.client import ConfigError, Estimate, FimrhError, Move, Role
 from fimrh.client import config as fconfig
+
+Vector = npt.NDArray[np.float64]
+Settings = tuple[int, int, list[tuple[float, float, float]], fconfig.Envelope]
 
 LN10 = math.log(10.0)
 
 
-def unsupported(cfg):
+def unsupported(cfg: dict[str, Any]) -> list[str]:
     """What the config asks for that this planner does not do: one line per key."""
     get, show = fconfig.get, json.dumps  # show a value as TOML writes it (false, "joint", 0.9)
     out = []
@@ -76,7 +81,7 @@ def unsupported(cfg):
     return out
 
 
-def notes(cfg):
+def notes(cfg: dict[str, Any]) -> list[str]:
     """What the config says that this planner does not use, without changing its moves."""
     method = fconfig.get(cfg, "planner.method", "greedy")
     if method == "greedy":
@@ -87,7 +92,7 @@ def notes(cfg):
     ]
 
 
-def settings(cfg):
+def settings(cfg: dict[str, Any]) -> Settings:
     """(steps, agents, moves, envelope) of the config; a `ConfigError` for anything this
     planner cannot do or read."""
     try:
@@ -103,7 +108,7 @@ def settings(cfg):
         raise ConfigError(f"a value of the config has the wrong type or shape: {e}") from None
 
 
-def gradients(x, params, noise_var):
+def gradients(x: Vector, params: Vector, noise_var: Vector) -> Vector:
     """h_j = g_j(x)/σ_j for every sensor: g = [−log10 d, 1, γ (x − s)/(d² ln 10)]."""
     s = params[:, 2:5]
     diff = x[None, :] - s
@@ -113,10 +118,11 @@ def gradients(x, params, noise_var):
     g[:, 0] = -np.log10(d)
     g[:, 1] = 1.0
     g[:, 2:5] = params[:, 0:1] * diff / (d2[:, None] * LN10)
-    return g / np.sqrt(noise_var)[:, None]
+    out: Vector = g / np.sqrt(noise_var)[:, None]
+    return out
 
 
-def trace_after(info_inv, h):
+def trace_after(info_inv: Vector, h: Vector) -> float:
     """Σ_j tr((F_j + h_j h_jᵀ)⁻¹) by Sherman–Morrison, from B_j = F_j⁻¹."""
     y = np.einsum("jab,jb->ja", info_inv, h)
     u = np.einsum("ja,ja->j", h, y)
@@ -124,21 +130,24 @@ def trace_after(info_inv, h):
     return float(np.sum(np.trace(info_inv, axis1=1, axis2=2) - v / (1.0 + u)))
 
 
-def plan(estimate, deltas, env):
+def plan(
+    estimate: Estimate, deltas: list[tuple[float, float, float]], env: fconfig.Envelope
+) -> list[tuple[int, float]]:
     """One move index per agent, and its cost."""
     n, agents = estimate.sensors, estimate.agents
-    params = np.array([list(estimate.params[j]) for j in range(n)])
-    noise = np.array([estimate.noise_var[j] for j in range(n)])
-    info = np.array([np.reshape(list(estimate.information[j]), (5, 5)) for j in range(n)])
+    params = estimate.view("params")  # numpy views of the message: (n, 5), (n,), (n, 5, 5)
+    noise = estimate.view("noise_var")
+    info = estimate.view("information")
     separation = env[4]
-    chosen, taken = [], []
+    chosen: list[tuple[int, float]] = []
+    taken: list[tuple[float, float, float]] = []
     for a in range(agents):
-        x = np.array(list(estimate.positions[a]))
+        x = estimate.view("positions")[a]
         try:
             inv = np.linalg.inv(info)
         except np.linalg.LinAlgError:
             raise FimrhError(f"step {estimate.step}: the information is singular") from None
-        best = None
+        best: Optional[tuple[int, float, tuple[float, float, float]]] = None
         for m, u in enumerate(deltas):
             nxt = (x[0] + u[0], x[1] + u[1], x[2] + u[2])
             if not fconfig.inside(nxt, env):
@@ -158,7 +167,7 @@ def plan(estimate, deltas, env):
     return chosen
 
 
-def steer(run_id, settings, timeout):
+def steer(run_id: str, settings: Settings, timeout: float) -> None:
     steps, agents, deltas, env = settings
     with Role(run_id, "coordinator", timeout=timeout) as planner:
         estimates = planner.subscribe("estimates")
@@ -189,8 +198,8 @@ def steer(run_id, settings, timeout):
         control.shutdown()
 
 
-def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def main() -> int:
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     p.add_argument("--run-id", required=True)
     p.add_argument("--config", required=True, help="the run's config (TOML)")
     p.add_argument("--timeout", type=float, default=60.0)

@@ -14,8 +14,8 @@ import sys
 from fimrh.client import FimrhError, Run
 
 
-def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def main() -> int:
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     p.add_argument("--run-id", required=True)
     p.add_argument("--frames", help="write a PNG frame per drawn estimate into this folder")
     p.add_argument("--show", action="store_true", help="draw into a window instead")
@@ -34,19 +34,21 @@ def main():
         os.makedirs(a.frames, exist_ok=True)
     print(f"monitor: watching run {a.run_id}", flush=True)
     fig, (ax_map, ax_cost) = plt.subplots(1, 2, figsize=(11, 5))
-    steps, traces, path = [], [], []
+    steps: list[int] = []
+    traces: list[float] = []
+    path: list[tuple[float, float]] = []
     try:
         with Run(a.run_id, timeout=a.timeout) as run:
             for e in run.watch("estimates"):
                 steps.append(e.step)
                 traces.append(e.trace)
-                path.extend(tuple(e.positions[i])[:2] for i in range(e.agents))
+                path.extend((float(x), float(y)) for x, y, _ in e.view("positions"))
                 if e.step % a.every:
                     continue
                 ax_map.clear()
                 ax_cost.clear()
-                xs = [e.params[j][2] for j in range(e.sensors)]
-                ys = [e.params[j][3] for j in range(e.sensors)]
+                params = e.view("params")  # (sensors, 5): γ, K, s_x, s_y, s_z
+                xs, ys = params[:, 2], params[:, 3]
                 ax_map.plot([q[0] for q in path], [q[1] for q in path], ".-", lw=0.8, ms=2,
                             label="agents")
                 ax_map.scatter(xs, ys, marker="o", facecolors="none", edgecolors="tab:red",

@@ -14,17 +14,25 @@ the agents were), sends the next step, and after the last step waits for the shu
 import argparse
 import sys
 import time
+from typing import Any
 
 from fimrh.client import ConfigError, FimrhError, Measurement, Role
 from fimrh.client import config as fconfig
 from fimrh.client import flight
+from fimrh.client.flight import Sample
 
 
-def monotonic_ns():
+def monotonic_ns() -> int:
     return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
 
 
-def replay(run_id, cfg, steps_in, noise_var, timeout):
+def replay(
+    run_id: str,
+    cfg: dict[str, Any],
+    steps_in: list[tuple[float, list[Sample]]],
+    noise_var: list[float],
+    timeout: float,
+) -> None:
     steps, agents, sensors = fconfig.steps(cfg), fconfig.agents(cfg), fconfig.sensors(cfg)
     with Role(run_id, "world", timeout=timeout) as world:
         measurements = world.publisher("measurements")
@@ -42,14 +50,14 @@ def replay(run_id, cfg, steps_in, noise_var, timeout):
                 raise FimrhError(f"time {t}: the flight must have agents 0..{agents - 1}")
             for agent, pos, rss in samples:
                 m = Measurement(step=k, agent=agent, sensors=sensors)
-                m.position[:] = pos
-                for j in range(sensors):
-                    m.rss[j], m.noise_var[j] = rss[j], noise_var[j]
+                m.view("position")[:] = pos  # numpy views of the message's arrays
+                m.view("rss")[:] = rss  # (sensors,)
+                m.view("noise_var")[:] = noise_var
                 m.sent_ns = monotonic_ns()
                 measurements.send(m)
             if k + 1 == steps:
                 break
-            got = set()
+            got: set[int] = set()
             while len(got) < agents:
                 mv = moves.recv(timeout)
                 if mv.step == k:
@@ -57,8 +65,8 @@ def replay(run_id, cfg, steps_in, noise_var, timeout):
         control.wait_shutdown(timeout)
 
 
-def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def main() -> int:
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     p.add_argument("--run-id", required=True)
     p.add_argument("--config", required=True, help="the run's config (TOML)")
     p.add_argument("--flight", required=True, help="the recorded flight (CSV)")

@@ -13,7 +13,7 @@ if len(sys.argv) != 2:
 try:
     with Run(sys.argv[1]) as run:
         for e in run.watch("estimates"):
-            params = [tuple(round(v, 2) for v in e.params[j]) for j in range(e.sensors)]
+            params = e.view("params").round(2).tolist()  # (sensors, 5)
             print(e.step, e.trace, params, flush=True)
 except FimrhError as e:
     print(f"watch: {e}", file=sys.stderr)

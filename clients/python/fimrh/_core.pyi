@@ -168,6 +168,10 @@ class Simulation:
     def leaves(self) -> int: ...
     @property
     def leaves_skipped(self) -> int: ...
+    @property
+    def plans(self) -> list[Array]:
+        """Per planning step, (agents, T + 1, 3): the positions each agent's plan flies
+        through, from where it measured."""
 
 def mean_rss(params: ArrayIn, positions: ArrayIn) -> Array:
     """The mean RSS (dB) of every sensor at every position, (m, n)."""

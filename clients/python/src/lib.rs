@@ -23,7 +23,9 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use rand::SeedableRng;
+use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 
 create_exception!(
     fimrh,
@@ -58,26 +60,42 @@ fn array(py: Python<'_>, shape: &[usize], data: Vec<f64>) -> PyResult<Out> {
     Ok(a.unbind())
 }
 
-/// The values of `a` in C order, after checking that its shape is `want` (`None`: any length).
-fn values(a: &Array<'_>, what: &str, want: &[Option<usize>], meaning: &str) -> PyResult<Vec<f64>> {
+/// One dimension an input array must have: a given length, or any length, by its name.
+#[derive(Debug, Clone, Copy)]
+enum Dim {
+    Is(usize),
+    Any(&'static str),
+}
+
+use Dim::{Any, Is};
+
+fn shape_text(dims: impl Iterator<Item = String>) -> String {
+    let d: Vec<String> = dims.collect();
+    if d.len() == 1 {
+        format!("({},)", d[0])
+    } else {
+        format!("({})", d.join(", "))
+    }
+}
+
+/// The values of `a` in C order, after checking its shape against `want` and that every value
+/// is finite.
+fn values(a: &Array<'_>, what: &str, want: &[Dim], meaning: &str) -> PyResult<Vec<f64>> {
     let view = a.as_array();
     let shape = view.shape();
     let fits = shape.len() == want.len()
-        && shape
-            .iter()
-            .zip(want)
-            .all(|(&n, w)| w.is_none_or(|w| w == n));
+        && shape.iter().zip(want).all(|(&n, w)| match w {
+            Is(w) => *w == n,
+            Any(_) => true,
+        });
     if !fits {
-        let want: Vec<String> = want
-            .iter()
-            .enumerate()
-            .map(|(i, w)| {
-                w.map_or_else(|| ["n", "m", "k"][i.min(2)].to_string(), |w| w.to_string())
-            })
-            .collect();
+        let wanted = shape_text(want.iter().map(|w| match w {
+            Is(n) => n.to_string(),
+            Any(name) => name.to_string(),
+        }));
+        let got = shape_text(shape.iter().map(|n| n.to_string()));
         return Err(invalid(format!(
-            "{what}: must have shape ({}) ({meaning}), got {shape:?}",
-            want.join(", ")
+            "{what}: must have shape {wanted} ({meaning}), got {got}"
         )));
     }
     let v: Vec<f64> = view.iter().copied().collect();
@@ -94,7 +112,7 @@ fn params_of(a: &Array<'_>, what: &str) -> PyResult<Vec<NodeParams>> {
     let v = values(
         a,
         what,
-        &[None, Some(PARAMS)],
+        &[Any("n"), Is(PARAMS)],
         "γ, K, s_x, s_y, s_z per sensor",
     )?;
     Ok(v.chunks_exact(PARAMS).map(row_params).collect())
@@ -113,7 +131,7 @@ fn params_row(p: &NodeParams) -> [f64; PARAMS] {
 }
 
 fn positions_of(a: &Array<'_>, what: &str) -> PyResult<Vec<Vector3<f64>>> {
-    let v = values(a, what, &[None, Some(3)], "x, y, z per position")?;
+    let v = values(a, what, &[Any("m"), Is(3)], "x, y, z per position")?;
     let out: Vec<Vector3<f64>> = v
         .chunks_exact(3)
         .map(|r| Vector3::new(r[0], r[1], r[2]))
@@ -136,7 +154,7 @@ fn blocks_of(a: &Array<'_>, what: &str, n: Option<usize>) -> PyResult<Vec<Block>
     let v = values(
         a,
         what,
-        &[n, Some(PARAMS), Some(PARAMS)],
+        &[n.map_or(Any("n"), Is), Is(PARAMS), Is(PARAMS)],
         "a 5×5 information block per sensor",
     )?;
     Ok(v.chunks_exact(PARAMS * PARAMS)
@@ -157,7 +175,7 @@ fn block_values(blocks: &[Block]) -> Vec<f64> {
 }
 
 fn noise_of(a: &Array<'_>, n: usize) -> PyResult<Vec<f64>> {
-    let v = values(a, "noise_var", &[Some(n)], "one variance (dB²) per sensor")?;
+    let v = values(a, "noise_var", &[Is(n)], "one variance (dB²) per sensor")?;
     for (j, &x) in v.iter().enumerate() {
         config::limits::NOISE_VAR
             .check(x)
@@ -192,22 +210,41 @@ fn criterion_of(name: &str) -> PyResult<Criterion> {
 }
 
 /// Run `f` on a pool of `threads` threads (the global pool when `None`), as `fimrh plan
-/// --threads` does.
+/// --threads` does. A pool is made once per size and kept, as a CLI process keeps its one.
 fn on_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> PyResult<T> {
-    match threads {
-        None => Ok(f()),
-        Some(0) => Err(invalid("threads: must be at least 1, got 0")),
-        Some(n) => {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| {
-                    PyRuntimeError::new_err(format!("cannot start the thread pool: {e}"))
-                })?;
-            Ok(pool.install(f))
-        }
+    static POOLS: Mutex<BTreeMap<usize, Arc<rayon::ThreadPool>>> = Mutex::new(BTreeMap::new());
+    let Some(n) = threads else {
+        return Ok(f());
+    };
+    if n == 0 || n > MAX_THREADS {
+        return Err(invalid(format!(
+            "threads: must be in 1..={MAX_THREADS}, got {n}"
+        )));
     }
+    let pool = {
+        let mut pools = POOLS
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        match pools.get(&n) {
+            Some(p) => Arc::clone(p),
+            None => {
+                let p = rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build()
+                    .map(Arc::new)
+                    .map_err(|e| {
+                        PyRuntimeError::new_err(format!("cannot start the thread pool: {e}"))
+                    })?;
+                pools.insert(n, Arc::clone(&p));
+                p
+            }
+        }
+    };
+    Ok(pool.install(f))
 }
+
+/// Most threads a call may ask for.
+const MAX_THREADS: usize = 1024;
 
 // ---------------------------------------------------------------------------------------------
 // Config
@@ -533,7 +570,7 @@ fn fisher_information(
     let x = positions_of(&positions, "positions")?;
     let prior = prior
         .map(|b| {
-            values(&b, "prior", &[Some(PARAMS), Some(PARAMS)], "a 5×5 block")
+            values(&b, "prior", &[Is(PARAMS), Is(PARAMS)], "a 5×5 block")
                 .map(|v| Block::from_row_slice(&v))
         })
         .transpose()?;
@@ -649,7 +686,7 @@ impl PyEstimator {
         let y = values(
             &rss,
             "rss",
-            &[Some(x.len()), Some(self.sensors)],
+            &[Is(x.len()), Is(self.sensors)],
             "one row of every sensor's RSS (dB) per position",
         )?;
         let n = self.sensors;
@@ -771,7 +808,7 @@ fn plan_step(
         .map(method_of)
         .transpose()?
         .unwrap_or(c.planner.method);
-    let x = values(&position, "position", &[Some(3)], "x, y, z")?;
+    let x = values(&position, "position", &[Is(3)], "x, y, z")?;
     let x = problem_file::agent_position(&[x[0], x[1], x[2]]).map_err(invalid)?;
     let p = params_of(&params, "params")?;
     if p.is_empty() || p.len() > config::MAX_SENSORS {
@@ -784,7 +821,7 @@ fn plan_step(
     let v = values(
         &noise_var,
         "noise_var",
-        &[Some(p.len())],
+        &[Is(p.len())],
         "one variance (dB²) per sensor",
     )?;
     let f = blocks_of(&information, "information", Some(p.len()))?;
@@ -866,6 +903,29 @@ struct PySimulation {
     leaves: u64,
     /// Leaves skipped in pruned subtrees over the run.
     leaves_skipped: u64,
+    /// The plans of every planning step (all steps but the last): per step, (agents, T + 1, 3),
+    /// the positions each agent's plan flies through from where it measured (T is the step's
+    /// horizon: 1 for greedy and random, shorter near the end of a mission).
+    plans: Vec<Out>,
+}
+
+/// The planned positions of one planning step: (moves per agent, positions of every agent from
+/// its start, flattened).
+fn planned_path(s: &closed_loop::PlannedStep<'_>) -> (usize, Vec<f64>) {
+    let len = s.plans.iter().map(|p| p.moves.len()).max().unwrap_or(0);
+    let mut out = Vec::with_capacity(s.plans.len() * (len + 1) * 3);
+    for (problem, plan) in s.problems.iter().zip(s.plans) {
+        let mut x = problem.position;
+        out.extend([x.x, x.y, x.z]);
+        for i in 0..len {
+            // A shorter plan (a joint plan's agents all have `len`) stays where it ended.
+            if let Some(&m) = plan.moves.get(i) {
+                x += problem.moves.delta(m);
+            }
+            out.extend([x.x, x.y, x.z]);
+        }
+    }
+    (len, out)
 }
 
 #[pymethods]
@@ -910,13 +970,27 @@ fn simulate(
         c.check_penalty()
             .map_err(|e| invalid(format!("invalid config: {e}")))?;
     }
+    // Every planning step's plans, as the positions each agent would fly through.
+    let mut planned: Vec<(usize, Vec<f64>)> = Vec::with_capacity(c.steps);
     let r = py
-        .detach(|| on_threads(threads, || closed_loop::simulate(&c, method, realization)))?
+        .detach(|| {
+            on_threads(threads, || {
+                closed_loop::simulate_observed(&c, method, realization, |s| {
+                    planned.push(planned_path(s));
+                    Ok::<(), plan::PlanError>(())
+                })
+            })
+        })?
         .map_err(|e| PlanFailed::new_err(format!("cannot plan: {e}")))?;
     let steps = r.estimates.len();
     let agents = c.agents.len();
     let n = r.truth.len();
+    let plans = planned
+        .into_iter()
+        .map(|(len, path)| array(py, &[agents, len + 1, 3], path))
+        .collect::<PyResult<_>>()?;
     Ok(PySimulation {
+        plans,
         method: r.method.name().to_string(),
         truth: array(
             py,

@@ -64,6 +64,13 @@ def test_simulate_is_fimrh_sim_bit_for_bit(sim_dp):
     assert run.trace_crlb_at_truth_without_prior == summary["trace_crlb_at_truth_without_prior"]
     assert list(run.errors[:, 0]) == summary["loc_error"]
     assert run.leaves == summary["search"]["leaves_evaluated"]
+    # Every plan starts where the agent measured, and the agent then flew its first move.
+    assert len(run.plans) == steps - 1
+    for k, plan in enumerate(run.plans):
+        assert plan.shape == (1, 6, 3), (k, plan.shape)  # T = 5 moves from where it measured
+        assert np.array_equal(plan[:, 0], run.positions[k]) and np.array_equal(
+            plan[:, 1], run.positions[k + 1]
+        )
 
 
 def test_information_of_the_flight_is_the_summarys_crlb(sim_dp):
@@ -230,6 +237,8 @@ def test_inputs_are_checked():
         config.get("planner.nope")
     with pytest.raises(fimrh.InvalidInput, match="planner.horizon"):
         config.with_values({"planner.horizon": 0})
+    with pytest.raises(fimrh.InvalidInput, match=r"threads: must be in 1..=1024, got 0"):
+        fimrh.simulate(config, threads=0)
 
 
 def test_the_world_measures_as_the_sim_does(sim_dp):
@@ -272,3 +281,18 @@ def test_long_calls_release_the_gil():
     t.join()
     t0, t1 = span["call"]
     assert sum(t0 < w < t1 for w in woke) > 0, (t1 - t0, woke[:3])
+
+
+def test_the_readmes_examples_run():
+    """The in-process snippets of the README and of this package's README, as written."""
+    import re
+
+    for readme in (ROOT / "README.md", ROOT / "clients" / "python" / "README.md"):
+        blocks = re.findall(r"```python\n(.*?)```", readme.read_text(), flags=re.S)
+        core = [b for b in blocks if b.startswith("import fimrh\n")]
+        assert core, readme
+        for block in core:
+            scope: dict = {}
+            exec(compile(block, str(readme), "exec"), scope)
+            assert isinstance(scope["step"], fimrh.Plan) and len(scope["step"].moves) == 3
+            assert isinstance(scope["run"], fimrh.Simulation)

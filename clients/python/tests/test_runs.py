@@ -104,6 +104,10 @@ def test_an_observer_that_comes_late_is_told_what_it_missed(fimrh, tmp_path):
     proc = start_run(fimrh, cfg, out, rid, "--world", "external", "--workers", "0")
     watcher = None
     try:
+        # The run first checks that no process holds its id's services: open the world's
+        # only once its estimator is up (so past that check), or the run refuses the id.
+        with Run(rid, timeout=60) as probe:
+            probe.wait_for("estimates")
         with Role(rid, "world", timeout=60) as world:
             measurements = world.publisher("measurements")
             moves = world.subscribe("moves")
@@ -159,3 +163,37 @@ def started_watcher(world, proc, rid):
         assert time.monotonic() < deadline, "the watcher did not subscribe"
         time.sleep(0.01)
     return watcher
+
+
+def test_a_watch_gives_its_subscriber_back_when_it_ends(fimrh, tmp_path):
+    cfg = quick_config(tmp_path, steps=400, horizon=1, starts=1, method="greedy")
+    out, rid = tmp_path / "run", run_id("release")
+    proc = start_run(fimrh, cfg, out, rid, "--workers", "0")
+    with Run(rid, timeout=60) as run:
+        watching = run.watch("estimates")
+        first = next(watching)
+        assert first.step == 0
+        with_it = run.subscribers("estimates")
+        watching.close()  # as a `break` out of the loop does, once the iterator is dropped
+        assert run.subscribers("estimates") == with_it - 1
+    code, _, err = finish(proc)
+    assert code == 0, err
+
+
+def test_a_closed_run_says_so():
+    run = Run(run_id("closed"))
+    run.close()
+    run.close()  # a second close does nothing
+    for call in (lambda: run.subscribe("estimates"), run.check_signal, lambda: run.exists("moves")):
+        try:
+            call()
+        except fimrh_client.FimrhError as e:
+            assert "is closed" in str(e), e
+        else:
+            raise AssertionError("a closed Run was used without an error")
+
+
+def test_the_package_has_a_version():
+    import fimrh
+
+    assert fimrh_client.__version__ == fimrh.__version__ != "0+unknown"

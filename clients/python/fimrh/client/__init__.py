@@ -8,6 +8,8 @@ The message mirrors (`Measurement`, `Estimate`, `Move`, …) are built from the 
 description, `fimrh protocol layout` (see docs/protocol.md).
 """
 
+from importlib import metadata as _metadata
+
 from .errors import (
     ConfigError,
     FimrhError,
@@ -22,6 +24,7 @@ from .messages import (
     DESCRIPTION,
     LIMITS,
     MESSAGES,
+    N_MOVES,
     PROTOCOL_VERSION,
     Estimate,
     Job,
@@ -33,10 +36,16 @@ from .messages import (
 )
 from .run import Role, Run
 
+try:
+    __version__ = _metadata.version("fimrh")
+except _metadata.PackageNotFoundError:  # a source tree that was not installed
+    __version__ = "0+unknown"
+
 __all__ = [
     "DESCRIPTION",
     "LIMITS",
     "MESSAGES",
+    "N_MOVES",
     "PROTOCOL_VERSION",
     "ConfigError",
     "Estimate",
@@ -55,4 +64,5 @@ __all__ = [
     "ServiceNotFound",
     "Stopped",
     "WirePlan",
+    "__version__",
 ]

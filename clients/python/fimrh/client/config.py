@@ -5,11 +5,16 @@ A file that cannot be read or parsed, or lacks a key asked for, is a `ConfigErro
 file or the key. Values are not checked against their ranges here: `fimrh run` checks the
 same config (docs/configuration.md)."""
 
-import math
+from __future__ import annotations
 
-try:
+import math
+import sys
+from os import PathLike
+from typing import Any, Optional, Union
+
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # Python < 3.11: the same parser, from PyPI
+else:  # Python < 3.11: the same parser, from PyPI
     import tomli as tomllib
 
 from .errors import ConfigError
@@ -17,7 +22,7 @@ from .errors import ConfigError
 _MISSING = object()
 
 
-def load(path):
+def load(path: Union[str, PathLike[str]]) -> dict[str, Any]:
     """The config at `path` as a dict."""
     try:
         with open(path, "rb") as f:
@@ -28,10 +33,10 @@ def load(path):
         raise ConfigError(f"the config {path} is not valid TOML: {e}") from None
 
 
-def get(cfg, key, default=_MISSING):
+def get(cfg: dict[str, Any], key: str, default: Any = _MISSING) -> Any:
     """The value of a dotted `key` (`planner.discount`), or `default`; without a default a
     missing key is a `ConfigError`."""
-    value = cfg
+    value: Any = cfg
     for part in key.split("."):
         if not isinstance(value, dict) or part not in value:
             if default is _MISSING:
@@ -41,19 +46,19 @@ def get(cfg, key, default=_MISSING):
     return value
 
 
-def steps(cfg):
+def steps(cfg: dict[str, Any]) -> int:
     return int(get(cfg, "steps"))
 
 
-def agents(cfg):
+def agents(cfg: dict[str, Any]) -> int:
     return len(get(cfg, "agents"))
 
 
-def sensors(cfg):
+def sensors(cfg: dict[str, Any]) -> int:
     return int(get(cfg, "world.sensors"))
 
 
-def move_deltas(cfg):
+def move_deltas(cfg: dict[str, Any]) -> list[tuple[float, float, float]]:
     """The 24 moves' displacements, index 3a + v, with the runtime's own arithmetic
     (direction a·45° counter-clockwise from +x, vertical step −climb, 0, +climb)."""
     r = float(get(cfg, "moves.step_length"))
@@ -69,7 +74,11 @@ def move_deltas(cfg):
     return out
 
 
-def envelope(cfg):
+Envelope = tuple[float, Optional[float], Optional[list[float]], Optional[list[float]], float]
+"""(floor, ceiling, x range, y range, separation) of a flight envelope; None where unbounded."""
+
+
+def envelope(cfg: dict[str, Any]) -> Envelope:
     """(floor, ceiling, x range, y range, separation) of the flight envelope; None for none."""
     env = cfg.get("envelope", {})
     floor = env.get("floor")
@@ -78,7 +87,7 @@ def envelope(cfg):
     return floor, env.get("ceiling"), env.get("x"), env.get("y"), float(env.get("separation", 0.0))
 
 
-def inside(position, env):
+def inside(position: tuple[float, float, float], env: Envelope) -> bool:
     """True if `position` is inside the envelope (not counting the separation)."""
     floor, ceiling, xr, yr, _ = env
     x, y, z = position

@@ -2,18 +2,29 @@
 (columns time,agent,x,y,z,sensor,rss and optionally noise_var; docs/usage.md#estimate), and
 its conversion from a run's measurement log (measurements.csv)."""
 
+from __future__ import annotations
+
 import csv
 import math
+from os import PathLike
+from typing import Optional, Union
+
+Path = Union[str, PathLike[str]]
+Sample = tuple[int, tuple[float, ...], list[float]]
+"""One agent's measurement at one time: (agent, (x, y, z), RSS of every sensor)."""
 
 from .errors import FlightFileError
 
 COLUMNS = ("time", "agent", "x", "y", "z", "sensor", "rss")
 
 
-def read(path, sensors):
+def read(
+    path: Path, sensors: int
+) -> tuple[list[tuple[float, list[Sample]]], Optional[list[float]]]:
     """The steps of the flight in `path`: a list of (time, [(agent, (x, y, z), [rss per sensor])]
     in agent order]) and the noise variance per sensor (None without the column)."""
-    steps, noise = [], [None] * sensors
+    steps: list[tuple[float, list[Sample]]] = []
+    noise: list[Optional[float]] = [None] * sensors
     try:
         f = open(path, newline="", encoding="utf-8")
     except OSError as e:
@@ -25,7 +36,8 @@ def read(path, sensors):
         if missing:
             raise FlightFileError(f"{path}: the header has no {', '.join(missing)} column")
         col = {c: header.index(c) for c in header}
-        current, time = {}, None
+        current: dict[int, tuple[tuple[float, ...], list[Optional[float]]]] = {}
+        time: Optional[float] = None
         for line, row in enumerate(rows, start=2):
             try:
                 t = float(row[col["time"]])
@@ -42,29 +54,35 @@ def read(path, sensors):
             if time is not None and t < time:
                 raise FlightFileError(f"{path} line {line}: steps out of order")
             if t != time:
-                if current:
+                if current and time is not None:
                     steps.append((time, _close(path, current, sensors)))
                 current, time = {}, t
             _, values = current.setdefault(agent, (pos, [None] * sensors))
             values[sensor] = rss
             if nv is not None:
                 noise[sensor] = nv
-        if current:
+        if current and time is not None:
             steps.append((time, _close(path, current, sensors)))
-    return steps, (noise if all(v is not None for v in noise) else None)
+    known = [v for v in noise if v is not None]
+    return steps, (known if len(known) == sensors else None)
 
 
-def _close(path, current, sensors):
-    out = []
+def _close(
+    path: Path,
+    current: dict[int, tuple[tuple[float, ...], list[Optional[float]]]],
+    sensors: int,
+) -> list[Sample]:
+    out: list[Sample] = []
     for agent in sorted(current):
         pos, values = current[agent]
-        if any(v is None for v in values):
+        full = [v for v in values if v is not None]
+        if len(full) != sensors:
             raise FlightFileError(f"{path}: agent {agent} lacks a sensor's row at one time")
-        out.append((agent, pos, values))
+        out.append((agent, pos, full))
     return out
 
 
-def from_measurement_log(log_path, out_path):
+def from_measurement_log(log_path: Path, out_path: Path) -> int:
     """Write the recorded flight of a run's measurement log (measurements.csv: a first line
     naming the run, then step,agent,x,y,z,rss_0..,noise_var_0..) as a flight CSV, with the
     step as the time. Numbers are copied as written, so they stay bit for bit."""

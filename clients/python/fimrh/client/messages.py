@@ -5,11 +5,25 @@ Each class has the Rust type's fields in order, with the same C types, and a `ty
 staticmethod that iceoryx2 uses to match the Rust `#[type_name]`. Building a class checks every
 field's offset, the size and the alignment against the description, so a mirror that does not
 match the Rust type cannot be imported.
+
+What the classes add to ctypes:
+- every scalar field is checked when it is set (`Move(index=24)`, `Move(agent=-1)` are a
+  `ValueError`, where ctypes would wrap them silently): integers in their C type's range and in
+  the protocol's (a move index below 24, a count of sensors up to max_sensors, an agent below
+  max_agents), floats real numbers;
+- `repr()` and `==` (field by field; arrays by their bytes, so NaN equals itself);
+- `view(name)`: a numpy view of an array field, no copy, cut to the message's `sensors` and
+  `agents` (`e.view("params")` is (sensors, 5); `e.view("information")` is (sensors, 5, 5)).
+
+Their types, for editors and mypy, are in messages.pyi, written from the same description by
+clients/python/tools/message_stubs.py (a test keeps the two equal).
 """
 
 import ctypes
 import json
 from importlib import resources
+
+import numpy as np
 
 from .errors import ProtocolMismatch
 
@@ -37,6 +51,126 @@ LIMITS = dict(DESCRIPTION["limits"])
 max_workers."""
 
 
+N_MOVES = 24
+"""The moves of the move set: 8 directions × 3 vertical steps; a move index is below it."""
+
+_INTS = {"u8": 8, "u32": 32, "u64": 64}
+
+
+def _limits():
+    lim = DESCRIPTION["limits"]
+    # (message or "*", field) -> (lowest, highest) allowed.
+    return {
+        ("Move", "index"): (0, N_MOVES - 1),
+        ("*", "sensors"): (0, lim["max_sensors"]),
+        ("*", "agents"): (0, lim["max_agents"]),
+        ("*", "agent"): (0, lim["max_agents"] - 1),
+        ("WirePlan", "len"): (0, lim["max_depth"]),
+        ("Job", "prefix_len"): (0, lim["max_depth"]),
+    }
+
+
+_RANGES = _limits()
+
+
+def _checker(layout):
+    """A function (name, value) -> value that refuses a value its scalar field cannot hold."""
+    rust = layout["rust"]
+    kinds = {f["name"]: f["element"] for f in layout["fields"] if not f["shape"]}
+
+    def check(name, value):
+        kind = kinds.get(name)
+        if kind is None:
+            return value
+        where = f"{rust}.{name}"
+        if kind in _INTS:
+            if isinstance(value, bool) or not isinstance(value, int):
+                try:
+                    value = int(value.__index__())
+                except (AttributeError, TypeError):
+                    raise TypeError(f"{where} must be an integer, got {value!r}") from None
+            low, high = _RANGES.get((rust, name)) or _RANGES.get(("*", name)) or (0, 2 ** _INTS[kind] - 1)
+            if not low <= value <= high:
+                raise ValueError(f"{where} must be in {low}..={high}, got {value}")
+        elif kind == "f64":
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                try:
+                    value = float(value)
+                except (TypeError, ValueError):
+                    raise TypeError(f"{where} must be a number, got {value!r}") from None
+        return value
+
+    return check
+
+
+def _field_value(v):
+    return bytes(v) if isinstance(v, ctypes.Array) else v
+
+
+def _methods(layout):
+    """__init__, __setattr__, __repr__, __eq__ and view of a mirror."""
+    names = [f["name"] for f in layout["fields"]]
+    shapes = {f["name"]: f["shape"] for f in layout["fields"]}
+    check = _checker(layout)
+    lim = DESCRIPTION["limits"]
+
+    def __init__(self, *args, **kwargs):
+        if len(args) > len(names):
+            raise TypeError(f"{layout['rust']} takes at most {len(names)} values, got {len(args)}")
+        ctypes.Structure.__init__(self)
+        for name, value in zip(names, args):
+            setattr(self, name, value)
+        for name, value in kwargs.items():
+            if name not in shapes:
+                raise TypeError(f"{layout['rust']} has no field {name!r}")
+            setattr(self, name, value)
+
+    def __setattr__(self, name, value):
+        ctypes.Structure.__setattr__(self, name, check(name, value))
+
+    def __repr__(self):
+        parts = []
+        for name in names:
+            v = getattr(self, name)
+            if isinstance(v, ctypes.Array):
+                shape = shapes[name]
+                size = 1
+                for n in shape:
+                    size *= n
+                v = np.ctypeslib.as_array(v).tolist() if size <= 8 else "<" + "×".join(map(str, shape)) + ">"
+            parts.append(f"{name}={v!r}" if not isinstance(v, str) else f"{name}={v}")
+        return f"{layout['rust']}({', '.join(parts)})"
+
+    def __eq__(self, other):
+        if type(other) is not type(self):
+            return NotImplemented
+        return all(_field_value(getattr(self, n)) == _field_value(getattr(other, n)) for n in names)
+
+    def view(self, name):
+        """A numpy view (no copy) of the array field `name`, cut to the message's `sensors` or
+        `agents` where its first dimension is theirs; `information` as (sensors, 5, 5)."""
+        shape = shapes.get(name)
+        if not shape:
+            raise ValueError(f"{layout['rust']}.{name} is not an array field")
+        a = np.ctypeslib.as_array(getattr(self, name))
+        if shape[0] == lim["max_sensors"] and "sensors" in shapes:
+            a = a[: self.sensors]
+        elif shape[0] == lim["max_agents"] and "agents" in shapes:
+            a = a[: self.agents]
+        if name == "information":
+            a = a.reshape(len(a), 5, 5)
+        return a
+
+    return {
+        "__init__": __init__,
+        "__setattr__": __setattr__,
+        "__repr__": __repr__,
+        "__eq__": __eq__,
+        "__hash__": None,
+        "view": view,
+    }
+
+
 def _ctype(element, shape, classes):
     t = _SCALARS.get(element) or classes.get(element)
     if t is None:
@@ -56,6 +190,7 @@ def _build(layout, classes):
             "_fields_": fields,
             "type_name": staticmethod(lambda: type_name),
             "__doc__": f"Mirror of the Rust `{layout['rust']}` (iceoryx2 type `{type_name}`).",
+            **_methods(layout),
         },
     )
     for f in layout["fields"]:

@@ -22,37 +22,43 @@ after it subscribed; `Run.watch` warns (`NoHistory`) when its first message is n
 first step.
 """
 
+from __future__ import annotations
+
 import atexit
+import ctypes
 import os
 import time
 import warnings
 import weakref
+from collections.abc import Iterator
+from typing import Any, Optional, TypeVar
 
-import iceoryx2 as iox2
+import iceoryx2 as iox2  # type: ignore[import-untyped]
 
 from .errors import FimrhError, NoHistory, ProtocolMismatch, RunTimeout, ServiceNotFound, Stopped
 from .messages import DESCRIPTION, PROTOCOL_VERSION, by_type_name, copy
 
-SETTINGS = DESCRIPTION["settings"]
-EVENTS = DESCRIPTION["events"]
-ATTRIBUTES = dict(DESCRIPTION["attributes"])
-NODES = DESCRIPTION["nodes"]
-PARTICIPANT_PREFIX = DESCRIPTION["participant_prefix"]
-_SERVICES = {s["name"]: s for s in DESCRIPTION["services"]}
+SETTINGS: dict[str, Any] = DESCRIPTION["settings"]
+EVENTS: dict[str, int] = DESCRIPTION["events"]
+ATTRIBUTES: dict[str, str] = dict(DESCRIPTION["attributes"])
+NODES: dict[str, str] = DESCRIPTION["nodes"]
+PARTICIPANT_PREFIX: str = DESCRIPTION["participant_prefix"]
+_SERVICES: dict[str, dict[str, Any]] = {s["name"]: s for s in DESCRIPTION["services"]}
 _SLICE_MS = 50
 _CTRL_C = "stopped by SIGINT (KeyboardInterrupt)"
 
-_open_runs = weakref.WeakSet()
+_open_runs: weakref.WeakSet[Run] = weakref.WeakSet()
+_R = TypeVar("_R", bound="Run")
 
 
 @atexit.register
-def _close_all():
+def _close_all() -> None:
     # A node left to interpreter shutdown may never be dropped and stay behind as a dead node.
     for run in list(_open_runs):
         run.close()
 
 
-def _service_spec(name):
+def _service_spec(name: str) -> dict[str, Any]:
     spec = _SERVICES.get(name)
     if spec is None and name.startswith("planner/jobs/"):
         spec = _SERVICES["planner/jobs/{k}"]
@@ -62,7 +68,7 @@ def _service_spec(name):
     return spec
 
 
-def _verifier(full):
+def _verifier(full: bool) -> Any:
     v = iox2.AttributeVerifier.new()
     pairs = ATTRIBUTES.items() if full else [("fimrh.protocol", str(PROTOCOL_VERSION))]
     for k, val in pairs:
@@ -70,7 +76,7 @@ def _verifier(full):
     return v
 
 
-def _explain(error, service):
+def _explain(error: Exception, service: str) -> Optional[FimrhError]:
     text = str(error)
     if "DoesNotExist" in text:
         return ServiceNotFound(
@@ -87,11 +93,13 @@ def _explain(error, service):
 class Inbox:
     """A subscriber on one pub-sub service, with a listener on its event service."""
 
-    def __init__(self, run, name, cls, subscriber, listener):
+    def __init__(
+        self, run: Run, name: str, cls: type[ctypes.Structure], subscriber: Any, listener: Any
+    ) -> None:
         self.name, self.cls, self._run = name, cls, run
         self._subscriber, self._listener = subscriber, listener
 
-    def try_recv(self):
+    def try_recv(self) -> Optional[Any]:
         """The next message (a copy), or None."""
         sample = self._subscriber.receive()
         if sample is None:
@@ -100,7 +108,7 @@ class Inbox:
         sample.delete()
         return message
 
-    def recv(self, timeout=60.0):
+    def recv(self, timeout: float = 60.0) -> Any:
         """Wait for the next message for at most `timeout` seconds; `Stopped` on SIGINT or
         SIGTERM, `RunTimeout` when nothing came."""
         deadline = time.monotonic() + timeout
@@ -117,19 +125,19 @@ class Inbox:
         except KeyboardInterrupt:
             raise Stopped(_CTRL_C) from None
 
-    def connect(self):
+    def connect(self) -> bool:
         """Connect to the service's publishers now, taking nothing; True if messages wait.
 
         iceoryx2 connects a subscriber to the publishers that exist when it is created and
         whenever it receives. An observer that subscribes before the run's publishers exist and
         then never reads would hold nothing: it calls this once they do (see `publishers`)."""
-        return self._subscriber.has_samples()
+        return bool(self._subscriber.has_samples())
 
-    def publishers(self):
+    def publishers(self) -> int:
         """Publishers connected to the service."""
-        return self._run._service(self.name).dynamic_config.number_of_publishers
+        return int(self._run._service(self.name).dynamic_config.number_of_publishers)
 
-    def close(self):
+    def close(self) -> None:
         for port in (self._subscriber, self._listener):
             port.delete()
 
@@ -137,20 +145,22 @@ class Inbox:
 class Outbox:
     """A publisher on one pub-sub service, with a notifier on its event service."""
 
-    def __init__(self, run, name, cls, publisher, notifier):
+    def __init__(
+        self, run: Run, name: str, cls: type[ctypes.Structure], publisher: Any, notifier: Any
+    ) -> None:
         self.name, self.cls, self._run = name, cls, run
         self._publisher, self._notifier = publisher, notifier
 
-    def send(self, message):
+    def send(self, message: ctypes.Structure) -> None:
         """Send a copy of `message` and notify the receivers (event id 0)."""
         self._publisher.send_copy(message)
         self._notifier.notify()
 
-    def subscribers(self):
+    def subscribers(self) -> int:
         """Subscribers connected to the service (participants and observers alike)."""
-        return self._run._service(self.name).dynamic_config.number_of_subscribers
+        return int(self._run._service(self.name).dynamic_config.number_of_subscribers)
 
-    def close(self):
+    def close(self) -> None:
         for port in (self._publisher, self._notifier):
             port.delete()
 
@@ -158,25 +168,25 @@ class Outbox:
 class Control:
     """The run's control event: the shutdown announcement (event id 1)."""
 
-    def __init__(self, run, notifier, listener):
+    def __init__(self, run: Run, notifier: Any, listener: Any) -> None:
         self._run, self._notifier, self._listener = run, notifier, listener
         self._seen = False
 
-    def _take(self, timeout_ms):
+    def _take(self, timeout_ms: int) -> bool:
         for e in self._run._wait(self._listener, timeout_ms):
             if e.id.as_value == EVENTS["shutdown"]:
                 self._seen = True
         return self._seen
 
-    def shutdown(self):
+    def shutdown(self) -> None:
         """Tell every process of the run that it is over."""
         self._notifier.notify_with_custom_event_id(iox2.EventId.new(EVENTS["shutdown"]))
 
-    def shutdown_requested(self):
+    def shutdown_requested(self) -> bool:
         """True once a shutdown was announced."""
         return self._seen or self._take(0)
 
-    def wait_shutdown(self, timeout=60.0):
+    def wait_shutdown(self, timeout: float = 60.0) -> None:
         """Block until the shutdown is announced; `Stopped` on SIGINT or SIGTERM."""
         deadline = time.monotonic() + timeout
         try:
@@ -186,7 +196,7 @@ class Control:
         except KeyboardInterrupt:
             raise Stopped(_CTRL_C) from None
 
-    def close(self):
+    def close(self) -> None:
         for port in (self._notifier, self._listener):
             if port is not None:
                 port.delete()
@@ -201,7 +211,9 @@ class Run:
 
     participant = False
 
-    def __init__(self, run_id, node_name=None, timeout=30.0):
+    def __init__(
+        self, run_id: str, node_name: Optional[str] = None, timeout: float = 30.0
+    ) -> None:
         if node_name is None:
             node_name = f"observer-{os.getpid()}"
         if node_name.startswith(PARTICIPANT_PREFIX) and not self.participant:
@@ -215,23 +227,24 @@ class Run:
         self._node = iox2.NodeBuilder.new().name(iox2.NodeName.new(node_name)).create(
             iox2.ServiceType.Ipc
         )
-        self._services = {}
-        self._events = {}
-        self._ports = []
+        self._services: dict[str, Any] = {}
+        self._events: dict[str, Any] = {}
+        self._ports: list[Inbox | Outbox | Control] = []
         _open_runs.add(self)
         # iceoryx2 installs its SIGINT and SIGTERM handler at a node's first wait: install it
         # now, so that a signal that comes before the first wait is a `Stopped` at the next
         # one, not a KeyboardInterrupt somewhere, or (SIGTERM) death without a word.
         self.check_signal()
 
-    def __enter__(self):
+    def __enter__(self: _R) -> _R:
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def close(self):
-        """Give back every port and the node."""
+    def close(self) -> None:
+        """Give back every port and the node. A closed `Run` refuses every later call with a
+        `FimrhError`; closing it again does nothing."""
         for port in reversed(self._ports):
             port.close()
         self._ports.clear()
@@ -240,16 +253,31 @@ class Run:
         self._node = None
         _open_runs.discard(self)
 
-    def full_name(self, service):
+    def _live(self) -> Any:
+        """The node, or a `FimrhError` once the run was closed."""
+        if self._node is None:
+            raise FimrhError(
+                f"this Run of `{self.root}` is closed (close() or the end of its `with` "
+                "block): open a new one"
+            )
+        return self._node
+
+    def _release(self, port: Inbox | Outbox | Control) -> None:
+        """Give back one port before the run closes."""
+        if port in self._ports:
+            self._ports.remove(port)
+            port.close()
+
+    def full_name(self, service: str) -> str:
         """`fimrh/<run id>/<service>`."""
         return f"{self.root}/{service}"
 
-    def check_signal(self):
+    def check_signal(self) -> None:
         """Raise `Stopped` if SIGINT or SIGTERM arrived (since the last check)."""
         try:
             for _ in range(2):
                 try:
-                    self._node.wait(iox2.Duration.from_millis(0))
+                    self._live().wait(iox2.Duration.from_millis(0))
                     return
                 except iox2.NodeWaitFailure as e:
                     if "TerminationRequest" in str(e):
@@ -261,7 +289,7 @@ class Run:
         except KeyboardInterrupt:
             raise Stopped(_CTRL_C) from None
 
-    def _wait(self, listener, timeout_ms):
+    def _wait(self, listener: Any, timeout_ms: int) -> list[Any]:
         """The events `listener` gets within `timeout_ms` (0: those waiting now), none if a
         signal cut the wait short; `Stopped` if that signal was SIGINT or SIGTERM."""
         try:
@@ -275,11 +303,11 @@ class Run:
                     raise FimrhError(f"cannot wait for events: iceoryx2 says {e}") from None
                 events = []  # a signal; check_signal says which kind
             self.check_signal()
-            return events
+            return list(events)
         except KeyboardInterrupt:
             raise Stopped(_CTRL_C) from None
 
-    def _sleep(self, seconds):
+    def _sleep(self, seconds: float) -> None:
         """Sleep, `Stopped` on SIGINT or SIGTERM (before or during)."""
         self.check_signal()
         try:
@@ -288,16 +316,17 @@ class Run:
             raise Stopped(_CTRL_C) from None
         self.check_signal()
 
-    def exists(self, service):
+    def exists(self, service: str) -> bool:
         """True if the run's pub-sub service `service` exists."""
-        return iox2.Service.does_exist(
+        self._live()
+        return bool(iox2.Service.does_exist(
             iox2.ServiceName.new(self.full_name(service)),
             iox2.config.global_config(),
             iox2.MessagingPattern.PublishSubscribe,
             iox2.ServiceType.Ipc,
-        )
+        ))
 
-    def attributes(self, service):
+    def attributes(self, service: str) -> dict[str, str]:
         """The attributes of `service` (protocol version and limits) as a dict, read from its
         static config without opening it."""
         details = iox2.Service.details(
@@ -310,7 +339,7 @@ class Run:
             raise ServiceNotFound(f"`{self.full_name(service)}` does not exist")
         return {a.key.to_string(): a.value.to_string() for a in details.attributes().values}
 
-    def wait_for(self, service, timeout=None):
+    def wait_for(self, service: str, timeout: Optional[float] = None) -> None:
         """Wait until the run's service `service` exists."""
         timeout = self.timeout if timeout is None else timeout
         deadline = time.monotonic() + timeout
@@ -322,13 +351,13 @@ class Run:
                 )
             self._sleep(0.02)
 
-    def _service(self, name):
+    def _service(self, name: str) -> Any:
         if name in self._services:
             return self._services[name]
         spec = _service_spec(name)
         cls = by_type_name(spec["payload"])
         full = self.full_name(name)
-        builder = self._node.service_builder(iox2.ServiceName.new(full)).publish_subscribe(cls)
+        builder = self._live().service_builder(iox2.ServiceName.new(full)).publish_subscribe(cls)
         try:
             if self.participant:
                 svc = (
@@ -350,13 +379,13 @@ class Run:
         self._services[name] = svc
         return svc
 
-    def _event(self, name):
+    def _event(self, name: str) -> Any:
         if name in self._events:
             return self._events[name]
         full = self.full_name(name)
         deadline = time.monotonic() + self.timeout
         while True:
-            builder = self._node.service_builder(iox2.ServiceName.new(full)).event()
+            builder = self._live().service_builder(iox2.ServiceName.new(full)).event()
             try:
                 if self.participant:
                     ev = (
@@ -377,7 +406,12 @@ class Run:
         self._events[name] = ev
         return ev
 
-    def subscribe(self, service, buffer=None):
+    def subscribers(self, service: str) -> int:
+        """Subscribers connected to the run's service `service` now (participants and
+        observers alike, this one's among them)."""
+        return int(self._service(service).dynamic_config.number_of_subscribers)
+
+    def subscribe(self, service: str, buffer: Optional[int] = None) -> Inbox:
         """An `Inbox` on `service` (e.g. `measurements`, `estimates`, `moves`)."""
         svc = self._service(service)
         builder = svc.subscriber_builder()
@@ -393,7 +427,7 @@ class Run:
         self._ports.append(inbox)
         return inbox
 
-    def control(self):
+    def control(self) -> Control:
         """The run's control event (shutdown). An observer only listens."""
         ev = self._event("control")
         notifier = ev.notifier_builder().create() if self.participant else None
@@ -401,7 +435,7 @@ class Run:
         self._ports.append(c)
         return c
 
-    def watch(self, service, timeout=None):
+    def watch(self, service: str, timeout: Optional[float] = None) -> Iterator[Any]:
         """Every message of `service` as it comes (copies), until the run is over (its
         shutdown is announced) or nothing has come for `timeout` seconds (default: the run's
         timeout). `Stopped` on SIGINT or SIGTERM.
@@ -410,16 +444,30 @@ class Run:
         sent after this subscribes arrives. Start the observer before the run (it waits for
         the run's services to appear); one started later misses the steps before it came, and
         this warns (`NoHistory`) when the first message's `step` is not 0. A message that came
-        while this observer's buffer was full is missing too."""
+        while this observer's buffer was full is missing too.
+
+        The subscriber is this iterator's: it goes when the iterator ends, is closed, or is
+        dropped (a `break` out of the loop), not only at `close()`."""
         timeout = self.timeout if timeout is None else timeout
         try:
             yield from self._watch(service, timeout)
         except KeyboardInterrupt:  # inside this generator: during one of its waits
             raise Stopped(_CTRL_C) from None
 
-    def _watch(self, service, timeout):
+    def _watch(self, service: str, timeout: float) -> Iterator[Any]:
         inbox = self.subscribe(service)
         control = self.control()
+        try:
+            yield from self._messages(service, inbox, control, timeout)
+        finally:
+            # The iterator is done (the run ended, it was closed, or an error): its ports go.
+            if self._node is not None:
+                self._release(inbox)
+                self._release(control)
+
+    def _messages(
+        self, service: str, inbox: Inbox, control: Control, timeout: float
+    ) -> Iterator[Any]:
         quiet_since = time.monotonic()
         first = True
         while True:
@@ -443,7 +491,7 @@ class Run:
             quiet_since = time.monotonic()
             yield message
 
-    def _warn_if_late(self, service, message):
+    def _warn_if_late(self, service: str, message: Any) -> None:
         step = getattr(message, "step", 0)
         if step > 0:
             warnings.warn(
@@ -452,7 +500,7 @@ class Run:
                     f"step {step}; what the run sent before it subscribed is gone (a run's "
                     "services keep no history), so start an observer before the run"
                 ),
-                stacklevel=4,  # the loop over watch()
+                stacklevel=5,  # the loop over watch()
             )
 
 
@@ -466,13 +514,13 @@ class Role(Run):
 
     participant = True
 
-    def __init__(self, run_id, role, timeout=60.0):
+    def __init__(self, run_id: str, role: str, timeout: float = 60.0) -> None:
         if role not in NODES or role in ("worker", "launcher"):
             raise ValueError(f"role must be `world`, `estimator` or `coordinator`, got `{role}`")
         self.role = role
         super().__init__(run_id, node_name=NODES[role], timeout=timeout)
 
-    def publisher(self, service):
+    def publisher(self, service: str) -> Outbox:
         """An `Outbox` on `service`.
 
         Its sends never wait: iceoryx2's Python API cannot tell participants from observers
