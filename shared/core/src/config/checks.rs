@@ -323,4 +323,61 @@ mod tests {
             p[1]
         );
     }
+
+    /// The config with `edits` applied (`from` → `to`, each once) to config/paper.toml.
+    fn edited(edits: &[(&str, &str)]) -> Result<crate::config::Config, ConfigError> {
+        let mut text = crate::config::PAPER_TOML.to_string();
+        for (from, to) in edits {
+            assert!(text.contains(from), "{from}");
+            text = text.replacen(from, to, 1);
+        }
+        crate::config::Config::from_toml(&text)
+    }
+
+    #[test]
+    fn every_problem_of_a_section_is_named_at_once_the_first_leading() {
+        // [[agents]] (two of them bad), [planner]'s own keys, [envelope], [runtime] and
+        // [team_experiment]: each problem alone, then with the others of its section.
+        let start = "start = [100.0, -100.0, 50.0]";
+        type Edits<'a> = Vec<(&'a str, &'a str)>;
+        let cases: Vec<(Edits, Edits)> = vec![
+            (
+                vec![(start, "start = [1e9, 0.0, 50.0]")],
+                vec![(
+                    start,
+                    "start = [1e9, 0.0, 50.0]\n\n[[agents]]\nstart = [0.0, nan, 50.0]",
+                )],
+            ),
+            (
+                vec![("method = \"dp\"\n", "method = \"dp\"\nrounds = 0\n")],
+                vec![
+                    ("method = \"dp\"\n", "method = \"dp\"\nrounds = 0\n"),
+                    ("methods = [\"random\",", "methods = [\"dp\", \"random\","),
+                ],
+            ),
+            (
+                vec![(
+                    "[estimator]",
+                    "[envelope]\nsensor_clearance = -1.0\n\n[estimator]",
+                )],
+                vec![(
+                    "[estimator]",
+                    "[envelope]\nsensor_clearance = -1.0\nx = [5.0, 1.0]\n\n[estimator]",
+                )],
+            ),
+            (
+                vec![("[estimator]", "[runtime]\ntimeout_s = 0.0\n\n[estimator]")],
+                vec![(
+                    "[estimator]",
+                    "[runtime]\ntimeout_s = 0.0\nworker_threads = 0\n\n[estimator]",
+                )],
+            ),
+        ];
+        for (alone, together) in cases {
+            let one = edited(&alone).expect_err("one problem").to_string();
+            let all = edited(&together).expect_err("two problems").to_string();
+            assert!(all.starts_with(&format!("{one}; ")), "{all}\nafter\n{one}");
+            assert_eq!(all.matches("; ").count(), 1, "{all}");
+        }
+    }
 }

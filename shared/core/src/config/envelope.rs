@@ -63,8 +63,11 @@ impl Config {
     /// Check `[envelope]` and that every agent starts inside it, apart from the others.
     pub(super) fn validate_envelope(&self) -> Result<(), ConfigError> {
         let e = &self.envelope;
+        // Each key's own value, every problem at once; what depends on several keys (the
+        // floor below the ceiling, the starts inside) only once each key is sound.
+        let mut keys = Vec::new();
         if !(e.sensor_clearance.is_finite() && e.sensor_clearance >= 0.0) {
-            return Err(invalid(
+            keys.push(invalid(
                 "envelope.sensor_clearance",
                 format!("must be a finite number ≥ 0, got {}", e.sensor_clearance),
             ));
@@ -72,10 +75,27 @@ impl Config {
         for (key, v) in [("envelope.floor", e.floor), ("envelope.ceiling", e.ceiling)] {
             if let Some(v) = v {
                 if !v.is_finite() {
-                    return Err(invalid(key, format!("must be a finite number, got {v}")));
+                    keys.push(invalid(key, format!("must be a finite number, got {v}")));
                 }
             }
         }
+        for (key, r) in [("envelope.x", e.x), ("envelope.y", e.y)] {
+            if let Some(r) = r {
+                if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
+                    keys.push(invalid(
+                        key,
+                        format!("must be two finite numbers with min < max, got {r:?}"),
+                    ));
+                }
+            }
+        }
+        if !(e.separation.is_finite() && e.separation >= 0.0) {
+            keys.push(invalid(
+                "envelope.separation",
+                format!("must be a finite number ≥ 0, got {}", e.separation),
+            ));
+        }
+        super::all_of(keys)?;
         let env = self.envelope();
         if !(env.z[0].is_finite() && env.z[0] < env.z[1]) {
             return Err(invalid(
@@ -84,22 +104,6 @@ impl Config {
                     "the floor {} must be finite and below the ceiling {}",
                     env.z[0], env.z[1]
                 ),
-            ));
-        }
-        for (key, r) in [("envelope.x", e.x), ("envelope.y", e.y)] {
-            if let Some(r) = r {
-                if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
-                    return Err(invalid(
-                        key,
-                        format!("must be two finite numbers with min < max, got {r:?}"),
-                    ));
-                }
-            }
-        }
-        if !(e.separation.is_finite() && e.separation >= 0.0) {
-            return Err(invalid(
-                "envelope.separation",
-                format!("must be a finite number ≥ 0, got {}", e.separation),
             ));
         }
         if e.separation > 0.0

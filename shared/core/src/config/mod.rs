@@ -540,7 +540,6 @@ impl Config {
             return Err(invalid("realizations", "must be at least 1, got 0"));
         }
         all_of(self.world.problems())?;
-        let w = &self.world;
         if self.agents.is_empty() || self.agents.len() > MAX_AGENTS {
             return Err(invalid(
                 "agents",
@@ -550,26 +549,61 @@ impl Config {
                 ),
             ));
         }
-        for (i, a) in self.agents.iter().enumerate() {
-            let key = format!("agents[{i}].start");
-            if a.start.iter().any(|v| !v.is_finite()) {
-                return Err(invalid(
-                    &key,
-                    format!("must be three finite numbers, got {:?}", a.start),
-                ));
-            }
-            for v in a.start {
-                limit(&key, limits::COORDINATE, v)?;
-            }
-        }
+        // Every agent's start, one problem each.
+        all_of(
+            self.agents
+                .iter()
+                .enumerate()
+                .filter_map(|(i, a)| {
+                    let key = format!("agents[{i}].start");
+                    if a.start.iter().any(|v| !v.is_finite()) {
+                        return Some(invalid(
+                            &key,
+                            format!("must be three finite numbers, got {:?}", a.start),
+                        ));
+                    }
+                    a.start
+                        .iter()
+                        .find_map(|&v| limit(&key, limits::COORDINATE, v).err())
+                })
+                .collect(),
+        )?;
         all_of(crate::settings::move_set(self).problems("moves"))?;
         let p = &self.planner;
-        all_of(crate::settings::planner_settings(self, p.method).problems())?;
+        // `[planner]`: the checks a problem file shares, then the config's own, all at once.
+        let mut planner = crate::settings::planner_settings(self, p.method).problems();
+        let beta_named = planner
+            .iter()
+            .any(|e| matches!(e, ConfigError::Invalid { key, .. } if key == "planner.beta"));
+        planner.extend(self.planner_problems(beta_named));
+        all_of(planner)?;
+        if p.method == Method::DpS {
+            self.check_penalty()?;
+        }
+        all_of(self.estimator.problems())?;
+        if let Some(t) = &self.team_experiment {
+            all_of(self.team_experiment_problems(t))?;
+        }
+        if self.sweep.is_some() {
+            self.sweep_points()?;
+        }
+        self.validate_envelope()?;
+        self.runtime.validate()?;
+        self.pool.validate(self.runtime.workers)
+    }
+
+    /// The problems of `[planner]` that only a config has (coordination, rounds, where and on
+    /// what it plans, the methods of an experiment); `beta_named`: `planner.beta` is refused
+    /// already.
+    fn planner_problems(&self, beta_named: bool) -> Vec<ConfigError> {
+        let p = &self.planner;
+        let w = &self.world;
+        let mut out = Vec::new();
         if p.coordination == crate::team::Coordination::Joint && self.agents.len() > 1 {
             let (a, t) = (self.agents.len(), p.horizon);
             let most = crate::team::MAX_JOINT_MOVES_WITH_DEADLINE;
             if a * t > most {
-                return Err(invalid(
+                out.push(invalid(
                     "planner.coordination",
                     format!(
                         "`joint` searches one tree of agents × horizon moves, at most {most}, \
@@ -577,9 +611,8 @@ impl Config {
                         a * t
                     ),
                 ));
-            }
-            if a * t > crate::team::MAX_JOINT_MOVES && p.deadline_ms.is_none() {
-                return Err(invalid(
+            } else if a * t > crate::team::MAX_JOINT_MOVES && p.deadline_ms.is_none() {
+                out.push(invalid(
                     "planner.coordination",
                     format!(
                         "`joint` with {a} agents × horizon {t} = {} moves cannot search its \
@@ -594,10 +627,10 @@ impl Config {
             }
         }
         if p.rounds == 0 {
-            return Err(invalid("planner.rounds", "must be at least 1, got 0"));
+            out.push(invalid("planner.rounds", "must be at least 1, got 0"));
         }
         if p.plan_at == PlanAt::Truth && self.runtime.world == RoleHost::External {
-            return Err(invalid(
+            out.push(invalid(
                 "planner.plan_at",
                 "`truth` plans at the true parameters, which an external world (runtime.world \
                  = \"external\") keeps to itself; plan at the `estimate`, or let fimrh run the \
@@ -605,7 +638,7 @@ impl Config {
             ));
         }
         if p.plan_at == PlanAt::Truth && self.runtime.planner == RoleHost::External {
-            return Err(invalid(
+            out.push(invalid(
                 "planner.plan_at",
                 "`truth` is fimrh's planner planning at the true parameters; an external \
                  planner (runtime.planner = \"external\") plans on the estimates it is sent",
@@ -614,7 +647,7 @@ impl Config {
         if p.belief == Belief::Samples {
             let most = MAX_SENSORS / w.sensors.max(1);
             if p.belief_samples == 0 || p.belief_samples > most {
-                return Err(invalid(
+                out.push(invalid(
                     "planner.belief_samples",
                     format!(
                         "must be in 1..={most} with {} sensors (draws × sensors are the nodes of \
@@ -624,7 +657,7 @@ impl Config {
                 ));
             }
             if !self.estimator.prior {
-                return Err(invalid(
+                out.push(invalid(
                     "planner.belief",
                     "`samples` draws from N(θ̂, F⁻¹), which needs the information to be \
                      invertible from the first step: set estimator.prior = true",
@@ -632,93 +665,81 @@ impl Config {
             }
         }
         if p.methods.is_empty() {
-            return Err(invalid("planner.methods", "must list at least one method"));
+            out.push(invalid("planner.methods", "must list at least one method"));
         }
-        for (i, a) in p.methods.iter().enumerate() {
-            if p.methods[..i].contains(a) {
-                return Err(invalid("planner.methods", format!("lists `{a}` twice")));
-            }
+        if let Some(a) = first_repeat(&p.methods) {
+            out.push(invalid("planner.methods", format!("lists `{a}` twice")));
         }
-        if p.methods.contains(&Method::DpS) && !(p.beta.is_finite() && p.beta > 1.0) {
-            return Err(checks::beta_for_dp_s(p.beta));
+        if !beta_named && p.methods.contains(&Method::DpS) && !(p.beta.is_finite() && p.beta > 1.0)
+        {
+            out.push(checks::beta_for_dp_s(p.beta));
         }
-        if p.method == Method::DpS {
-            self.check_penalty()?;
-        }
-        all_of(self.estimator.problems())?;
-        if let Some(t) = &self.team_experiment {
-            self.validate_team_experiment(t)?;
-        }
-        if self.sweep.is_some() {
-            self.sweep_points()?;
-        }
-        self.validate_envelope()?;
-        self.runtime.validate()?;
-        self.pool.validate(self.runtime.workers)
+        out
     }
 
-    fn validate_team_experiment(&self, t: &TeamExperimentConfig) -> Result<(), ConfigError> {
+    /// Every problem of `[team_experiment]`, in the order of its keys.
+    fn team_experiment_problems(&self, t: &TeamExperimentConfig) -> Vec<ConfigError> {
+        let mut out = Vec::new();
         if t.agents.is_empty() {
-            return Err(invalid(
+            out.push(invalid(
                 "team_experiment.agents",
                 "must list at least one team size",
             ));
         }
-        for (i, &n) in t.agents.iter().enumerate() {
+        // One problem for the key: its first bad entry.
+        let bad_size = t.agents.iter().enumerate().find_map(|(i, &n)| {
             if n == 0 || n > self.agents.len() {
-                return Err(invalid(
-                    "team_experiment.agents",
-                    format!(
-                        "team sizes must be in 1..={} (the number of [[agents]] starts), got {n}",
-                        self.agents.len()
-                    ),
-                ));
+                Some(format!(
+                    "team sizes must be in 1..={} (the number of [[agents]] starts), got {n}",
+                    self.agents.len()
+                ))
+            } else {
+                t.agents[..i]
+                    .contains(&n)
+                    .then(|| format!("lists {n} twice"))
             }
-            if t.agents[..i].contains(&n) {
-                return Err(invalid(
-                    "team_experiment.agents",
-                    format!("lists {n} twice"),
-                ));
-            }
+        });
+        if let Some(m) = bad_size {
+            out.push(invalid("team_experiment.agents", m));
         }
         if t.coordination.is_empty() {
-            return Err(invalid(
+            out.push(invalid(
                 "team_experiment.coordination",
                 "must list at least one scheme",
             ));
         }
         if let Some(c) = first_repeat(&t.coordination) {
-            return Err(invalid(
+            out.push(invalid(
                 "team_experiment.coordination",
                 format!("lists `{c}` twice"),
             ));
         }
         if t.budget.is_empty() {
-            return Err(invalid(
+            out.push(invalid(
                 "team_experiment.budget",
                 "must list `steps`, `measurements` or both",
             ));
         }
         if let Some(b) = first_repeat(&t.budget) {
-            return Err(invalid(
+            out.push(invalid(
                 "team_experiment.budget",
                 format!("lists `{b}` twice"),
             ));
         }
         if let Some(c) = first_repeat(&t.criterion) {
-            return Err(invalid(
+            out.push(invalid(
                 "team_experiment.criterion",
                 format!("lists `{}` twice", c.name()),
             ));
         }
         if t.layouts.is_empty() {
-            return Err(invalid(
+            out.push(invalid(
                 "team_experiment.layouts",
                 "must list `listed`, `together` or both",
             ));
         }
         if let Some(l) = first_repeat(&t.layouts) {
-            return Err(invalid(
+            out.push(invalid(
                 "team_experiment.layouts",
                 format!("lists `{l}` twice"),
             ));
@@ -728,7 +749,7 @@ impl Config {
             && separation > 0.0
             && t.agents.iter().any(|&n| n > 1)
         {
-            return Err(invalid(
+            out.push(invalid(
                 "team_experiment.layouts",
                 format!(
                     "`together` starts every agent of a team at agents[0].start, 0 m apart, \
@@ -739,12 +760,12 @@ impl Config {
         }
         let m = self.planner.method;
         if !t.criterion.is_empty() && matches!(m, Method::Random | Method::DpS) {
-            return Err(invalid(
+            out.push(invalid(
                 "team_experiment.criterion",
                 format!("planner.method = `{m}` ignores the criterion; leave the key out or plan with greedy, prune or dp"),
             ));
         }
-        Ok(())
+        out
     }
 
     /// Err naming `planner.beta` if `dp_s` would weigh its penalty beyond

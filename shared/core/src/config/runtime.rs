@@ -271,9 +271,10 @@ impl RuntimeConfig {
 
     /// Check every value against its allowed range.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        let mut out = Vec::new();
         if !(self.timeout_s.is_finite() && self.timeout_s > 0.0 && self.timeout_s <= MAX_TIMEOUT_S)
         {
-            return Err(invalid(
+            out.push(invalid(
                 "runtime.timeout_s",
                 format!(
                     "must be a positive number of seconds up to {MAX_TIMEOUT_S} (a year), got {}",
@@ -282,7 +283,7 @@ impl RuntimeConfig {
             ));
         }
         if self.workers > MAX_WORKERS {
-            return Err(invalid(
+            out.push(invalid(
                 "runtime.workers",
                 format!(
                     "must be at most {MAX_WORKERS} (the services of a run are sized for that \
@@ -292,7 +293,7 @@ impl RuntimeConfig {
             ));
         }
         if self.worker_threads == 0 || self.worker_threads > MAX_WORKER_THREADS {
-            return Err(invalid(
+            out.push(invalid(
                 "runtime.worker_threads",
                 format!(
                     "must be in 1..={MAX_WORKER_THREADS}, got {}",
@@ -300,6 +301,6 @@ impl RuntimeConfig {
                 ),
             ));
         }
-        Ok(())
+        super::all_of(out)
     }
 }
