@@ -45,15 +45,30 @@ def test_replay_world_reproduces_a_recorded_run(fimrh, tmp_path):
     assert not (out / "truth.csv").exists()
 
 
-def test_greedy_planner_steers_the_agents(fimrh, tmp_path):
-    cfg = quick_config(tmp_path, steps=20)
-    out, rid = tmp_path / "run", run_id("plan")
+def planned_by_the_example(fimrh, cfg, out, tag):
+    """`fimrh run CFG --planner external` with greedy_planner.py as its planner, both ended
+    well; the planner's stderr."""
+    rid = run_id(tag)
     run = start_run(fimrh, cfg, out, rid, "--planner", "external")
     planner = example("greedy_planner.py", "--run-id", rid, "--config", str(cfg))
     code, _, err = finish(run)
     pcode, _, perr = finish(planner)
     assert code == 0, err
     assert pcode == 0, perr
+    return perr
+
+
+def sim_greedy(fimrh, cfg, out):
+    """`fimrh sim CFG --method greedy` into `out`: its trajectory.csv's text."""
+    subprocess.run([fimrh, "sim", str(cfg), "--out", str(out), "--method", "greedy"], check=True,
+                   capture_output=True)
+    return (out / "trajectory.csv").read_text()
+
+
+def test_greedy_planner_steers_the_agents(fimrh, tmp_path):
+    cfg = quick_config(tmp_path, steps=20)
+    out = tmp_path / "run"
+    planned_by_the_example(fimrh, cfg, out, "plan")
     rows = [l.split(",") for l in (out / "trajectory.csv").read_text().splitlines()[1:]]
     assert len(rows) == 20
     deltas = fconfig.move_deltas(fconfig.load(cfg))
@@ -66,29 +81,18 @@ def test_greedy_planner_steers_the_agents(fimrh, tmp_path):
     costs = [float(l.split(",")[1]) for l in (out / "estimator.csv").read_text().splitlines()[1:]]
     assert costs[-1] < costs[0]
     # The same greedy choice as the Rust planner's (an independent implementation).
-    sim = tmp_path / "sim"
-    subprocess.run([fimrh, "sim", str(cfg), "--out", str(sim), "--method", "greedy"], check=True,
-                   capture_output=True)
-    assert (sim / "trajectory.csv").read_text() == (out / "trajectory.csv").read_text()
+    assert sim_greedy(fimrh, cfg, tmp_path / "sim") == (out / "trajectory.csv").read_text()
 
 
 def test_greedy_planner_steers_a_team_as_sim_does(fimrh, tmp_path):
     # Two agents, sequential (the default), kept apart by a separation: what it implements.
     cfg = team_config(tmp_path, steps=12, extra="\n[envelope]\nseparation = 15.0\n")
-    out, rid = tmp_path / "run", run_id("team")
-    run = start_run(fimrh, cfg, out, rid, "--planner", "external")
-    planner = example("greedy_planner.py", "--run-id", rid, "--config", str(cfg))
-    code, _, err = finish(run)
-    pcode, _, perr = finish(planner)
-    assert code == 0, err
-    assert pcode == 0, perr
+    out = tmp_path / "run"
+    perr = planned_by_the_example(fimrh, cfg, out, "team")
     assert 'note: planner.method = "dp"' in perr, perr
-    sim = tmp_path / "sim"
-    subprocess.run([fimrh, "sim", str(cfg), "--out", str(sim), "--method", "greedy"], check=True,
-                   capture_output=True)
     trajectory = (out / "trajectory.csv").read_text()
     assert len(trajectory.splitlines()) == 1 + 2 * 12
-    assert (sim / "trajectory.csv").read_text() == trajectory
+    assert sim_greedy(fimrh, cfg, tmp_path / "sim") == trajectory
 
 
 def test_monitor_draws_frames(fimrh, tmp_path):
@@ -117,7 +121,8 @@ def test_watch_example_prints_estimates(fimrh, tmp_path):
 
 
 def test_examples_exist():
-    for name in ("replay_world.py", "greedy_planner.py", "monitor.py", "watch.py"):
+    for name in ("replay_world.py", "greedy_planner.py", "monitor.py", "watch.py",
+                 "plan_at_truth.py"):
         assert (EXAMPLES / name).exists()
     assert (ROOT / "docs" / "protocol.md").exists()
 
