@@ -26,8 +26,9 @@ impl CliError {
 }
 
 impl fmt::Display for CliError {
-    /// The error and its causes, each cause once: a cause whose text the message already holds
-    /// (an error that quotes its source) is not repeated.
+    /// The error and its causes, each cause once. fimrh's own errors print their cause and do
+    /// not return it as a source (docs/architecture.md, errors); a cause whose text the message
+    /// already holds (another crate's error that quotes its source) is not repeated.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             CliError::User(e) | CliError::Failed(e) => {
@@ -127,13 +128,15 @@ impl From<fimrh_bench::BenchError> for CliError {
 mod tests {
     use super::*;
 
-    /// A disk-full error is said once, though the error that reports it quotes its cause.
+    /// A disk-full error is said once: fimrh's errors print their cause and do not return it
+    /// as a source too, and a cause that another error quotes is not repeated.
     #[test]
     fn a_cause_the_message_quotes_is_not_repeated() {
         let e = fimrh_run::dir::DirError::Io {
             path: "run/estimates.csv".into(),
-            source: std::io::Error::from_raw_os_error(28),
+            cause: std::io::Error::from_raw_os_error(28),
         };
+        assert!(std::error::Error::source(&e).is_none());
         let text = CliError::from(e).to_string();
         assert_eq!(text.matches("No space left on device").count(), 1, "{text}");
         assert!(text.contains("run/estimates.csv"), "{text}");

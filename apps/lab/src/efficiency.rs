@@ -218,7 +218,7 @@ pub fn run(config: &Config, out: &Path, options: &EfficiencyOptions) -> Result<S
                     "realization {}, method {}",
                     options.realization, options.method
                 ),
-                source,
+                cause: source,
             }
         })?;
     let e = measure(config, &sim, options);

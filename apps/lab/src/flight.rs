@@ -53,12 +53,12 @@ fn quote(text: &str) -> String {
 #[non_exhaustive]
 pub enum FlightError {
     /// The file cannot be read.
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}: {cause}")]
     Read {
         /// The file.
         path: String,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A line is wrong.
     #[error("{path} line {line}: {what}")]
@@ -158,7 +158,7 @@ impl FlightReader<std::io::BufReader<std::fs::File>> {
         let name = path.display().to_string();
         let file = std::fs::File::open(path).map_err(|source| FlightError::Read {
             path: name.clone(),
-            source,
+            cause: source,
         })?;
         Self::new(&name, std::io::BufReader::new(file), sensors)
     }
@@ -256,7 +256,7 @@ impl<R: std::io::BufRead> FlightReader<R> {
                 .read_line(&mut self.text)
                 .map_err(|source| FlightError::Read {
                     path: self.name.clone(),
-                    source,
+                    cause: source,
                 })?;
             if n == 0 {
                 return Ok(false);
@@ -772,7 +772,7 @@ fn figures_of(
     };
     let figure = |stem: &str, e| LabError::Figure {
         stem: stem.to_string(),
-        source: e,
+        cause: e,
     };
     figures::trajectories(out, FIGURE, &[panel], region).map_err(|e| figure(FIGURE, e))?;
     let series = CostSeries {

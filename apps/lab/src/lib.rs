@@ -33,31 +33,31 @@ use std::path::{Path, PathBuf};
 #[non_exhaustive]
 pub enum LabError {
     /// The output folder cannot be made or written.
-    #[error("cannot write into {}: {source}", path.display())]
+    #[error("cannot write into {}: {cause}", path.display())]
     Output {
         /// The folder or file.
         path: PathBuf,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A result file could not be written.
     #[error(transparent)]
     Dir(#[from] fimrh_run::dir::DirError),
     /// A figure could not be drawn or written.
-    #[error("figure {stem}: {source}")]
+    #[error("figure {stem}: {cause}")]
     Figure {
         /// The figure's file stem.
         stem: String,
         /// The cause.
-        source: figures::FigureError,
+        cause: figures::FigureError,
     },
     /// A run of the sweep failed.
-    #[error("{run}: {source}")]
+    #[error("{run}: {cause}")]
     Run {
         /// Which run.
         run: String,
         /// The planner's error.
-        source: fimrh_core::plan::PlanError,
+        cause: fimrh_core::plan::PlanError,
     },
     /// The sweep's thread pool could not be started.
     #[error("cannot start the thread pool: {0}")]

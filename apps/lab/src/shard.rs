@@ -240,7 +240,7 @@ pub(crate) fn write_partial(
     let mut files = Vec::with_capacity(tables.len());
     for name in tables {
         let path = out.join(name);
-        let bytes = std::fs::read(&path).map_err(|source| DirError::Io { path, source })?;
+        let bytes = std::fs::read(&path).map_err(|cause| DirError::Io { path, cause })?;
         files.push(FileDigest::of(name, &bytes));
     }
     let manifest = Manifest {
@@ -266,12 +266,12 @@ pub(crate) fn write_partial(
 #[non_exhaustive]
 pub enum MergeError {
     /// A folder or file cannot be read.
-    #[error("cannot read {}: {source}", path.display())]
+    #[error("cannot read {}: {cause}", path.display())]
     Read {
         /// The file.
         path: PathBuf,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A folder has no manifest: it was not written by `fimrh experiment --shard`.
     #[error(
@@ -291,12 +291,12 @@ pub enum MergeError {
         what: String,
     },
     /// A result file of a partial folder cannot be read as rows.
-    #[error("{}: {source}", dir.display())]
+    #[error("{}: {cause}", dir.display())]
     Rows {
         /// The partial folder.
         dir: PathBuf,
         /// The cause.
-        source: DirError,
+        cause: DirError,
     },
     /// The folders are not the shards of one sweep: different versions, seeds, configs or
     /// splits, or a shard missing or given twice.
@@ -378,7 +378,7 @@ fn list(cells: &[usize]) -> String {
 fn read_text(path: &Path) -> Result<String, MergeError> {
     std::fs::read_to_string(path).map_err(|source| MergeError::Read {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })
 }
 
@@ -395,7 +395,7 @@ fn check_files(dir: &Path, manifest: &Manifest) -> Result<(), MergeError> {
         }
         let bytes = std::fs::read(&path).map_err(|source| MergeError::Read {
             path: path.clone(),
-            source,
+            cause: source,
         })?;
         let got = FileDigest::of(&want.name, &bytes);
         if (got.rows, got.bytes) != (want.rows, want.bytes) {

@@ -51,15 +51,14 @@ pub enum LaunchError {
     #[error("cannot encode the config: {0}")]
     Encode(String),
     /// The binary to start cannot be found or started.
-    #[error("cannot start the {role} process ({}): {source}", exe.display())]
+    #[error("cannot start the {role} process ({}): {cause}", exe.display())]
     Spawn {
         /// The process.
         role: Role,
         /// The binary.
         exe: PathBuf,
         /// The cause.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// /dev/shm has no room for the run's services (the host's to fix: exit code 2). Without
     /// this check the processes die of SIGBUS when they touch a page tmpfs cannot give.
@@ -343,7 +342,7 @@ pub fn launch(ctx: &RunContext) -> Result<Launched, LaunchError> {
     let exe = std::env::current_exe().map_err(|source| LaunchError::Spawn {
         role: Role::World,
         exe: PathBuf::from("fimrh"),
-        source,
+        cause: source,
     })?;
     let mut sup = Supervisor::new(out, exe.clone(), ctx.names())?;
     let cpus = allowed_cpus();
@@ -370,7 +369,11 @@ pub fn launch(ctx: &RunContext) -> Result<Launched, LaunchError> {
         };
         if let Err(source) = sup.spawn(role, child_args(role, ctx, cpu), restart) {
             sup.stop_all();
-            return Err(LaunchError::Spawn { role, exe, source });
+            return Err(LaunchError::Spawn {
+                role,
+                exe,
+                cause: source,
+            });
         }
     }
     // The coordinator's node stands for the whole planner.

@@ -29,7 +29,7 @@ fn killed(signal: i32) -> ExitStatus {
 fn disk_full() -> ServiceError {
     ServiceError::FinalWrite(DirError::Io {
         path: "run/estimates.csv".into(),
-        source: std::io::Error::from_raw_os_error(nix::libc::ENOSPC),
+        cause: std::io::Error::from_raw_os_error(nix::libc::ENOSPC),
     })
 }
 

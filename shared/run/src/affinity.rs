@@ -39,7 +39,7 @@ pub fn pin_main_thread(cpu: usize) -> Result<(), ServiceError> {
     let mut set = CpuSet::new();
     set.set(cpu)
         .and_then(|()| sched_setaffinity(Pid::from_raw(0), &set))
-        .map_err(|source| ServiceError::Affinity { cpu, source })
+        .map_err(|cause| ServiceError::Affinity { cpu, cause })
 }
 
 #[cfg(test)]

@@ -93,12 +93,12 @@ pub enum ServiceError {
     #[error(transparent)]
     Plan(#[from] fimrh_core::plan::PlanError),
     /// A thread could not be pinned to its CPU.
-    #[error("cannot run on CPU {cpu}: {source}")]
+    #[error("cannot run on CPU {cpu}: {cause}")]
     Affinity {
         /// The CPU.
         cpu: usize,
         /// Why.
-        source: nix::Error,
+        cause: nix::Error,
     },
     /// A thread pool could not be started.
     #[error("cannot start a thread pool: {0}")]
@@ -114,7 +114,7 @@ pub enum ServiceError {
     /// the process exits with [`EXIT_FINAL_WRITE`], which the launcher reads as "do not
     /// restart" ([`ServiceError::exit_code`]).
     #[error("cannot write its final files: {0}")]
-    FinalWrite(#[source] DirError),
+    FinalWrite(DirError),
 }
 
 /// The exit code of a service process that could not write its final files

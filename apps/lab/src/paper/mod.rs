@@ -89,7 +89,7 @@ impl Grid {
                 closed_loop::simulate(config, c.method, c.realization).map_err(|source| {
                     LabError::Run {
                         run: run_name(&self.keys, &c.key()),
-                        source,
+                        cause: source,
                     }
                 })?;
             Ok(Run::of(c.swept.clone(), c.realization, c.method, &result))

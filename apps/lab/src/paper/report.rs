@@ -122,7 +122,7 @@ pub(super) fn write_figures(
 pub(crate) fn figure(stem: &str) -> impl FnOnce(figures::FigureError) -> LabError + '_ {
     move |source| LabError::Figure {
         stem: stem.to_string(),
-        source,
+        cause: source,
     }
 }
 

@@ -421,7 +421,7 @@ fn grouped<R: Row>(
     let rows: Vec<(Vec<String>, R)> =
         dir::read_keyed(folder, file, keys).map_err(|source| MergeError::Rows {
             dir: folder.to_path_buf(),
-            source,
+            cause: source,
         })?;
     let mut out: HashMap<Key, Vec<R>> = HashMap::new();
     for (swept, r) in rows {
@@ -437,7 +437,7 @@ pub(crate) fn read(folder: &Path, keys: &[String]) -> Result<Vec<Run>, MergeErro
     let finals: Vec<(Vec<String>, CrlbRow)> =
         dir::read_keyed(folder, CRLB, keys).map_err(|source| MergeError::Rows {
             dir: folder.to_path_buf(),
-            source,
+            cause: source,
         })?;
     let mut errors = grouped(folder, RUNS, keys, |r: &ErrorRow| (r.realization, r.method))?;
     let mut costs = grouped(folder, COSTS, keys, |r: &CostRow| (r.realization, r.method))?;

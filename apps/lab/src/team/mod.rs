@@ -224,7 +224,7 @@ fn run_cells(
                 v.steps,
                 v.criterion.name()
             ),
-            source,
+            cause: source,
         })
     })
 }

@@ -307,7 +307,7 @@ fn grouped<R: Row>(
 ) -> Result<HashMap<Key, Vec<R>>, MergeError> {
     let rows: Vec<R> = dir::read(folder, file).map_err(|source| MergeError::Rows {
         dir: folder.to_path_buf(),
-        source,
+        cause: source,
     })?;
     let mut out: HashMap<Key, Vec<R>> = HashMap::new();
     for r in rows {
@@ -337,7 +337,7 @@ fn take<R>(
 pub(super) fn read(folder: &Path, variants: &[Variant]) -> Result<Vec<Run>, MergeError> {
     let finals: Vec<CrlbRow> = dir::read(folder, CRLB).map_err(|source| MergeError::Rows {
         dir: folder.to_path_buf(),
-        source,
+        cause: source,
     })?;
     let mut indices = Vec::with_capacity(finals.len());
     for f in &finals {

@@ -108,7 +108,7 @@ impl Control {
                 Err(e) => {
                     return Err(IpcError::Receive {
                         service: self.name.clone(),
-                        source: Box::new(e),
+                        cause: Box::new(e),
                     })
                 }
             }

@@ -60,36 +60,36 @@ pub(crate) const MAX_NODES: usize = 80;
 #[non_exhaustive]
 pub enum IpcError {
     /// The node could not be created.
-    #[error("cannot create node `{name}`: {source}")]
+    #[error("cannot create node `{name}`: {cause}")]
     Node {
         /// Node name.
         name: String,
         /// Why (iceoryx2's error).
-        source: Cause,
+        cause: Cause,
     },
     /// A service or port could not be opened.
-    #[error("cannot open service `{service}`: {source}")]
+    #[error("cannot open service `{service}`: {cause}")]
     Open {
         /// Service name.
         service: String,
         /// Why (iceoryx2's error).
-        source: Cause,
+        cause: Cause,
     },
     /// Sending failed.
-    #[error("cannot send on `{service}`: {source}")]
+    #[error("cannot send on `{service}`: {cause}")]
     Send {
         /// Service name.
         service: String,
         /// Why (iceoryx2's error).
-        source: Cause,
+        cause: Cause,
     },
     /// Receiving failed.
-    #[error("cannot receive on `{service}`: {source}")]
+    #[error("cannot receive on `{service}`: {cause}")]
     Receive {
         /// Service name.
         service: String,
         /// Why (iceoryx2's error).
-        source: Cause,
+        cause: Cause,
     },
     /// Nothing arrived in time.
     #[error("nothing arrived on `{service}` within {timeout:?}")]
@@ -113,14 +113,14 @@ pub type Cause = Box<dyn std::error::Error + Send + Sync>;
 fn open_err(service: &str, e: impl std::error::Error + Send + Sync + 'static) -> IpcError {
     IpcError::Open {
         service: service.to_string(),
-        source: Box::new(e),
+        cause: Box::new(e),
     }
 }
 
 fn send_err(service: &str, e: impl std::error::Error + Send + Sync + 'static) -> IpcError {
     IpcError::Send {
         service: service.to_string(),
-        source: Box::new(e),
+        cause: Box::new(e),
     }
 }
 

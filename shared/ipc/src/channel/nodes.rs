@@ -16,14 +16,14 @@ pub fn open_node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
     quiet_defaults();
     let node_name = NodeName::new(name).map_err(|e| IpcError::Node {
         name: name.to_string(),
-        source: Box::new(e),
+        cause: Box::new(e),
     })?;
     let node = NodeBuilder::new()
         .name(&node_name)
         .create::<ipc::Service>()
         .map_err(|e| IpcError::Node {
             name: name.to_string(),
-            source: Box::new(e),
+            cause: Box::new(e),
         })?;
     // The first wait installs iceoryx2's handlers; ours go over them (and chain to them).
     if let Err(NodeWaitFailure::TerminationRequest) = node.wait(Duration::ZERO) {

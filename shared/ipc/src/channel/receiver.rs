@@ -113,7 +113,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
     fn receive_error(&self, cause: impl Into<super::Cause>) -> IpcError {
         IpcError::Receive {
             service: self.name.clone(),
-            source: cause.into(),
+            cause: cause.into(),
         }
     }
 

@@ -41,7 +41,7 @@ impl MeasurementLog {
         let path = dir.join(LOG_FILE);
         let io = |source| DirError::Io {
             path: path.clone(),
-            source,
+            cause: source,
         };
         std::fs::create_dir_all(dir).map_err(io)?;
         let mut file = BufWriter::new(File::create(&path).map_err(io)?);
@@ -83,7 +83,7 @@ impl MeasurementLog {
             .and_then(|()| self.file.flush())
             .map_err(|source| DirError::Io {
                 path: self.path.clone(),
-                source,
+                cause: source,
             })
     }
 }
@@ -101,7 +101,7 @@ pub fn read_steps(
     let text = match std::fs::read_to_string(&path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(source) => return Err(DirError::Io { path, source }),
+        Err(cause) => return Err(DirError::Io { path, cause }),
     };
     let mut lines = text.split_inclusive('\n');
     if lines.next().map(str::trim_end) != Some(header_line(run_id).as_str()) {

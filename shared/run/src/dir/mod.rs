@@ -114,7 +114,7 @@ pub enum OutError {
     /// The filesystem that holds it is full (or the user's quota is spent).
     #[error(
         "--out {}: no space left on the filesystem that holds it (a probe of {} KiB could not \
-         be written: {source}); free some space or choose another folder",
+         be written: {cause}); free some space or choose another folder",
         path.display(),
         PROBE_BYTES / 1024
     )]
@@ -122,17 +122,15 @@ pub enum OutError {
         /// The folder.
         path: PathBuf,
         /// The write's error.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// It cannot be made or written into.
-    #[error("--out {}: cannot write into it: {source}", path.display())]
+    #[error("--out {}: cannot write into it: {cause}", path.display())]
     Unwritable {
         /// The folder or the file that could not be made.
         path: PathBuf,
         /// Why.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 }
 
@@ -156,7 +154,7 @@ impl Claim {
 pub fn claim(out: &Path, finals: &[&str]) -> Result<Claim, OutError> {
     let unwritable = |path: &Path| {
         let path = path.to_path_buf();
-        move |source| OutError::Unwritable { path, source }
+        move |cause| OutError::Unwritable { path, cause }
     };
     if out.exists() && !out.is_dir() {
         return Err(OutError::NotAFolder {
@@ -166,14 +164,14 @@ pub fn claim(out: &Path, finals: &[&str]) -> Result<Claim, OutError> {
     std::fs::create_dir_all(out).map_err(|source| match out.is_dir() {
         true => OutError::Unwritable {
             path: out.to_path_buf(),
-            source,
+            cause: source,
         },
         false if out.ancestors().skip(1).any(|a| a.is_file()) => OutError::NotAFolder {
             path: out.to_path_buf(),
         },
         false => OutError::Unwritable {
             path: out.to_path_buf(),
-            source,
+            cause: source,
         },
     })?;
     let lock_path = out.join(LOCK_FILE);
@@ -190,7 +188,7 @@ pub fn claim(out: &Path, finals: &[&str]) -> Result<Claim, OutError> {
             },
             e => OutError::Unwritable {
                 path: lock_path.clone(),
-                source: e.into(),
+                cause: e.into(),
             },
         },
     )?;
@@ -234,9 +232,9 @@ fn probe(out: &Path) -> Result<(), OutError> {
         Ok(()) => Ok(()),
         Err(source) if is_no_space(&source) => Err(OutError::NoSpace {
             path: out.to_path_buf(),
-            source,
+            cause: source,
         }),
-        Err(source) => Err(OutError::Unwritable { path, source }),
+        Err(cause) => Err(OutError::Unwritable { path, cause }),
     }
 }
 
@@ -253,12 +251,12 @@ fn is_no_space(e: &std::io::Error) -> bool {
 #[non_exhaustive]
 pub enum DirError {
     /// Reading or writing failed.
-    #[error("cannot access {}: {source}", path.display())]
+    #[error("cannot access {}: {cause}", path.display())]
     Io {
         /// The file or folder.
         path: PathBuf,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A file does not hold what its writer writes.
     #[error("{file} line {line}: {what}")]
@@ -283,7 +281,7 @@ pub enum DirError {
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DirError + '_ {
     move |source| DirError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     }
 }
 
@@ -312,7 +310,7 @@ pub fn write_atomic_with(
     let tmp = tmp_path(dir, name);
     if let Err(e) = write(&tmp).and_then(|()| std::fs::rename(&tmp, &path)) {
         let _ = std::fs::remove_file(&tmp);
-        return Err(DirError::Io { path, source: e });
+        return Err(DirError::Io { path, cause: e });
     }
     Ok(())
 }

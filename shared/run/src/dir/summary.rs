@@ -219,7 +219,7 @@ impl Summary {
         let path = dir.join(SUMMARY);
         let text = std::fs::read_to_string(&path).map_err(|source| DirError::Io {
             path: path.clone(),
-            source,
+            cause: source,
         })?;
         serde_json::from_str(&text).map_err(|e| DirError::Parse {
             file: SUMMARY.to_string(),

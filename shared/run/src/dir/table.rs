@@ -324,7 +324,7 @@ pub fn read_keyed<R: Row>(
     keys: &[String],
 ) -> Result<Vec<(Vec<String>, R)>, DirError> {
     let path = dir.join(name);
-    let text = std::fs::read_to_string(&path).map_err(|source| DirError::Io { path, source })?;
+    let text = std::fs::read_to_string(&path).map_err(|cause| DirError::Io { path, cause })?;
     parse_keyed(name, &text, keys)
 }
 
