@@ -454,14 +454,12 @@ fn distributed(
         if book.stranded() {
             match ctx.on_no_workers() {
                 NoWorkers::Stop => {
-                    break Err(ServiceError::Protocol(format!(
-                        "no planner worker is alive and answering (of {}) with {} of {} \
-                         subtrees of step {} unsearched, and --on-no-workers is stop",
-                        slots.len(),
-                        book.pending(),
-                        prefixes.len(),
-                        problem.step
-                    )))
+                    break Err(ServiceError::NoWorkers {
+                        workers: slots.len(),
+                        pending: book.pending(),
+                        jobs: prefixes.len(),
+                        step: problem.step,
+                    })
                 }
                 NoWorkers::Search => {
                     tracing::warn!(step = problem.step, "no worker alive: searching in place");

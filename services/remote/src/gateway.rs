@@ -645,7 +645,7 @@ impl SlotThread {
         self.stop.store(true, Ordering::Relaxed);
         self.handle
             .join()
-            .unwrap_or_else(|_| Err(ServiceError::Protocol("a slot thread panicked".into())))
+            .unwrap_or_else(|_| Err(ServiceError::Panicked("a slot thread")))
     }
 }
 
@@ -674,7 +674,7 @@ fn serve(
         publisher
             .put(bytes)
             .wait()
-            .map_err(|e| ServiceError::Protocol(format!("cannot send to remote worker: {e}")))
+            .map_err(|cause| ServiceError::RemoteSend { cause })
     };
     loop {
         if stop.load(Ordering::Relaxed) {

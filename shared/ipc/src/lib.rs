@@ -25,7 +25,7 @@ pub mod wire;
 
 pub use channel::{
     check_signal, cleanup_dead_nodes, dead_nodes, live_nodes_named, open_node, wait_until, Backlog,
-    Control, IpcError, LiveNodes, Nudger, Polling, Receiver, Sender, WaitMode, BURST_GAP,
+    Cause, Control, IpcError, LiveNodes, Nudger, Polling, Receiver, Sender, WaitMode, BURST_GAP,
     SPIN_WINDOW,
 };
 pub use iceoryx2::identifiers::UniqueNodeId;

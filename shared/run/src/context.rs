@@ -86,9 +86,34 @@ pub enum ServiceError {
     /// A file of the run folder could not be written or read.
     #[error(transparent)]
     Dir(#[from] DirError),
-    /// A peer broke the protocol.
+    /// A peer broke the protocol (a message out of order, one that never came, a refused move).
     #[error("{0}")]
     Protocol(String),
+    /// A thread of the service panicked; the text names the thread.
+    #[error("{0} panicked")]
+    Panicked(&'static str),
+    /// A message could not be sent to a remote worker.
+    #[error("cannot send to remote worker: {cause}")]
+    RemoteSend {
+        /// The transport's error.
+        cause: fimrh_ipc::Cause,
+    },
+    /// No planner worker is left to search, and the run's policy (`--on-no-workers stop`) is
+    /// to stop rather than search the rest in the coordinator.
+    #[error(
+        "no planner worker is alive and answering (of {workers}) with {pending} of {jobs} \
+         subtrees of step {step} unsearched, and --on-no-workers is stop"
+    )]
+    NoWorkers {
+        /// Worker slots of the pool.
+        workers: usize,
+        /// Subtrees still unsearched.
+        pending: usize,
+        /// Subtrees of the step.
+        jobs: usize,
+        /// The planning step.
+        step: usize,
+    },
     /// The planner rejected its problem.
     #[error(transparent)]
     Plan(#[from] fimrh_core::plan::PlanError),
