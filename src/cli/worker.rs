@@ -79,7 +79,7 @@ fn remote_error(e: fimrh_remote::RemoteError) -> CliError {
     if e.is_usage() {
         user(e)
     } else {
-        CliError::Failed(anyhow::anyhow!("{e}"))
+        CliError::Failed(anyhow::Error::new(e))
     }
 }
 
