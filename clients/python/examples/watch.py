@@ -10,6 +10,7 @@ from fimrh.client import FimrhError, Run
 if len(sys.argv) != 2:
     print("usage: python watch.py RUN_ID", file=sys.stderr)
     sys.exit(2)
+print(f"watch: watching run {sys.argv[1]}", file=sys.stderr, flush=True)
 try:
     with Run(sys.argv[1]) as run:
         for e in run.watch("estimates"):

@@ -113,6 +113,7 @@ def test_watch_example_prints_estimates(fimrh, tmp_path):
     cfg = quick_config(tmp_path, steps=30, horizon=3)
     out, rid = tmp_path / "run", run_id("w3")
     watcher = example("watch.py", rid)
+    assert watcher.stderr.readline().startswith("watch: watching")  # before it waits
     code, _, err = finish(start_run(fimrh, cfg, out, rid, "--workers", "0"))
     wcode, wout, werr = finish(watcher)
     assert code == 0, err

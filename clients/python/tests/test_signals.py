@@ -131,6 +131,8 @@ def test_the_watch_example_stops_on_ctrl_c():
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
     assert proc.returncode == 1, err
-    assert err.startswith("watch: stopped by a termination signal"), err
+    lines = err.splitlines()
+    assert lines[0].startswith("watch: watching run"), err
+    assert lines[1].startswith("watch: stopped by a termination signal"), err
     assert "Traceback" not in err, err
     assert out == ""

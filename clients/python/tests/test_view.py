@@ -2,6 +2,7 @@
 and a live run log, against the runs' own numbers and an independent numpy uncertainty."""
 
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -101,6 +102,7 @@ def test_a_live_run_is_logged_as_it_goes(tmp_path):
         target=lambda: logged.setdefault("steps", view.record_run(rid, save=path, config=config))
     )
     watcher.start()
+    time.sleep(0.5)  # the observer's own start (its node, the recording) before the run's
     code, _, err = finish(start_run(binary, cfg, out, rid, "--workers", "1"))
     watcher.join(120)
     assert code == 0, err

@@ -23,8 +23,6 @@ import ctypes
 import json
 from importlib import resources
 
-import numpy as np
-
 from .errors import ProtocolMismatch
 
 _SCALARS = {
@@ -137,7 +135,7 @@ def _methods(layout):
                 size = 1
                 for n in shape:
                     size *= n
-                v = np.ctypeslib.as_array(v).tolist() if size <= 8 else "<" + "×".join(map(str, shape)) + ">"
+                v = list(v) if size <= 8 else "<" + "×".join(map(str, shape)) + ">"
             parts.append(f"{name}={v!r}" if not isinstance(v, str) else f"{name}={v}")
         return f"{layout['rust']}({', '.join(parts)})"
 
@@ -149,6 +147,8 @@ def _methods(layout):
     def view(self, name):
         """A numpy view (no copy) of the array field `name`, cut to the message's `sensors` or
         `agents` where its first dimension is theirs; `information` as (sensors, 5, 5)."""
+        import numpy as np  # here, so that importing the client does not load numpy
+
         shape = shapes.get(name)
         if not shape:
             raise ValueError(f"{layout['rust']}.{name} is not an array field")

@@ -45,6 +45,9 @@ NODES: dict[str, str] = DESCRIPTION["nodes"]
 PARTICIPANT_PREFIX: str = DESCRIPTION["participant_prefix"]
 _SERVICES: dict[str, dict[str, Any]] = {s["name"]: s for s in DESCRIPTION["services"]}
 _SLICE_MS = 50
+# How often a wait for a run's services looks: an observer started before the run subscribes
+# this soon after a service appears, before the run's first messages.
+_POLL_S = 0.002
 _CTRL_C = "stopped by SIGINT (KeyboardInterrupt)"
 
 _open_runs: weakref.WeakSet[Run] = weakref.WeakSet()
@@ -349,7 +352,7 @@ class Run:
                     f"`{self.full_name(service)}` did not appear within {timeout} s: is the "
                     "run started, and is its run id right?"
                 )
-            self._sleep(0.02)
+            self._sleep(_POLL_S)
 
     def _service(self, name: str) -> Any:
         if name in self._services:
@@ -402,7 +405,7 @@ class Run:
                 # An observer may come before the participant that creates the service.
                 if not isinstance(error, ServiceNotFound) or time.monotonic() > deadline:
                     raise error from None
-            self._sleep(0.02)
+            self._sleep(_POLL_S)
         self._events[name] = ev
         return ev
 
