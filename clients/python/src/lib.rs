@@ -194,6 +194,11 @@ fn method_of(name: &str) -> PyResult<Method> {
     })
 }
 
+/// The method named (`None`: the config's).
+fn method_or(name: Option<&str>, config: &Config) -> PyResult<Method> {
+    name.map_or(Ok(config.planner.method), method_of)
+}
+
 fn criterion_of(name: &str) -> PyResult<Criterion> {
     [
         Criterion::AOptimal,
@@ -804,20 +809,11 @@ fn plan_step(
     threads: Option<usize>,
 ) -> PyResult<PyPlan> {
     let c = &config.inner;
-    let method = method
-        .map(method_of)
-        .transpose()?
-        .unwrap_or(c.planner.method);
+    let method = method_or(method, c)?;
     let x = values(&position, "position", &[Is(3)], "x, y, z")?;
     let x = problem_file::agent_position(&[x[0], x[1], x[2]]).map_err(invalid)?;
     let p = params_of(&params, "params")?;
-    if p.is_empty() || p.len() > config::MAX_SENSORS {
-        return Err(invalid(format!(
-            "params: must have 1 to {} sensors, got {}",
-            config::MAX_SENSORS,
-            p.len()
-        )));
-    }
+    problem_file::check_sizes(p.len(), step).map_err(invalid)?;
     let v = values(
         &noise_var,
         "noise_var",
@@ -825,12 +821,6 @@ fn plan_step(
         "one variance (dB²) per sensor",
     )?;
     let f = blocks_of(&information, "information", Some(p.len()))?;
-    if step > config::MAX_STEPS {
-        return Err(invalid(format!(
-            "step must be at most {}, got {step}",
-            config::MAX_STEPS
-        )));
-    }
     let mut nodes = Vec::with_capacity(p.len());
     for (j, ((p, &v), f)) in p.iter().zip(&v).zip(&f).enumerate() {
         let rows: Vec<Vec<f64>> = (0..PARAMS)
@@ -952,10 +942,7 @@ fn simulate(
     threads: Option<usize>,
 ) -> PyResult<PySimulation> {
     let c = &config.inner;
-    let method = method
-        .map(method_of)
-        .transpose()?
-        .unwrap_or(c.planner.method);
+    let method = method_or(method, c)?;
     let c = if method == c.planner.method {
         c.clone()
     } else {

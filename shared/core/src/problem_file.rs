@@ -137,18 +137,7 @@ fn finite3(v: &[f64; 3], what: &str, most: f64) -> Result<Vector3<f64>, ProblemF
 /// Validate a parsed problem file and turn it into a planning problem.
 pub fn to_problem(f: ProblemFile) -> Result<(PlanProblem, u64), ProblemFileError> {
     let position = agent_position(&f.position)?;
-    if f.sensors.is_empty() {
-        return Err(err!("sensors must list at least one sensor"));
-    }
-    if f.sensors.len() > MAX_SENSORS {
-        return Err(err!(
-            "sensors must list at most {MAX_SENSORS} sensors (as a config may), got {}",
-            f.sensors.len()
-        ));
-    }
-    if f.step > MAX_STEPS {
-        return Err(err!("step must be at most {MAX_STEPS}, got {}", f.step));
-    }
+    check_sizes(f.sensors.len(), f.step)?;
     let mut nodes = Vec::with_capacity(f.sensors.len());
     for (j, s) in f.sensors.iter().enumerate() {
         nodes.push(node(
@@ -205,6 +194,23 @@ pub fn to_problem(f: ProblemFile) -> Result<(PlanProblem, u64), ProblemFileError
         settings,
     };
     Ok((problem, p.seed))
+}
+
+/// A planning problem's count of sensors (1 to [`MAX_SENSORS`]) and its step (at most
+/// [`MAX_STEPS`]), checked as a problem file's are.
+pub fn check_sizes(sensors: usize, step: usize) -> Result<(), ProblemFileError> {
+    if sensors == 0 {
+        return Err(err!("sensors must list at least one sensor"));
+    }
+    if sensors > MAX_SENSORS {
+        return Err(err!(
+            "sensors must list at most {MAX_SENSORS} sensors (as a config may), got {sensors}"
+        ));
+    }
+    if step > MAX_STEPS {
+        return Err(err!("step must be at most {MAX_STEPS}, got {step}"));
+    }
+    Ok(())
 }
 
 /// The agent's position of a planning problem, checked as a problem file's `position` is.
